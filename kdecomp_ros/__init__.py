@@ -1,0 +1,1 @@
+"""kdecomp_ros: model-free kinematic recalibration by kinematics decomposition."""

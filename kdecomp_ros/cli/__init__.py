@@ -1,0 +1,1 @@
+"""The `kdecomp` command: thin verbs around the core's experiment functions."""

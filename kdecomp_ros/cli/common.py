@@ -1,0 +1,51 @@
+"""Argument types and output helpers shared by the verbs."""
+
+import argparse
+import json
+import math
+
+from ..core.robot import load_robot, Robot, RobotFileError
+
+__all__ = ['non_negative_float', 'positive_int', 'print_result', 'robot_arg']
+
+
+def robot_arg(spec: str) -> Robot:
+    """argparse type: a preset name or a robot YAML path."""
+    try:
+        return load_robot(spec)
+    except RobotFileError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an int >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected a positive integer, got {text!r}') from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'expected a positive integer, got {text!r}')
+    return value
+
+
+def non_negative_float(text: str) -> float:
+    """argparse type: a finite float >= 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected a number >= 0, got {text!r}') from None
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f'expected a number >= 0, got {text!r}')
+    return value
+
+
+def print_result(result: dict, as_json: bool, keys) -> None:
+    """One JSON object on stdout, or an aligned key/value table."""
+    if as_json:
+        print(json.dumps(result))
+        return
+    width = max(len(k) for k in keys)
+    for key in keys:
+        value = result[key]
+        text = f'{value:.4g}' if isinstance(value, float) else str(value)
+        print(f'{key:<{width}}  {text}')

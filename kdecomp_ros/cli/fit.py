@@ -1,0 +1,48 @@
+"""`kdecomp fit`: offline learning (Algorithms 1-2) and the test-set error."""
+
+from ..core.decomposition import parse_split
+from ..core.experiments import fit_experiment
+from ..core.factory import LEARNER_TYPES
+from ..core.psom import SPACINGS
+from .common import non_negative_float, positive_int, print_result, robot_arg
+
+NAME = 'fit'
+HELP = 'learn a robot offline with one or more chains and report the test-set error'
+
+TABLE_KEYS = ('robot', 'learner', 'chains', 'split', 'grid', 'samples', 'test_size',
+              'mean_mm', 'std_mm', 'q95_mm', 'max_mm', 'mean_deg', 'q95_deg', 'fit_seconds')
+
+
+def add_arguments(parser) -> None:
+    """Options of DESIGN.md's `kdecomp fit`."""
+    parser.add_argument('--robot', required=True, type=robot_arg,
+                        help='preset name (paper5, paper8, ...) or robot YAML path')
+    parser.add_argument('--learner', choices=LEARNER_TYPES, default='psom')
+    parser.add_argument('--grid', required=True,
+                        help='nodes per joint: an int, or a comma list with one per joint')
+    parser.add_argument('--chains', type=positive_int, default=2,
+                        help='number of chains (1 = single network baseline)')
+    parser.add_argument('--split', help='explicit chain lengths, e.g. 4,4 (overrides --chains)')
+    parser.add_argument('--spacing', choices=SPACINGS, default='chebyshev')
+    parser.add_argument('--components', type=positive_int,
+                        help='GMM components (default: samples / 16, at most 128)')
+    parser.add_argument('--noise-position-mm', type=non_negative_float, default=0.0)
+    parser.add_argument('--noise-orientation-deg', type=non_negative_float, default=0.0)
+    parser.add_argument('--test-size', type=positive_int, default=1000)
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--json', action='store_true', help='print one JSON object')
+
+
+def run(args) -> int:
+    """Fit and print the result."""
+    split = parse_split(args.split, args.robot.n) if args.split else None
+    if split is None and args.chains > args.robot.n:
+        raise ValueError(f'--chains {args.chains}: the robot has only {args.robot.n} joints')
+    result = fit_experiment(
+        args.robot, learner=args.learner, grid=args.grid, chains=args.chains, split=split,
+        spacing=args.spacing, components=args.components,
+        noise_position_mm=args.noise_position_mm,
+        noise_orientation_deg=args.noise_orientation_deg, test_size=args.test_size,
+        seed=args.seed)
+    print_result(result, args.json, TABLE_KEYS)
+    return 0

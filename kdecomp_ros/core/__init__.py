@@ -1,0 +1,1 @@
+"""ROS-free numerical core: robots, learners, the decomposition and its training schemes."""

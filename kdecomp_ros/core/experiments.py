@@ -1,0 +1,117 @@
+"""The experiments behind `kdecomp fit` and `kdecomp adapt`, as plain functions.
+
+They return JSON-ready dicts (the keys of DESIGN.md) so the CLI, the reproduction scripts
+and the benchmarks all print the same numbers.
+"""
+
+import time
+from typing import Callable, Optional, Sequence
+
+import numpy as np
+
+from .arm import SimulatedArm
+from .decomposition import split_chains
+from .factory import make_decomposition
+from .metrics import summarize
+from .robot import Robot
+from .training import fit_offline, learn_sample
+
+__all__ = ['adapt_experiment', 'evaluate', 'fit_experiment', 'parse_deformation']
+
+_REPORT_KEYS = ('mean_mm', 'std_mm', 'q95_mm', 'max_mm', 'mean_deg', 'q95_deg')
+
+
+def parse_deformation(text: str) -> Callable[[Robot], Robot]:
+    """'tool:X_M' (extend the last link by X metres) or 'encoder:DEG' (shift every encoder)."""
+    kind, _, value = text.partition(':')
+    try:
+        amount = float(value)
+    except ValueError:
+        raise ValueError(f'deformation must be tool:X_M or encoder:DEG, got {text!r}') from None
+    if not np.isfinite(amount):
+        raise ValueError(f'deformation amount must be finite, got {text!r}')
+    if kind == 'tool':
+        return lambda robot: robot.with_tool([amount, 0.0, 0.0])
+    if kind == 'encoder':
+        return lambda robot: robot.with_encoder_offset(np.radians(amount))
+    raise ValueError(f'deformation must be tool:X_M or encoder:DEG, got {text!r}')
+
+
+def evaluate(model, q_test: np.ndarray, T_test: np.ndarray) -> dict:
+    """Error summary of a model on a test set (mm and degrees)."""
+    return summarize(model.predict(q_test), T_test)
+
+
+def _chain_sizes(n: int, chains: int, split: Optional[Sequence[int]]):
+    return list(split) if split is not None else split_chains(n, chains)
+
+
+def fit_experiment(robot: Robot, learner: str = 'psom', grid='5', chains: int = 2,
+                   split: Optional[Sequence[int]] = None, spacing: Optional[str] = None,
+                   components: Optional[int] = None, noise_position_mm: float = 0.0,
+                   noise_orientation_deg: float = 0.0, test_size: int = 1000,
+                   seed: int = 0) -> dict:
+    """Offline learning (Algorithms 1-2) of `robot`, then the test-set error."""
+    rng = np.random.default_rng(seed)
+    q_test = robot.random_configurations(test_size, rng)
+    T_test = robot.fk(q_test)
+    options = {}
+    if learner == 'gmm':
+        options = {'components': components, 'seed': seed}
+    sizes = _chain_sizes(robot.n, chains, split)
+    model = make_decomposition(learner, robot.joint_names, robot.lower, robot.upper, grid,
+                               split=sizes, spacing=spacing, **options)
+    arm = SimulatedArm(robot, noise_position_mm / 1000.0, np.radians(noise_orientation_deg),
+                       np.random.default_rng(seed + 1))
+    start = time.perf_counter()
+    report = fit_offline(model, arm)
+    fit_seconds = time.perf_counter() - start
+    result = {
+        'robot': robot.name, 'learner': learner, 'chains': len(sizes), 'split': sizes,
+        'grid': [list(c.grid) for c in model.chains], 'samples': report.samples,
+        'samples_per_chain': report.samples_per_chain,
+        'reference_samples': report.reference_samples, 'test_size': test_size,
+    }
+    result.update(evaluate(model, q_test, T_test))
+    result['fit_seconds'] = fit_seconds
+    return result
+
+
+def adapt_experiment(robot: Robot, deformation: str, mode: str = 'concurrent',
+                     samples: int = 1500, chains: int = 2,
+                     split: Optional[Sequence[int]] = None, grid='5',
+                     spacing: Optional[str] = None, rates: Optional[Sequence[float]] = None,
+                     eval_every: Optional[int] = None, test_size: int = 1000,
+                     seed: int = 0, learner: str = 'psom') -> dict:
+    """Section V-B: offline model of the intact robot, deform it, learn online from it.
+
+    The curve holds [samples_seen, mean_mm] on a test set of the deformed robot, from 0.
+    """
+    deformed = parse_deformation(deformation)(robot)
+    rng = np.random.default_rng(seed)
+    q_test = robot.random_configurations(test_size, rng)
+    T_test = deformed.fk(q_test)
+    sizes = _chain_sizes(robot.n, chains, split)
+    model = make_decomposition(learner, robot.joint_names, robot.lower, robot.upper, grid,
+                               split=sizes, spacing=spacing)
+    offline = fit_offline(model, SimulatedArm(robot))
+    stream = robot.random_configurations(samples, np.random.default_rng(seed + 1))
+    T_stream = deformed.fk(stream)
+    eval_every = eval_every or max(1, samples // 50)
+    curve = [[0, evaluate(model, q_test, T_test)['mean_mm']]]
+    start = time.perf_counter()
+    for i, (q, T) in enumerate(zip(stream, T_stream), start=1):
+        learn_sample(model, q, T, mode, rates)
+        if i % eval_every == 0 or i == samples:
+            curve.append([i, evaluate(model, q_test, T_test)['mean_mm']])
+    seconds = time.perf_counter() - start
+    result = {
+        'robot': robot.name, 'learner': learner, 'chains': len(sizes), 'split': sizes,
+        'grid': [list(c.grid) for c in model.chains], 'deformation': deformation,
+        'mode': mode, 'offline_samples': offline.samples, 'samples': samples,
+        'test_size': test_size,
+    }
+    result.update(evaluate(model, q_test, T_test))
+    result['fit_seconds'] = seconds
+    result['curve'] = curve
+    return result
