@@ -44,33 +44,36 @@ def grid_nodes(lower: float, upper: float, count: int, spacing: str) -> np.ndarr
     return nodes
 
 
-def lagrange_basis(nodes: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Lagrange basis polynomials of `nodes` at points x: shape (N, m)."""
-    diff = x[:, None, None] - nodes[None, None, :]            # (N, 1, m): x - x_c
-    denom = nodes[:, None] - nodes[None, :]                    # (m, m): x_a - x_c
-    np.fill_diagonal(denom, 1.0)
-    ratio = diff / denom[None]                                 # (N, m, m)
-    idx = np.arange(len(nodes))
-    ratio[:, idx, idx] = 1.0
-    return ratio.prod(axis=2)
+def _inverse_differences(nodes: np.ndarray) -> np.ndarray:
+    """1 / (x_a - x_c) for a != c, 0 on the diagonal: shape (m, m)."""
+    denom = nodes[:, None] - nodes[None, :]
+    np.fill_diagonal(denom, np.inf)
+    return 1.0 / denom
+
+
+def lagrange_basis(nodes: np.ndarray, x: np.ndarray, inv_diff: np.ndarray = None) -> np.ndarray:
+    """Lagrange basis polynomials of `nodes` at points x: shape (N, m).
+
+    L_a(x) = prod_{c != a} (x - x_c) / (x_a - x_c); `inv_diff` may be passed precomputed.
+    """
+    if inv_diff is None:
+        inv_diff = _inverse_differences(nodes)
+    ratio = (x[:, None, None] - nodes[None, None, :]) * inv_diff[None]
+    # The diagonal of inv_diff is 0, so adding the identity makes each c = a factor 1.
+    return (ratio + np.eye(len(nodes))).prod(axis=2)
 
 
 def lagrange_basis_derivative(nodes: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Derivatives of the Lagrange basis at x: shape (N, m); exact at the nodes too."""
     m = len(nodes)
-    denom = nodes[:, None] - nodes[None, :]
-    np.fill_diagonal(denom, 1.0)
-    ratio = (x[:, None, None] - nodes[None, None, :]) / denom[None]   # (N, a, c)
-    idx = np.arange(m)
-    ratio[:, idx, idx] = 1.0
+    inv_diff = _inverse_differences(nodes)
+    ratio = (x[:, None, None] - nodes[None, None, :]) * inv_diff[None] + np.eye(m)  # (N, a, c)
     out = np.zeros((len(x), m))
     for b in range(m):
         # d/dx of prod_c (x - x_c)/(x_a - x_c) picks factor b out: 1/(x_a - x_b) * rest.
         others = ratio.copy()
         others[:, :, b] = 1.0
-        term = others.prod(axis=2) / denom[:, b][None]
-        term[:, b] = 0.0
-        out += term
+        out += others.prod(axis=2) * inv_diff[:, b][None]
     return out
 
 
@@ -90,8 +93,10 @@ class PSOM:
         self.spacing = spacing
         self.nodes = [grid_nodes(lo, hi, g, spacing)
                       for lo, hi, g in zip(self.lower, self.upper, self.grid)]
+        self._inv_diff = [_inverse_differences(nodes) for nodes in self.nodes]
         self.weights = np.zeros(self.grid + (12,))
         self.weights[..., [0, 5, 10]] = 1.0     # identity until trained
+        self._last_basis = (None, None, None)
 
     @property
     def n_inputs(self) -> int:
@@ -126,7 +131,25 @@ class PSOM:
 
     def _bases(self, q: np.ndarray, derivative_joint: int = -1) -> list:
         return [lagrange_basis_derivative(nodes, q[:, j]) if j == derivative_joint
-                else lagrange_basis(nodes, q[:, j]) for j, nodes in enumerate(self.nodes)]
+                else lagrange_basis(nodes, q[:, j], inv)
+                for j, (nodes, inv) in enumerate(zip(self.nodes, self._inv_diff))]
+
+    def _tensor_basis(self, q: np.ndarray):
+        """The full basis H (size,) at one input, and its squared norm.
+
+        Online learning predicts and then updates at the same input, so the last basis is
+        kept and reused.
+        """
+        key = q.tobytes()
+        if self._last_basis[0] != key:
+            bases = [b[0] for b in self._bases(q[None])]
+            H = bases[0]
+            for b in bases[1:]:
+                H = np.multiply.outer(H, b)
+            # The tensor-product basis is separable: its squared norm is a product of norms.
+            norm2 = float(np.prod([b @ b for b in bases]))
+            self._last_basis = (key, H.ravel(), norm2)
+        return self._last_basis[1], self._last_basis[2]
 
     def _contract(self, bases: list) -> np.ndarray:
         """Contract the weights with per-joint bases one joint at a time, in query batches."""
@@ -146,6 +169,9 @@ class PSOM:
     def predict(self, q: np.ndarray) -> np.ndarray:
         """Raw interpolated poses (N, 4, 4) at inputs (N, k)."""
         q = np.atleast_2d(np.asarray(q, dtype=float))
+        if len(q) == 1:
+            H, _ = self._tensor_basis(q[0])
+            return unflatten_poses((H @ self.weights.reshape(self.size, 12))[None])
         return unflatten_poses(self._contract(self._bases(q)))
 
     def derivative(self, q: np.ndarray) -> np.ndarray:
@@ -162,14 +188,7 @@ class PSOM:
         w_a += rate * H_a(q) * (x - y(q)) / sum_b H_b(q)^2, where y(q) = sum_a H_a(q) w_a and
         H_a is the tensor-product basis; then y(q) becomes y + rate * (x - y) exactly.
         """
-        q = np.asarray(q, dtype=float).reshape(1, -1)
-        bases = [b[0] for b in self._bases(q)]
-        H = bases[0]
-        for b in bases[1:]:
-            H = np.multiply.outer(H, b)
-        H = H.ravel()
-        # The tensor-product basis is separable, so its squared norm is a product of norms.
-        norm2 = float(np.prod([b @ b for b in bases]))
+        H, norm2 = self._tensor_basis(np.asarray(q, dtype=float).ravel())
         weights = self.weights.reshape(self.size, 12)
         error = flatten_poses(np.asarray(T, dtype=float)) - H @ weights
         weights += np.outer(H * (rate / norm2), error)

@@ -46,6 +46,15 @@ def invert(T: np.ndarray) -> np.ndarray:
     return out
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product over the last axis (np.cross costs several times more on small arrays)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
 def _normalise(v: np.ndarray):
     norm = np.linalg.norm(v, axis=-1, keepdims=True)
     return v / norm, norm
@@ -65,7 +74,7 @@ def gram_schmidt(T: np.ndarray) -> np.ndarray:
     out = np.zeros(np.broadcast_shapes(T.shape), dtype=float)
     out[..., :3, 0] = x
     out[..., :3, 1] = y
-    out[..., :3, 2] = np.cross(x, y)
+    out[..., :3, 2] = _cross(x, y)
     out[..., :3, 3] = T[..., :3, 3]
     out[..., 3, 3] = 1.0
     return out
@@ -91,7 +100,7 @@ def gram_schmidt_tangent(T: np.ndarray, dT: np.ndarray) -> np.ndarray:
     out = np.zeros(shape, dtype=float)
     out[..., :3, 0] = dx
     out[..., :3, 1] = dy
-    out[..., :3, 2] = np.cross(dx, y) + np.cross(x, dy)
+    out[..., :3, 2] = _cross(dx, y) + _cross(x, dy)
     out[..., :3, 3] = dT[..., :3, 3]
     return out
 
