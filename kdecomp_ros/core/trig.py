@@ -1,0 +1,273 @@
+"""
+Exact learner of a revolute chain: tensor products of (1, cos q, sin q), one per joint.
+
+Every entry of the 4x4 pose of a serial chain of revolute joints is affine in
+(1, cos q_i, sin q_i) for each joint separately, whatever the DH parameters, the tool, the
+encoder offsets or any constant rigid transform inserted between the links (the idea
+behind Kinematic Bezier Maps, Ulbrich et al.).  So the 12 learned pose numbers of a k-joint
+chain are linear in the 3^k tensor-product features, and a linear least-squares fit on any
+input set whose design matrix has full rank (e.g. a grid of 3 nodes per joint) represents
+the chain exactly.  Outputs of an exact fit are already rigid, so the Gram-Schmidt step of
+the decomposition leaves them as they are.
+
+Basis.  Per joint the span of (1, cos q, sin q) is used through the equivalent basis
+(1, cos(q - c), sin(q - c)) around the range centre c, orthonormalised for the uniform
+distribution on [lower, upper]: the tensor-product features are then orthonormal for
+uniform random configurations, which keeps the least-squares and RLS problems well
+conditioned (with raw cos/sin on [-45, 45] deg, 1 and cos q are nearly collinear).
+
+Offline fit.  Ridge regression, W = argmin ||Phi W - Y||^2 + lam ||W||^2.  `ridge=None`
+(the default) picks lam by generalised cross-validation (GCV) over a log grid of
+lam / (mean eigenvalue of Phi^T Phi) in [1e-12, 1e2]: with noise-free data GCV picks the
+smallest value (the fit stays exact up to rounding), with noisy data it shrinks the poorly
+excited directions.  When fewer than 2 p samples are given (p = 3^k features, too few
+residual degrees of freedom for GCV) the smallest value is used.  A float `ridge` fixes lam
+as that multiple of the mean eigenvalue.
+
+Online updates: recursive least squares with exponential forgetting, in information form
+with regularised forgetting:
+
+    R_t = f R_{t-1} + (1 - f) r0 I + phi phi^T,     W_t = W_{t-1} + rate R_t^-1 phi e^T,
+
+e = target - W^T phi the error at the presented input.  R_t >= r0 I whenever R_0 >= r0 I
+(by induction), and R_t <= R_0 + (r0 + max|phi|^2 / (1 - f)) I, so the covariance
+P = R^-1 stays symmetric positive definite and bounded above and below however poor the
+excitation is: no covariance wind-up.  R is symmetrised after every update and the gain is
+computed through a Cholesky factorisation of R.  After an offline fit R_0 = Phi^T Phi + lam I
+(the offline data count as information until forgotten).
+
+The `rate` of Algorithm 3 scales the RLS correction.  The RLS step alone moves the output at
+the presented input by the fraction g = phi^T R_t^-1 phi < 1 of the error (R_t contains
+phi phi^T), so the scaled step moves it by rate * g < rate: with Algorithm 3's rates (1/d
+each in concurrent mode) the corrections of all chains together cancel less than the whole
+error and never revert its sign, as Section IV-2 asks; rate 1 (N2-only, N1-only) is plain
+RLS.  Scaling the information update instead (a sample weight) would not keep that bound.
+
+Forgetting factor default: f = 1 - 1 / (3 p), a memory of about three samples per feature
+(0.963 for p = 9, 0.988 for p = 27, 0.9959 for p = 81).  On paper5 after +10 deg encoders
+(concurrent) a memory of 10 p left 5 mm after 1000 samples, 3 p leaves 0.3 mm and 1 p
+0.003 mm; the shorter the memory, the noisier the estimate with noisy poses, and 3 p still
+averages each unknown over a few samples.  The offline data count as R_0 until forgotten.
+"""
+
+from typing import Optional, Sequence
+
+import numpy as np
+from scipy.linalg import cho_factor, cho_solve
+
+from .learner import flatten_poses, unflatten_poses
+from .psom import grid_nodes
+
+__all__ = ['TrigLearner', 'default_forgetting', 'trig_basis']
+
+# Candidate ridge strengths for GCV, relative to the mean eigenvalue of Phi^T Phi.
+_RIDGE_GRID = np.logspace(-12, 2, 29)
+# Prior information r0 of the regularised forgetting, relative to one unit-norm sample.
+_PRIOR_INFORMATION = 1e-3
+# Quadrature nodes for the per-joint orthonormalisation.
+_QUADRATURE = 64
+
+
+def default_forgetting(features: int) -> float:
+    """Forgetting factor for `features` unknowns: a memory of about 3 samples per feature."""
+    return 1.0 - 1.0 / (3.0 * features)
+
+
+def _raw_basis(x: np.ndarray, centre: float):
+    u = x - centre
+    return np.stack([np.ones_like(u), np.cos(u), np.sin(u)], axis=-1)
+
+
+def _raw_basis_derivative(x: np.ndarray, centre: float):
+    u = x - centre
+    return np.stack([np.zeros_like(u), -np.sin(u), np.cos(u)], axis=-1)
+
+
+def _orthonormaliser(lower: float, upper: float) -> np.ndarray:
+    """Return A (3, 3) making A @ raw(q) orthonormal for the uniform measure on the range."""
+    centre = (lower + upper) / 2.0
+    x, w = np.polynomial.legendre.leggauss(_QUADRATURE)
+    q = centre + (upper - lower) / 2.0 * x
+    B = _raw_basis(q, centre)
+    gram = (B * (w / 2.0)[:, None]).T @ B
+    L = np.linalg.cholesky(gram)
+    return np.linalg.inv(L)
+
+
+def trig_basis(lower: float, upper: float, q: np.ndarray, derivative: bool = False):
+    """Return the orthonormalised per-joint basis (N, 3) at q, or its derivative in q."""
+    A = _orthonormaliser(lower, upper)
+    centre = (lower + upper) / 2.0
+    raw = _raw_basis_derivative(q, centre) if derivative else _raw_basis(q, centre)
+    return raw @ A.T
+
+
+class TrigLearner:
+    """Linear model on the 3^k tensor-product (1, cos, sin) features of one chain."""
+
+    kind = 'trig'
+    supports_online = True
+
+    def __init__(self, lower: Sequence[float], upper: Sequence[float], grid: Sequence[int],
+                 spacing: str = 'chebyshev', ridge: Optional[float] = None,
+                 forgetting: Optional[float] = None):
+        self.lower = np.asarray(lower, dtype=float)
+        self.upper = np.asarray(upper, dtype=float)
+        self.grid = tuple(int(g) for g in grid)
+        if not (len(self.lower) == len(self.upper) == len(self.grid)):
+            raise ValueError('lower, upper and grid need one entry per joint')
+        if any(g < 3 for g in self.grid):
+            raise ValueError(f'the trig learner needs at least 3 nodes per joint, got '
+                             f'{list(self.grid)}')
+        if ridge is not None and not (np.isfinite(ridge) and ridge >= 0):
+            raise ValueError(f'ridge must be a finite number >= 0, got {ridge}')
+        self.spacing = spacing
+        self.ridge = ridge
+        self.features = 3 ** len(self.grid)
+        if forgetting is None:
+            forgetting = default_forgetting(self.features)
+        if not 0.0 < forgetting <= 1.0:
+            raise ValueError(f'forgetting factor must be in (0, 1], got {forgetting}')
+        self.forgetting = float(forgetting)
+        self.centres = (self.lower + self.upper) / 2.0
+        self.transforms = [_orthonormaliser(lo, hi) for lo, hi in zip(self.lower, self.upper)]
+        self.nodes = [grid_nodes(lo, hi, g, spacing)
+                      for lo, hi, g in zip(self.lower, self.upper, self.grid)]
+        for j, nodes in enumerate(self.nodes):
+            if np.linalg.matrix_rank(self._joint_basis(j, nodes), tol=1e-9) < 3:
+                raise ValueError(f'trig learner: the {len(nodes)} grid nodes of joint {j} do '
+                                 f'not give 3 independent (1, cos, sin) values')
+        # Identity output until trained: the constant feature is 1 / A[0, 0] times basis 0.
+        self.weights = np.zeros((self.features, 12))
+        self.weights[0, [0, 5, 10]] = 1.0 / np.prod([A[0, 0] for A in self.transforms])
+        self.information = np.eye(self.features)
+        self.ridge_used = 0.0
+
+    @property
+    def n_inputs(self) -> int:
+        """Return the number of joints of the chain."""
+        return len(self.grid)
+
+    @property
+    def prior_information(self) -> float:
+        """Return r0 of the regularised forgetting (the floor of the information matrix)."""
+        return _PRIOR_INFORMATION
+
+    # -- features -------------------------------------------------------------------------
+    def _joint_basis(self, j: int, x: np.ndarray, derivative: bool = False) -> np.ndarray:
+        raw = (_raw_basis_derivative if derivative else _raw_basis)(x, self.centres[j])
+        return raw @ self.transforms[j].T
+
+    def _features(self, q: np.ndarray, derivative_joint: int = -1) -> np.ndarray:
+        """Tensor-product features (N, 3^k), joint 0 the slowest index (C order)."""
+        out = None
+        for j in range(self.n_inputs):
+            b = self._joint_basis(j, q[:, j], derivative=j == derivative_joint)
+            out = b if out is None else (out[:, :, None] * b[:, None, :]).reshape(len(q), -1)
+        return out
+
+    def training_inputs(self) -> np.ndarray:
+        """Return the grid nodes (3 or more per joint), (prod(grid), k): a full-rank design."""
+        mesh = np.meshgrid(*self.nodes, indexing='ij')
+        return np.stack([m.ravel() for m in mesh], axis=-1)
+
+    # -- offline ----------------------------------------------------------------------------
+    def fit(self, q: np.ndarray, T: np.ndarray) -> None:
+        """Ridge least squares on any inputs (M, k); the strength by GCV unless fixed."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        Y = flatten_poses(np.asarray(T, dtype=float))
+        Phi = self._features(q)
+        m, p = Phi.shape
+        U, s, Vt = np.linalg.svd(Phi, full_matrices=False)
+        scale = float(np.sum(s ** 2)) / p
+        UtY = U.T @ Y
+        if self.ridge is not None:
+            candidates = [self.ridge]
+        elif m < 2 * p:
+            candidates = [_RIDGE_GRID[0]]
+        else:
+            candidates = _RIDGE_GRID
+        best = None
+        for rel in candidates:
+            lam = rel * scale
+            shrink = s / (s ** 2 + lam)
+            W = Vt.T @ (shrink[:, None] * UtY)
+            if len(candidates) == 1:
+                best = (0.0, lam, W)
+                break
+            resid = Y - Phi @ W
+            dof = m - float(np.sum(s ** 2 / (s ** 2 + lam)))
+            gcv = m * float(np.sum(resid ** 2)) / max(dof, 1e-12) ** 2
+            if best is None or gcv < best[0] * (1 - 1e-9):
+                best = (gcv, lam, W)
+        _, lam, W = best
+        if np.sum(s > s[0] * 1e-10) < p and lam < 1e-9 * scale:
+            raise ValueError(f'trig fit: the {m} inputs do not determine the {p} features; '
+                             f'use at least 3 distinct values per joint or set a ridge')
+        self.weights = W
+        self.ridge_used = lam
+        self.information = (Vt.T * (s ** 2 + lam)) @ Vt
+        self.information = (self.information + self.information.T) / 2.0
+        floor = self.prior_information
+        self.information += max(0.0, floor - lam) * np.eye(p)
+
+    # -- queries ----------------------------------------------------------------------------
+    def predict(self, q: np.ndarray) -> np.ndarray:
+        """Raw outputs (N, 4, 4) at inputs (N, k)."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        return unflatten_poses(self._features(q) @ self.weights)
+
+    def derivative(self, q: np.ndarray) -> np.ndarray:
+        """Analytic partial derivatives of the raw output, (N, k, 4, 4)."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        out = np.zeros((len(q), self.n_inputs, 4, 4))
+        for j in range(self.n_inputs):
+            out[:, j, :3, :] = (self._features(q, j) @ self.weights).reshape(-1, 3, 4)
+        return out
+
+    # -- online -----------------------------------------------------------------------------
+    def learn(self, q: np.ndarray, T: np.ndarray, rate: float) -> None:
+        """One RLS step with regularised forgetting; the correction is scaled by `rate`."""
+        q = np.asarray(q, dtype=float).reshape(1, -1)
+        phi = self._features(q)[0]
+        error = flatten_poses(np.asarray(T, dtype=float)) - phi @ self.weights
+        f = self.forgetting
+        R = f * self.information
+        R[np.diag_indices_from(R)] += (1.0 - f) * self.prior_information
+        R += np.outer(phi, phi)
+        R = (R + R.T) / 2.0
+        self.information = R
+        gain = cho_solve(cho_factor(R, lower=True, check_finite=False), phi,
+                         check_finite=False)
+        self.weights += np.outer(rate * gain, error)
+
+    def covariance(self) -> np.ndarray:
+        """Return the RLS covariance P = R^-1 (for checks and diagnostics)."""
+        return np.linalg.inv(self.information)
+
+    # -- model files ------------------------------------------------------------------------
+    def to_arrays(self) -> dict:
+        """Grid, spacing, ranges, weights, RLS state and settings."""
+        return {'grid': np.array(self.grid), 'spacing': np.array(self.spacing),
+                'lower': self.lower, 'upper': self.upper, 'weights': self.weights,
+                'information': self.information, 'forgetting': np.array(self.forgetting),
+                'ridge': np.array(np.nan if self.ridge is None else self.ridge),
+                'ridge_used': np.array(self.ridge_used)}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict) -> 'TrigLearner':
+        """Rebuild from `to_arrays` output; shapes are checked."""
+        ridge = float(arrays['ridge']) if 'ridge' in arrays else np.nan
+        learner = cls(arrays['lower'], arrays['upper'], [int(g) for g in arrays['grid']],
+                      str(arrays['spacing']), ridge=None if np.isnan(ridge) else ridge,
+                      forgetting=float(arrays['forgetting']))
+        weights = np.asarray(arrays['weights'], dtype=float)
+        info = np.asarray(arrays['information'], dtype=float)
+        p = learner.features
+        if weights.shape != (p, 12) or info.shape != (p, p):
+            raise ValueError(f'trig arrays have shapes {weights.shape}, {info.shape}; '
+                             f'expected ({p}, 12), ({p}, {p})')
+        learner.weights = weights.copy()
+        learner.information = info.copy()
+        learner.ridge_used = float(arrays.get('ridge_used', 0.0))
+        return learner
