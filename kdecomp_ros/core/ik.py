@@ -7,9 +7,9 @@ The model is anything with `predict(q) -> (N, 4, 4)` and `jacobian(q) -> (N, n, 
 w the `orientation_weight` in metres per radian (0: position only).  Each iteration solves
 dq = J^T (J J^T + lam^2 I)^-1 e (the same as (J^T J + lam^2 I)^-1 J^T e) with
 Levenberg-Marquardt damping (lam shrinks after a step that lowers the error and grows
-after one that does not, which is then undone), and projects q onto the joint limits.  All restarts run together as one batch: the first starts from `q0`
-(or the middle of the ranges), the others from uniform random configurations.  The result
-is the restart with the smallest weighted residual; iterations stop as soon as one
+after one that does not, which is then undone), and projects q onto the joint limits.
+All restarts run together as one batch: the first starts from `q0` (or the middle of the
+ranges), the others from uniform random configurations.  The result is the restart with the smallest weighted residual; iterations stop as soon as one
 restart meets the tolerances.
 """
 
