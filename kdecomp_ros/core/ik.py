@@ -9,8 +9,9 @@ dq = J^T (J J^T + lam^2 I)^-1 e (the same as (J^T J + lam^2 I)^-1 J^T e) with
 Levenberg-Marquardt damping (lam shrinks after a step that lowers the error and grows
 after one that does not, which is then undone), and projects q onto the joint limits.
 All restarts run together as one batch: the first starts from `q0` (or the middle of the
-ranges), the others from uniform random configurations.  The result is the restart with the smallest weighted residual; iterations stop as soon as one
-restart meets the tolerances.
+ranges), the others from uniform random configurations.  The result is the restart with
+the smallest weighted residual; iterations stop as soon as one restart meets the
+tolerances.
 """
 
 from dataclasses import dataclass
