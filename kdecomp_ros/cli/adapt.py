@@ -32,7 +32,7 @@ def add_arguments(parser) -> None:
     parser.add_argument('--chains', type=positive_int, default=2)
     parser.add_argument('--split', help='explicit chain lengths (overrides --chains)')
     parser.add_argument('--grid', default='5', help='offline grid: int or comma list')
-    parser.add_argument('--learner', choices=('psom',), default='psom')
+    parser.add_argument('--learner', choices=('psom', 'trig'), default='psom')
     parser.add_argument('--eval-every', type=positive_int,
                         help='test-set evaluation interval in samples (default samples/50)')
     parser.add_argument('--test-size', type=positive_int, default=1000)

@@ -1,9 +1,13 @@
 """`kdecomp fit`: offline learning (Algorithms 1-2) and the test-set error."""
 
+import argparse
+
 from ..core.decomposition import parse_split
+from ..core.dh_calibration import load_truth
 from ..core.experiments import fit_experiment
 from ..core.factory import LEARNER_TYPES
 from ..core.psom import SPACINGS
+from ..core.robot import RobotFileError
 from .common import non_negative_float, positive_int, print_result, robot_arg
 
 NAME = 'fit'
@@ -13,11 +17,26 @@ TABLE_KEYS = ('robot', 'learner', 'chains', 'split', 'grid', 'samples', 'test_si
               'mean_mm', 'std_mm', 'q95_mm', 'max_mm', 'mean_deg', 'q95_deg', 'fit_seconds')
 
 
+def truth_arg(spec: str):
+    """Argparse type: a truth robot (robot YAML, optionally with a deformation block)."""
+    try:
+        return load_truth(spec)
+    except RobotFileError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def add_arguments(parser) -> None:
     """Options of DESIGN.md's `kdecomp fit`."""
     parser.add_argument('--robot', required=True, type=robot_arg,
                         help='preset name (paper5, paper8, ...) or robot YAML path')
-    parser.add_argument('--learner', choices=LEARNER_TYPES, default='psom')
+    parser.add_argument('--learner', choices=LEARNER_TYPES + ('dh',), default='psom',
+                        help='dh: calibrate the DH parameters of --robot (the nominal model)')
+    parser.add_argument('--truth', type=truth_arg,
+                        help='robot YAML the poses are observed on (default: --robot); may '
+                             'hold a deformation block (tool_rotation, coupling)')
+    parser.add_argument('--ridge', type=non_negative_float,
+                        help='trig ridge strength relative to the mean eigenvalue '
+                             '(default: generalised cross-validation)')
     parser.add_argument('--grid', required=True,
                         help='nodes per joint: an int, or a comma list with one per joint')
     parser.add_argument('--chains', type=positive_int, default=2,
@@ -43,6 +62,6 @@ def run(args) -> int:
         spacing=args.spacing, components=args.components,
         noise_position_mm=args.noise_position_mm,
         noise_orientation_deg=args.noise_orientation_deg, test_size=args.test_size,
-        seed=args.seed)
+        seed=args.seed, truth=args.truth, ridge=args.ridge)
     print_result(result, args.json, TABLE_KEYS)
     return 0

@@ -50,19 +50,34 @@ def fit_experiment(robot: Robot, learner: str = 'psom', grid='5', chains: int = 
                    split: Optional[Sequence[int]] = None, spacing: Optional[str] = None,
                    components: Optional[int] = None, noise_position_mm: float = 0.0,
                    noise_orientation_deg: float = 0.0, test_size: int = 1000,
-                   seed: int = 0) -> dict:
-    """Offline learning (Algorithms 1-2) of `robot`, then the test-set error."""
+                   seed: int = 0, truth=None, ridge: Optional[float] = None) -> dict:
+    """
+    Learn `robot` offline (Algorithms 1-2), then measure the test-set error.
+
+    With `truth` (a Robot or `DeformedRobot` with the same joints) the poses are observed
+    on the truth and the test set is the truth's; the model-free learners use `robot` only
+    for joint names and ranges, while `learner='dh'` calibrates `robot` (the nominal DH
+    model) on the very configurations the decomposition's offline phase would visit
+    (the chain sweeps of Algorithms 1-2 for this grid and split).  `ridge` goes to trig.
+    """
+    truth = robot if truth is None else truth
+    if truth.n != robot.n:
+        raise ValueError(f'truth has {truth.n} joints, the robot {robot.n}')
     rng = np.random.default_rng(seed)
     q_test = robot.random_configurations(test_size, rng)
-    T_test = robot.fk(q_test)
+    T_test = truth.fk(q_test)
     options = {}
     if learner == 'gmm':
         options = {'components': components, 'seed': seed}
+    if learner == 'trig':
+        options = {'ridge': ridge}
     sizes = _chain_sizes(robot.n, chains, split)
+    arm = SimulatedArm(truth, noise_position_mm / 1000.0, np.radians(noise_orientation_deg),
+                       np.random.default_rng(seed + 1))
+    if learner == 'dh':
+        return _fit_dh(robot, arm, grid, sizes, spacing, q_test, T_test, test_size)
     model = make_decomposition(learner, robot.joint_names, robot.lower, robot.upper, grid,
                                split=sizes, spacing=spacing, **options)
-    arm = SimulatedArm(robot, noise_position_mm / 1000.0, np.radians(noise_orientation_deg),
-                       np.random.default_rng(seed + 1))
     start = time.perf_counter()
     report = fit_offline(model, arm)
     fit_seconds = time.perf_counter() - start
@@ -77,13 +92,54 @@ def fit_experiment(robot: Robot, learner: str = 'psom', grid='5', chains: int = 
     return result
 
 
+class _RecordingArm:
+    """Passes observations through and keeps every (q, pose) seen."""
+
+    def __init__(self, arm):
+        self.arm = arm
+        self.q, self.T = [], []
+
+    def observe(self, q):
+        T = self.arm.observe(q)
+        self.q.append(np.atleast_2d(q))
+        self.T.append(T)
+        return T
+
+
+def _fit_dh(nominal: Robot, arm, grid, sizes, spacing, q_test, T_test, test_size) -> dict:
+    """Calibrate the DH model `nominal` on the configurations of the offline sweeps."""
+    # Imported here: the calibration pulls in scipy.optimize, which the other paths do not need.
+    from .dh_calibration import calibrate_dh
+    layout = make_decomposition('psom', nominal.joint_names, nominal.lower, nominal.upper,
+                                grid, split=sizes, spacing=spacing)
+    recorder = _RecordingArm(arm)
+    report = fit_offline(layout, recorder)
+    q, T = np.concatenate(recorder.q), np.concatenate(recorder.T)
+    start = time.perf_counter()
+    calibration = calibrate_dh(nominal, q, T)
+    fit_seconds = time.perf_counter() - start
+    result = {
+        'robot': nominal.name, 'learner': 'dh', 'chains': len(sizes), 'split': sizes,
+        'grid': [list(c.grid) for c in layout.chains], 'samples': report.samples,
+        'samples_per_chain': report.samples_per_chain,
+        'reference_samples': report.reference_samples, 'test_size': test_size,
+    }
+    result.update(evaluate(calibration, q_test, T_test))
+    result['fit_seconds'] = fit_seconds
+    result['dh_success'] = calibration.success
+    result['dh_rms_position_mm'] = calibration.rms_position_m * 1000.0
+    return result
+
+
 def adapt_experiment(robot: Robot, deformation: str, mode: str = 'concurrent',
                      samples: int = 1500, chains: int = 2,
                      split: Optional[Sequence[int]] = None, grid='5',
                      spacing: Optional[str] = None, rates: Optional[Sequence[float]] = None,
                      eval_every: Optional[int] = None, test_size: int = 1000,
-                     seed: int = 0, learner: str = 'psom') -> dict:
-    """Section V-B: offline model of the intact robot, deform it, learn online from it.
+                     seed: int = 0, learner: str = 'psom',
+                     forgetting: Optional[float] = None) -> dict:
+    """
+    Section V-B: offline model of the intact robot, deform it, learn online from it.
 
     The curve holds [samples_seen, mean_mm] on a test set of the deformed robot, from 0.
     """
@@ -92,8 +148,9 @@ def adapt_experiment(robot: Robot, deformation: str, mode: str = 'concurrent',
     q_test = robot.random_configurations(test_size, rng)
     T_test = deformed.fk(q_test)
     sizes = _chain_sizes(robot.n, chains, split)
+    options = {'forgetting': forgetting} if learner == 'trig' else {}
     model = make_decomposition(learner, robot.joint_names, robot.lower, robot.upper, grid,
-                               split=sizes, spacing=spacing)
+                               split=sizes, spacing=spacing, **options)
     offline = fit_offline(model, SimulatedArm(robot))
     stream = robot.random_configurations(samples, np.random.default_rng(seed + 1))
     T_stream = deformed.fk(stream)

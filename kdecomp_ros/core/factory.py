@@ -7,10 +7,11 @@ import numpy as np
 from .decomposition import Decomposition, split_chains
 from .gmm import GMMLearner
 from .psom import PSOM
+from .trig import TrigLearner
 
 __all__ = ['LEARNER_TYPES', 'learner_class', 'make_decomposition', 'parse_grid']
 
-_LEARNERS = {'psom': PSOM, 'gmm': GMMLearner}
+_LEARNERS = {'psom': PSOM, 'gmm': GMMLearner, 'trig': TrigLearner}
 LEARNER_TYPES = tuple(_LEARNERS)
 
 
