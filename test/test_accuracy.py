@@ -1,8 +1,5 @@
 """The accuracy the core must show (issue 2), on seeded 1000-point test sets."""
 
-import numpy as np
-import pytest
-
 from kdecomp_ros.core.arm import SimulatedArm
 from kdecomp_ros.core.experiments import fit_experiment
 from kdecomp_ros.core.factory import make_decomposition
@@ -11,6 +8,8 @@ from kdecomp_ros.core.metrics import summarize
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.se3 import gram_schmidt
 from kdecomp_ros.core.training import fit_offline
+import numpy as np
+import pytest
 
 
 @pytest.fixture(scope='module')

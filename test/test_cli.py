@@ -4,9 +4,9 @@ import json
 import subprocess
 import sys
 
+from kdecomp_ros.cli.main import main
 import pytest
 
-from kdecomp_ros.cli.main import main
 
 DESIGN_KEYS = {'robot', 'learner', 'chains', 'split', 'grid', 'samples', 'test_size',
                'mean_mm', 'std_mm', 'q95_mm', 'max_mm', 'mean_deg', 'q95_deg', 'fit_seconds'}

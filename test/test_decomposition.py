@@ -1,14 +1,13 @@
 """The decomposition: chain split, exact composition, eq. 12 Jacobian, K and L forms."""
 
-import numpy as np
-import pytest
-
 from kdecomp_ros.core.arm import SimulatedArm
 from kdecomp_ros.core.decomposition import Decomposition, parse_split, split_chains
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.metrics import summarize
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.training import fit_offline
+import numpy as np
+import pytest
 
 from true_kinematics import true_chains
 
@@ -31,8 +30,8 @@ def test_split_errors():
             parse_split(bad, 5)
 
 
-@pytest.mark.parametrize('robot_name, sizes', [('paper8', [4, 4]), ('paper12', [4, 4, 4]),
-                                                ('puma560', [2, 3, 1]), ('ur5', [6])])
+@pytest.mark.parametrize('robot_name, sizes', [
+    ('paper8', [4, 4]), ('paper12', [4, 4, 4]), ('puma560', [2, 3, 1]), ('ur5', [6])])
 def test_true_subchains_compose_to_the_forward_kinematics(robot_name, sizes):
     robot = load_robot(robot_name)
     rng = np.random.default_rng(0)

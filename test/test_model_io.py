@@ -4,15 +4,14 @@ import io
 import pickle
 import zipfile
 
-import numpy as np
-import pytest
-
 from kdecomp_ros.core import model_io
 from kdecomp_ros.core.arm import SimulatedArm
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.model_io import load_model, ModelFileError, save_model
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.training import fit_offline
+import numpy as np
+import pytest
 
 
 @pytest.fixture(scope='module', params=['psom', 'gmm'])

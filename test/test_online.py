@@ -1,8 +1,5 @@
 """Online learning: Algorithm 3, N2-only and N1-only adaptation (Section V-B, Appendices)."""
 
-import numpy as np
-import pytest
-
 from kdecomp_ros.core.arm import SimulatedArm
 from kdecomp_ros.core.experiments import adapt_experiment
 from kdecomp_ros.core.factory import make_decomposition
@@ -10,6 +7,8 @@ from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.se3 import invert
 from kdecomp_ros.core.training import (chain_targets, default_rates, fit_offline, learn_sample,
                                        learning_chains)
+import numpy as np
+import pytest
 
 
 @pytest.fixture(scope='module')
@@ -18,7 +17,7 @@ def paper5():
 
 
 def _curve(result):
-    return dict((int(s), e) for s, e in result['curve'])
+    return {int(s): e for s, e in result['curve']}
 
 
 @pytest.fixture(scope='module')

@@ -1,10 +1,9 @@
 """PSOM: interpolation, analytic derivative, NLMS online learning."""
 
-import numpy as np
-import pytest
-
 from kdecomp_ros.core.psom import grid_nodes, lagrange_basis, PSOM
 from kdecomp_ros.core.robot import load_robot
+import numpy as np
+import pytest
 
 
 @pytest.mark.parametrize('spacing', ['chebyshev', 'equidistant'])

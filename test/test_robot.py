@@ -1,10 +1,9 @@
 """Robot models: DH forward kinematics, presets, deformations, YAML validation."""
 
+from kdecomp_ros.core.robot import load_robot, preset_names, robot_from_dict, RobotFileError
 import numpy as np
 import pytest
 import yaml
-
-from kdecomp_ros.core.robot import load_robot, preset_names, robot_from_dict, RobotFileError
 
 
 def test_presets_are_available():
@@ -15,8 +14,8 @@ def test_presets_are_available():
     assert {'ur5', 'puma560'} <= set(names)
 
 
-@pytest.mark.parametrize('name, n, reach', [('paper5', 5, 1.0), ('paper8', 8, 1.6),
-                                             ('paper12', 12, 2.4), ('paper8_gmm', 8, 0.8)])
+@pytest.mark.parametrize('name, n, reach', [
+    ('paper5', 5, 1.0), ('paper8', 8, 1.6), ('paper12', 12, 2.4), ('paper8_gmm', 8, 0.8)])
 def test_paper_robots_at_rest(name, n, reach):
     robot = load_robot(name)
     assert robot.n == n

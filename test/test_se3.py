@@ -1,9 +1,8 @@
 """SE(3) helpers: Gram-Schmidt, inverses, quaternions."""
 
+from kdecomp_ros.core import se3
 import numpy as np
 import pytest
-
-from kdecomp_ros.core import se3
 
 
 def _random_transforms(rng, count):

@@ -1,8 +1,7 @@
 """Test helper: chain "learners" that return the true subchain kinematics K_j exactly."""
 
-import numpy as np
-
 from kdecomp_ros.core.se3 import invert
+import numpy as np
 
 
 class TrueChain:
@@ -27,7 +26,7 @@ class TrueChain:
 
 
 def true_chains(robot, reference, sizes):
-    """The exact K1 ... Kd of `robot` for chain lengths `sizes` at `reference`."""
+    """Return the exact K1 ... Kd of `robot` for chain lengths `sizes` at `reference`."""
     bounds = np.cumsum([0] + list(sizes))
     return [TrueChain(robot, reference, slice(a, b), i == 0)
             for i, (a, b) in enumerate(zip(bounds[:-1], bounds[1:]))]

@@ -1,9 +1,9 @@
 """`kdecomp adapt`: online adaptation after a deformation (Section V-B)."""
 
+from .common import positive_int, print_result, robot_arg
 from ..core.decomposition import parse_split
 from ..core.experiments import adapt_experiment, parse_deformation
 from ..core.training import MODES
-from .common import positive_int, print_result, robot_arg
 
 NAME = 'adapt'
 HELP = 'learn offline on the intact robot, deform it, then adapt online and report the curve'

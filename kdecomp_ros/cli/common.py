@@ -10,7 +10,7 @@ __all__ = ['non_negative_float', 'positive_int', 'print_result', 'robot_arg']
 
 
 def robot_arg(spec: str) -> Robot:
-    """argparse type: a preset name or a robot YAML path."""
+    """Load a robot from a preset name or a YAML path (an argparse type)."""
     try:
         return load_robot(spec)
     except RobotFileError as exc:
@@ -18,7 +18,7 @@ def robot_arg(spec: str) -> Robot:
 
 
 def positive_int(text: str) -> int:
-    """argparse type: an int >= 1."""
+    """Parse an int >= 1 (an argparse type)."""
     try:
         value = int(text)
     except ValueError:
@@ -29,7 +29,7 @@ def positive_int(text: str) -> int:
 
 
 def non_negative_float(text: str) -> float:
-    """argparse type: a finite float >= 0."""
+    """Parse a finite float >= 0 (an argparse type)."""
     try:
         value = float(text)
     except ValueError:

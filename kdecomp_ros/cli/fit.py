@@ -2,13 +2,13 @@
 
 import argparse
 
+from .common import non_negative_float, positive_int, print_result, robot_arg
 from ..core.decomposition import parse_split
 from ..core.dh_calibration import load_truth
 from ..core.experiments import fit_experiment
 from ..core.factory import LEARNER_TYPES
 from ..core.psom import SPACINGS
 from ..core.robot import RobotFileError
-from .common import non_negative_float, positive_int, print_result, robot_arg
 
 NAME = 'fit'
 HELP = 'learn a robot offline with one or more chains and report the test-set error'

@@ -22,7 +22,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The full `kdecomp` parser with every verb."""
+    """Build the full `kdecomp` parser with every verb."""
     parser = _Parser(prog='kdecomp', description='Kinematics decomposition experiments.')
     sub = parser.add_subparsers(dest='verb', required=True, parser_class=_Parser)
     for verb in VERBS:

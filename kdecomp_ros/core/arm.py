@@ -1,4 +1,5 @@
-"""Arms: what the training schemes move and observe.
+"""
+Arms: what the training schemes move and observe.
 
 An arm moves to joint configurations and returns the end-effector poses it observes; that
 is all the learning algorithms may use.  `SimulatedArm` stands in for a robot and its pose

@@ -1,4 +1,5 @@
-"""The kinematics decomposition: a chain split into d subchains, each learned separately.
+"""
+The kinematics decomposition: a chain split into d subchains, each learned separately.
 
 With the K form of Section II, chain 1 learns K1(zeta) = K(zeta, ref) and every later
 chain j learns K(ref)^-1 K(ref with chain j varied); with the L form of footnote 2 the
@@ -21,7 +22,8 @@ VARIANTS = ('K', 'L')
 
 
 def split_chains(n: int, d: int) -> List[int]:
-    """Chain lengths for n joints in d chains by the recursive ceil rule of Section II.
+    """
+    Chain lengths for n joints in d chains by the recursive ceil rule of Section II.
 
     The first chain takes ceil(n/d) joints and the rest is split again into d - 1 chains,
     so the longest chain has ceil(n/d) joints (paper12, d=3 -> 4, 4, 4; paper5, d=2 -> 3, 2).
@@ -66,27 +68,27 @@ class Decomposition:
 
     @property
     def n_joints(self) -> int:
-        """Number of joints of the whole chain."""
+        """Return the number of joints of the whole chain."""
         return sum(self.sizes)
 
     @property
     def d(self) -> int:
-        """Number of chains."""
+        """Return the number of chains."""
         return len(self.chains)
 
     @property
     def lower(self) -> np.ndarray:
-        """Lower joint limits of the whole chain."""
+        """Return the lower joint limits of the whole chain."""
         return np.concatenate([c.lower for c in self.chains])
 
     @property
     def upper(self) -> np.ndarray:
-        """Upper joint limits of the whole chain."""
+        """Return the upper joint limits of the whole chain."""
         return np.concatenate([c.upper for c in self.chains])
 
     @property
     def kind(self) -> str:
-        """The learner type of the chains."""
+        """Return the learner type of the chains."""
         return self.chains[0].kind
 
     def chain_outputs(self, q: np.ndarray) -> List[np.ndarray]:
@@ -99,7 +101,8 @@ class Decomposition:
         return _product(self.chain_outputs(q))
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
-        """Partial derivatives of `predict`, (N, n, 4, 4), by eq. 12.
+        """
+        Partial derivatives of `predict`, (N, n, 4, 4), by eq. 12.
 
         The derivative of each orthonormalised factor includes the Gram-Schmidt step, so
         this is the exact derivative of the composed model.

@@ -1,4 +1,5 @@
-"""Gaussian Mixture Model / Regression learner of one chain (offline), through `gmr`.
+"""
+Gaussian Mixture Model / Regression learner of one chain (offline), through `gmr`.
 
 The joint density of (joint values, 12 pose numbers) is modelled by a GMM fitted with EM;
 the pose at a query is the GMR conditional mean.  Inputs and outputs are standardised
@@ -21,7 +22,8 @@ _FD_STEP = 1e-6
 
 
 def default_components(n_samples: int) -> int:
-    """Number of mixture components for n_samples training samples.
+    """
+    Choose the number of mixture components for n_samples training samples.
 
     The paper found the best count roughly proportional to the number of samples; on the
     paper8_gmm chains one component per 16 samples was best (`kdecomp reproduce fig10`),
@@ -51,11 +53,11 @@ class GMMLearner:
 
     @property
     def n_inputs(self) -> int:
-        """Number of joints of the chain."""
+        """Return the number of joints of the chain."""
         return len(self.lower)
 
     def training_inputs(self) -> np.ndarray:
-        """A PSOM-like grid over the joint ranges, as in the paper's Section V-C."""
+        """Return a PSOM-like grid over the joint ranges, as in the paper's Section V-C."""
         nodes = [grid_nodes(lo, hi, g, self.spacing)
                  for lo, hi, g in zip(self.lower, self.upper, self.grid)]
         mesh = np.meshgrid(*nodes, indexing='ij')

@@ -1,4 +1,5 @@
-"""The interface every learner of one chain implements (PSOM, GMM, ...).
+"""
+The interface every learner of one chain implements (PSOM, GMM, ...).
 
 A learner approximates one kinematic function of a chain: k joint values -> a 4x4 pose.
 It is told only the joint ranges.  Outputs are raw (the 12 learned numbers, rotation not
@@ -21,29 +22,29 @@ class ChainLearner(Protocol):
 
     @property
     def n_inputs(self) -> int:
-        """Number of joints of the chain."""
+        """Return the number of joints of the chain."""
 
     @property
     def supports_online(self) -> bool:
-        """Whether `learn` (online updates) is available."""
+        """Tell whether `learn` (online updates) is available."""
 
     def training_inputs(self) -> np.ndarray:
-        """Configurations (M, k) the offline phase should visit for this chain."""
+        """Return the configurations (M, k) the offline phase should visit for this chain."""
 
     def fit(self, q: np.ndarray, T: np.ndarray) -> None:
         """Offline fit from inputs (M, k) and target poses (M, 4, 4)."""
 
     def predict(self, q: np.ndarray) -> np.ndarray:
-        """Raw outputs (N, 4, 4) for inputs (N, k)."""
+        """Return raw outputs (N, 4, 4) for inputs (N, k)."""
 
     def derivative(self, q: np.ndarray) -> np.ndarray:
-        """Partial derivatives of the raw output, (N, k, 4, 4)."""
+        """Return partial derivatives of the raw output, (N, k, 4, 4)."""
 
     def learn(self, q: np.ndarray, T: np.ndarray, rate: float) -> None:
         """One online update towards target T (4, 4) at input q (k,)."""
 
     def to_arrays(self) -> dict:
-        """Everything needed to rebuild the learner, as plain numeric/str numpy arrays."""
+        """Return everything needed to rebuild the learner, as plain numeric/str arrays."""
 
 
 def flatten_poses(T: np.ndarray) -> np.ndarray:

@@ -1,4 +1,5 @@
-"""Model files: a learned decomposition as a NumPy .npz archive, never pickled.
+"""
+Model files: a learned decomposition as a NumPy .npz archive, never pickled.
 
 The archive holds a magic string, a format version, the joint names and ranges, the chain
 split, the reference configuration and every chain's arrays (`chain<j>/<name>`).  Writes

@@ -1,4 +1,5 @@
-"""Parameterized Self-Organizing Map: tensor-product Lagrange interpolation on a grid.
+"""
+Parameterized Self-Organizing Map: tensor-product Lagrange interpolation on a grid.
 
 Each neuron sits at a node of a rectangular grid in joint space and stores the 12 pose
 numbers observed there.  The map's output is the Lagrange interpolant through all nodes.
@@ -22,7 +23,8 @@ _BATCH_ELEMENTS = 1 << 23
 
 
 def grid_nodes(lower: float, upper: float, count: int, spacing: str) -> np.ndarray:
-    """Node positions of one grid axis over [lower, upper], ascending.
+    """
+    Node positions of one grid axis over [lower, upper], ascending.
 
     'chebyshev' uses the Chebyshev points of the first kind (interior, clustered at the
     ends: the least interpolation error for smooth functions); 'equidistant' includes both
@@ -52,7 +54,8 @@ def _inverse_differences(nodes: np.ndarray) -> np.ndarray:
 
 
 def lagrange_basis(nodes: np.ndarray, x: np.ndarray, inv_diff: np.ndarray = None) -> np.ndarray:
-    """Lagrange basis polynomials of `nodes` at points x: shape (N, m).
+    """
+    Lagrange basis polynomials of `nodes` at points x: shape (N, m).
 
     L_a(x) = prod_{c != a} (x - x_c) / (x_a - x_c); `inv_diff` may be passed precomputed.
     """
@@ -64,7 +67,7 @@ def lagrange_basis(nodes: np.ndarray, x: np.ndarray, inv_diff: np.ndarray = None
 
 
 def lagrange_basis_derivative(nodes: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Derivatives of the Lagrange basis at x: shape (N, m); exact at the nodes too."""
+    """Evaluate the Lagrange basis derivatives at x: shape (N, m); exact at nodes too."""
     m = len(nodes)
     inv_diff = _inverse_differences(nodes)
     ratio = (x[:, None, None] - nodes[None, None, :]) * inv_diff[None] + np.eye(m)  # (N, a, c)
@@ -100,12 +103,12 @@ class PSOM:
 
     @property
     def n_inputs(self) -> int:
-        """Number of joints of the chain."""
+        """Return the number of joints of the chain."""
         return len(self.grid)
 
     @property
     def size(self) -> int:
-        """Number of neurons (grid nodes)."""
+        """Return the number of neurons (grid nodes)."""
         return int(np.prod(self.grid))
 
     def training_inputs(self) -> np.ndarray:
@@ -135,7 +138,8 @@ class PSOM:
                 for j, (nodes, inv) in enumerate(zip(self.nodes, self._inv_diff))]
 
     def _tensor_basis(self, q: np.ndarray):
-        """The full basis H (size,) at one input, and its squared norm.
+        """
+        Return the full basis H (size,) at one input, and its squared norm.
 
         Online learning predicts and then updates at the same input, so the last basis is
         kept and reused.
@@ -183,7 +187,8 @@ class PSOM:
         return out
 
     def learn(self, q: np.ndarray, T: np.ndarray, rate: float) -> None:
-        """Normalised Widrow-Hoff update: the output at q moves the fraction `rate` towards T.
+        """
+        Normalised Widrow-Hoff update: the output at q moves the fraction `rate` towards T.
 
         w_a += rate * H_a(q) * (x - y(q)) / sum_b H_b(q)^2, where y(q) = sum_a H_a(q) w_a and
         H_a is the tensor-product basis; then y(q) becomes y + rate * (x - y) exactly.

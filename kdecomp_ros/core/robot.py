@@ -1,4 +1,5 @@
-"""Serial revolute chains in standard Denavit-Hartenberg form, read from the robot YAML.
+"""
+Serial revolute chains in standard Denavit-Hartenberg form, read from the robot YAML.
 
 Only the simulator (and the tests) look inside a `Robot`: the learners see joint names and
 joint ranges, nothing else.  Deformations (`with_tool`, `with_encoder_offset`,
@@ -44,22 +45,22 @@ class Robot:
 
     @property
     def n(self) -> int:
-        """Number of joints."""
+        """Return the number of joints."""
         return len(self.joints)
 
     @property
     def joint_names(self) -> list:
-        """Joint names, base to tip."""
+        """Return the joint names, base to tip."""
         return [j.name for j in self.joints]
 
     @property
     def lower(self) -> np.ndarray:
-        """Lower joint limits (rad)."""
+        """Return the lower joint limits (rad)."""
         return np.array([j.lower for j in self.joints])
 
     @property
     def upper(self) -> np.ndarray:
-        """Upper joint limits (rad)."""
+        """Return the upper joint limits (rad)."""
         return np.array([j.upper for j in self.joints])
 
     def fk(self, q) -> np.ndarray:
@@ -121,7 +122,7 @@ class Robot:
             replace(j, a=j.a + float(da)) for j, da in zip(self.joints, delta_a)))
 
     def to_dict(self) -> dict:
-        """The robot YAML content for this robot."""
+        """Return the robot YAML content for this robot."""
         return {
             'name': self.name,
             'joints': [{'name': j.name, 'a': j.a, 'alpha': j.alpha, 'd': j.d, 'theta': j.theta,

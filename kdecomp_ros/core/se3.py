@@ -1,4 +1,5 @@
-"""SE(3) helpers on batches of 4x4 homogeneous transforms.
+"""
+SE(3) helpers on batches of 4x4 homogeneous transforms.
 
 Every function accepts arrays of shape (..., 4, 4) so that whole test sets are handled in
 one call.  Network outputs are not exactly rigid, so the paper orthonormalises the rotation
@@ -61,7 +62,8 @@ def _normalise(v: np.ndarray):
 
 
 def gram_schmidt(T: np.ndarray) -> np.ndarray:
-    """Orthonormalise the rotation part of transforms and reset the last row to (0, 0, 0, 1).
+    """
+    Orthonormalise the rotation part of transforms and reset the last row to (0, 0, 0, 1).
 
     The first column keeps its direction, the second is made orthogonal to it, and the third
     is their cross product, so the result is always a proper rotation (det +1).
@@ -81,7 +83,8 @@ def gram_schmidt(T: np.ndarray) -> np.ndarray:
 
 
 def gram_schmidt_tangent(T: np.ndarray, dT: np.ndarray) -> np.ndarray:
-    """Directional derivative of `gram_schmidt` at T along dT (both (..., 4, 4)).
+    """
+    Directional derivative of `gram_schmidt` at T along dT (both (..., 4, 4)).
 
     Used for exact Jacobians of orthonormalised network outputs (eq. 12 of the paper).
     T broadcasts against dT, so one pose can be paired with several directions.

@@ -1,4 +1,5 @@
-"""Training schemes of Section IV, generalised to d chains.
+"""
+Training schemes of Section IV, generalised to d chains.
 
 * `fit_offline`: Algorithms 1 and 2.  Each chain in turn is swept over its training inputs
   while every other joint stays at the reference configuration; the poses observed are
@@ -48,7 +49,8 @@ def _sweep(decomp: Decomposition, j: int) -> np.ndarray:
 
 def fit_offline(decomp: Decomposition, arm: Arm,
                 rest_sampler: Optional[Callable[[int], np.ndarray]] = None) -> OfflineReport:
-    """Algorithms 1-2 for d chains; returns the honest sample count.
+    """
+    Algorithms 1-2 for d chains; returns the honest sample count.
 
     With `rest_sampler` (K form only), the chains before chain j > 1 are not held at the
     reference: rest_sampler(m) returns m full configurations whose leading joints are used
@@ -95,7 +97,8 @@ def fit_offline(decomp: Decomposition, arm: Arm,
 
 
 def default_rates(mode: str, d: int) -> List[float]:
-    """Per-chain learning rates: the learning chains share the error equally.
+    """
+    Per-chain learning rates: the learning chains share the error equally.
 
     Concurrent learning gives each of the d chains 1/d (the paper's 0.5/0.5), so together
     they cancel the error of the presented sample without reverting its sign (Section IV-2);
@@ -115,7 +118,8 @@ def learning_chains(mode: str, d: int) -> List[int]:
 
 def chain_targets(decomp: Decomposition, q: np.ndarray, T: np.ndarray,
                   outputs: Optional[List[np.ndarray]] = None) -> List[np.ndarray]:
-    """Algorithm 3, line 3, for d chains: target_j = (N_<j)^-1 T (N_>j)^-1, each (4, 4).
+    """
+    Algorithm 3, line 3, for d chains: target_j = (N_<j)^-1 T (N_>j)^-1, each (4, 4).
 
     Uses the orthonormalised outputs, so the inverses are those of rigid transforms.
     """
