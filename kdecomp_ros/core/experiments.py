@@ -78,8 +78,12 @@ def fit_experiment(robot: Robot, learner: str = 'psom', grid='5', chains: int = 
         return _fit_dh(robot, arm, grid, sizes, spacing, q_test, T_test, test_size)
     model = make_decomposition(learner, robot.joint_names, robot.lower, robot.upper, grid,
                                split=sizes, spacing=spacing, **options)
+    # trig: later chains' targets use the fitted chains at the reference instead of one noisy
+    # observed reference pose (the Algorithm-2 variant of fit_offline, every row at the
+    # reference); the same pose when noise-free, since the fit is exact.
+    rest = (lambda m: np.tile(model.reference, (m, 1))) if learner == 'trig' else None
     start = time.perf_counter()
-    report = fit_offline(model, arm)
+    report = fit_offline(model, arm, rest_sampler=rest)
     fit_seconds = time.perf_counter() - start
     result = {
         'robot': robot.name, 'learner': learner, 'chains': len(sizes), 'split': sizes,

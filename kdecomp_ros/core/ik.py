@@ -7,7 +7,8 @@ The model is anything with `predict(q) -> (N, 4, 4)` and `jacobian(q) -> (N, n, 
 w the `orientation_weight` in metres per radian (0: position only).  Each iteration solves
 dq = J^T (J J^T + lam^2 I)^-1 e (the same as (J^T J + lam^2 I)^-1 J^T e) with
 Levenberg-Marquardt damping (lam shrinks after a step that lowers the error and grows
-after one that does not, which is then undone), and projects q onto the joint limits.
+after one that does not, which is then undone), and projects q onto the joint limits
+(joints on a limit that the step pushes outwards are left out of that step).
 All restarts run together as one batch: the first starts from `q0` (or the middle of the
 ranges), the others from uniform random configurations.  The result is the restart with
 the smallest weighted residual; iterations stop as soon as one restart meets the
@@ -53,9 +54,20 @@ def _jacobian(dT: np.ndarray, T: np.ndarray, weight: float) -> np.ndarray:
     return np.concatenate([Jp, weight * np.swapaxes(omega, 1, 2)], axis=1)
 
 
+def _step(J: np.ndarray, e: np.ndarray, lam: np.ndarray) -> np.ndarray:
+    """Damped least-squares steps (N, n) for Jacobians (N, 6, n) and errors (N, 6)."""
+    n = J.shape[2]
+    Jt = np.swapaxes(J, 1, 2)
+    damp = (lam ** 2)[:, None, None]
+    if n <= 6:
+        return np.linalg.solve(Jt @ J + damp * np.eye(n), Jt @ e[..., None])[..., 0]
+    # Redundant arms: the same step through the smaller 6x6 system.
+    return (Jt @ np.linalg.solve(J @ Jt + damp * np.eye(6), e[..., None]))[..., 0]
+
+
 def solve_ik(model, T_goal: np.ndarray, lower, upper, restarts: int = 8,
              rng: Optional[np.random.Generator] = None, q0: Optional[np.ndarray] = None,
-             orientation_weight: float = 0.5, max_iterations: int = 100,
+             orientation_weight: float = 0.5, max_iterations: int = 300,
              position_tolerance: float = 1e-6, orientation_tolerance: float = 1e-5,
              damping: float = 1e-2) -> IKResult:
     """
@@ -91,12 +103,12 @@ def solve_ik(model, T_goal: np.ndarray, lower, upper, restarts: int = 8,
         if np.any(done):     # one restart is a solution: it is the best one
             break
         J = _jacobian(model.jacobian(q), T, weight)
-        Jt = np.swapaxes(J, 1, 2)
-        damp = (lam ** 2)[:, None, None]
-        if n <= 6:
-            dq = np.linalg.solve(Jt @ J + damp * np.eye(n), (Jt @ e[..., None]))[..., 0]
-        else:   # redundant: the same step through the smaller 6x6 system
-            dq = (Jt @ np.linalg.solve(J @ Jt + damp * np.eye(6), e[..., None]))[..., 0]
+        dq = _step(J, e, lam)
+        # Joints on a limit that the step pushes outwards are frozen and the step is solved
+        # again without them (an active set), so the others still make full progress.
+        blocked = ((q <= lower) & (dq < 0)) | ((q >= upper) & (dq > 0))
+        if np.any(blocked):
+            dq = _step(J * ~blocked[:, None, :], e, lam)
         dq[done] = 0.0
         q_new = np.clip(q + dq, lower, upper)
         T_new = model.predict(q_new)

@@ -247,19 +247,19 @@ class TrigLearner:
 
     # -- model files ------------------------------------------------------------------------
     def to_arrays(self) -> dict:
-        """Grid, spacing, ranges, weights, RLS state and settings."""
+        """Return grid, spacing, ranges, weights, RLS state and settings (ridge -1: GCV)."""
         return {'grid': np.array(self.grid), 'spacing': np.array(self.spacing),
                 'lower': self.lower, 'upper': self.upper, 'weights': self.weights,
                 'information': self.information, 'forgetting': np.array(self.forgetting),
-                'ridge': np.array(np.nan if self.ridge is None else self.ridge),
+                'ridge': np.array(-1.0 if self.ridge is None else self.ridge),
                 'ridge_used': np.array(self.ridge_used)}
 
     @classmethod
     def from_arrays(cls, arrays: dict) -> 'TrigLearner':
         """Rebuild from `to_arrays` output; shapes are checked."""
-        ridge = float(arrays['ridge']) if 'ridge' in arrays else np.nan
+        ridge = float(arrays['ridge']) if 'ridge' in arrays else -1.0
         learner = cls(arrays['lower'], arrays['upper'], [int(g) for g in arrays['grid']],
-                      str(arrays['spacing']), ridge=None if np.isnan(ridge) else ridge,
+                      str(arrays['spacing']), ridge=None if ridge < 0 else ridge,
                       forgetting=float(arrays['forgetting']))
         weights = np.asarray(arrays['weights'], dtype=float)
         info = np.asarray(arrays['information'], dtype=float)
