@@ -1,0 +1,41 @@
+# Parameters of the evaluator node with their defaults (the same as in
+# kdecomp_ros/nodes/evaluator.py; test/test_ros_params.py checks they agree).
+# Use: --ros-args --params-file config/evaluator.yaml
+evaluator:
+  ros__parameters:
+    # Number of uniform random test configurations.
+    test_size: 1000
+    # Seed of the test set.
+    seed: 0
+    # fk_query topic of the ground truth; answers are read from its sibling fk_answer.
+    ground_truth_query: sim_arm/fk_query
+    # fk_query topic of the learned model; answers are read from its sibling fk_answer.
+    model_query: learner/fk_query
+    # Seconds between test-set evaluations.
+    period: 1.0
+    # Joint names, base to tip.
+    joint_names: [j1, j2, j3, j4, j5]
+    # Lower joint limits of the test set, rad.
+    joint_lower: [-0.7853981633974483, -0.7853981633974483, -0.7853981633974483, -0.7853981633974483, -0.7853981633974483]
+    # Upper joint limits of the test set, rad.
+    joint_upper: [0.7853981633974483, 0.7853981633974483, 0.7853981633974483, 0.7853981633974483, 0.7853981633974483]
+    # rosbag2 directory whose joint_states/end_effector_pose pairs are the test set and ground truth; empty: random test set and ground_truth_query.
+    test_set_bag: ''
+    # Pairs of the online (prequential) error window.
+    online_window: 200
+    # Mean position error from which the level is WARN, mm.
+    warn_mm: 1.0
+    # Mean position error from which the level is ERROR, mm.
+    error_mm: 10.0
+    # Mean orientation error from which the level is WARN, deg.
+    warn_deg: 1.0
+    # Mean orientation error from which the level is ERROR, deg.
+    error_deg: 5.0
+    # Largest stamp difference of a predicted/observed pose pair (and of bag pairs), s.
+    sync_tolerance: 0.0001
+    # Stamps further ahead of the node clock are refused, s.
+    max_future_stamp: 1.0
+    # Expected frame_id of end_effector_pose and of the bag poses.
+    base_frame: base
+    # Largest | |quaternion| - 1 | accepted.
+    quaternion_tolerance: 0.001

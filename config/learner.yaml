@@ -1,0 +1,41 @@
+# Parameters of the learner node with their defaults (the same as in
+# kdecomp_ros/nodes/learner.py; test/test_ros_params.py checks they agree).
+# Use: --ros-args --params-file config/learner.yaml
+learner:
+  ros__parameters:
+    # Online learning: concurrent (Algorithm 3), n2_only, n1_only or frozen (settable at run time).
+    mode: concurrent
+    # Chain learner: psom, gmm, trig (gmm learns offline only, so needs mode frozen).
+    learner_type: psom
+    # Number of chains d of the decomposition.
+    chains: 2
+    # Offline grid: nodes per joint, one value for all joints or one per joint.
+    grid: [5]
+    # Grid node spacing: chebyshev or equidistant.
+    node_spacing: chebyshev
+    # Online rate per chain; empty: the core defaults (1/d each when concurrent, 1 for the learning chain otherwise) (settable at run time).
+    learning_rate: []
+    # Reference configuration of Algorithms 1-2, rad, one per joint; empty: the middle of every joint range.
+    reference: []
+    # Joint names, base to tip.
+    joint_names: [j1, j2, j3, j4, j5]
+    # Lower joint limits, rad.
+    joint_lower: [-0.7853981633974483, -0.7853981633974483, -0.7853981633974483, -0.7853981633974483, -0.7853981633974483]
+    # Upper joint limits, rad.
+    joint_upper: [0.7853981633974483, 0.7853981633974483, 0.7853981633974483, 0.7853981633974483, 0.7853981633974483]
+    # Model file (.npz): loaded at start when it exists, written by ~/save_model; empty: none.
+    model_path: ''
+    # Largest stamp difference of a joint_states / end_effector_pose pair, s.
+    sync_tolerance: 0.0001
+    # Stamps further ahead of the node clock are refused, s.
+    max_future_stamp: 1.0
+    # Expected frame_id of end_effector_pose; frame of predicted_pose and fk_answer.
+    base_frame: base
+    # Largest | |quaternion| - 1 | accepted.
+    quaternion_tolerance: 0.001
+    # Offline phase: largest joint deviation from the commanded target of an observation that counts, rad.
+    settle_tolerance: 0.0001
+    # Offline phase: longest wait for a settled observation of one target, s.
+    settle_timeout: 5.0
+    # Period of the /diagnostics status, s.
+    diagnostics_period: 1.0

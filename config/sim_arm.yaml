@@ -1,0 +1,23 @@
+# Parameters of the sim_arm node with their defaults (the same as in
+# kdecomp_ros/nodes/sim_arm.py; test/test_ros_params.py checks they agree).
+# Use: --ros-args --params-file config/sim_arm.yaml
+sim_arm:
+  ros__parameters:
+    # Robot preset name (config/robots) or path to a robot YAML file.
+    robot: paper5
+    # Ticks per second: one joint_states + end_effector_pose pair each.
+    rate_hz: 100.0
+    # Joint speed toward joint_command, rad/s per joint; 0 moves at once.
+    max_joint_velocity: 1.0
+    # Std of the Gaussian noise on each position axis of end_effector_pose, m.
+    position_noise_std: 0.0
+    # Std of the random rotation (per axis) applied to end_effector_pose, rad.
+    orientation_noise_std: 0.0
+    # Tool translation added in the last frame, xyz in m (settable at run time).
+    tool_offset: [0.0, 0.0, 0.0]
+    # Encoder offsets, rad: one per joint or one for all; the pose seen at reported q is K(q + offset) (settable at run time).
+    encoder_offset: [0.0]
+    # Seed of the pose noise.
+    seed: 0
+    # frame_id of end_effector_pose and fk_answer.
+    base_frame: base

@@ -1,0 +1,210 @@
+"""evaluator: measures the learned model on a fixed test set and online.
+
+Every `period` seconds it sends the same test configurations to `ground_truth_query` and
+`model_query` (the fk_query protocol of kdecomp_ros.ros.fk_query) and publishes a status
+`<node name>: test set` on /diagnostics with the errors of the model's answer against the
+ground truth (core.metrics).  A round whose answers are not both in by the next tick is
+reported STALE.  With `test_set_bag`, test configurations and ground truth come from a
+recorded bag and only the model is asked.  It also pairs `learner/predicted_pose` with
+`end_effector_pose` by stamp and reports the prequential error over the last
+`online_window` pairs as `<node name>: online`.
+"""
+
+from collections import deque
+import sys
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseArray, PoseStamped
+import numpy as np
+from rclpy.node import Node
+from trajectory_msgs.msg import JointTrajectory
+
+from ..core.metrics import summarize
+from ..ros import qos
+from ..ros.bag_test_set import read_test_set
+from ..ros.conversions import matrices_from_poses, stamp_from_ns, stamp_ns
+from ..ros.diagnostics import error_level, level_name, make_status, STALE
+from ..ros.fk_query import answer_topic, query_msg
+from ..ros.params import (as_float, as_float_list, as_int, as_str, as_str_list,
+                          declare_parameters, ParameterError, ParamSpec)
+from ..ros.spin import run_node
+from ..ros.sync import StampSync
+from ..ros.validation import check_pose, InvalidMessage
+from .learner import PAPER5_JOINTS
+
+__all__ = ['Evaluator', 'SPECS', 'main']
+
+_QUARTER = float(np.pi / 4)
+
+SPECS = [
+    ParamSpec('test_size', 1000, 'Number of uniform random test configurations.', as_int(1)),
+    ParamSpec('seed', 0, 'Seed of the test set.', as_int(0)),
+    ParamSpec('ground_truth_query', 'sim_arm/fk_query', 'fk_query topic of the ground truth; '
+              'answers are read from its sibling fk_answer.', as_str()),
+    ParamSpec('model_query', 'learner/fk_query', 'fk_query topic of the learned model; '
+              'answers are read from its sibling fk_answer.', as_str()),
+    ParamSpec('period', 1.0, 'Seconds between test-set evaluations.',
+              as_float(0.0, low_open=True)),
+    ParamSpec('joint_names', PAPER5_JOINTS, 'Joint names, base to tip.', as_str_list()),
+    ParamSpec('joint_lower', [-_QUARTER] * 5, 'Lower joint limits of the test set, rad.',
+              as_float_list()),
+    ParamSpec('joint_upper', [_QUARTER] * 5, 'Upper joint limits of the test set, rad.',
+              as_float_list()),
+    ParamSpec('test_set_bag', '', 'rosbag2 directory whose joint_states/end_effector_pose '
+              'pairs are the test set and ground truth; empty: random test set and '
+              'ground_truth_query.', as_str()),
+    ParamSpec('online_window', 200, 'Pairs of the online (prequential) error window.',
+              as_int(1)),
+    ParamSpec('warn_mm', 1.0, 'Mean position error from which the level is WARN, mm.',
+              as_float(0.0)),
+    ParamSpec('error_mm', 10.0, 'Mean position error from which the level is ERROR, mm.',
+              as_float(0.0)),
+    ParamSpec('warn_deg', 1.0, 'Mean orientation error from which the level is WARN, deg.',
+              as_float(0.0)),
+    ParamSpec('error_deg', 5.0, 'Mean orientation error from which the level is ERROR, deg.',
+              as_float(0.0)),
+    ParamSpec('sync_tolerance', 0.0001, 'Largest stamp difference of a predicted/observed '
+              'pose pair (and of bag pairs), s.', as_float(0.0)),
+    ParamSpec('max_future_stamp', 1.0, 'Stamps further ahead of the node clock are refused, s.',
+              as_float(0.0)),
+    ParamSpec('base_frame', 'base', 'Expected frame_id of end_effector_pose and of the bag '
+              'poses.', as_str()),
+    ParamSpec('quaternion_tolerance', 0.001, 'Largest | |quaternion| - 1 | accepted.',
+              as_float(0.0)),
+]
+
+
+class Evaluator(Node):
+    """The evaluator node."""
+
+    def __init__(self, **kwargs):
+        super().__init__('evaluator', **kwargs)
+        self.params = p = declare_parameters(self, SPECS)
+        n = len(p['joint_names'])
+        lower, upper = np.array(p['joint_lower']), np.array(p['joint_upper'])
+        if len(lower) != n or len(upper) != n or np.any(lower >= upper):
+            raise ParameterError('parameters joint_lower/joint_upper: need one value per joint '
+                                 'with lower < upper')
+        if p['warn_mm'] > p['error_mm'] or p['warn_deg'] > p['error_deg']:
+            raise ParameterError('parameters warn_*/error_*: warn thresholds must not exceed '
+                                 'error thresholds')
+        self.truth = None
+        if p['test_set_bag']:
+            self.q_test, self.truth, skipped = read_test_set(
+                p['test_set_bag'], p['joint_names'], p['base_frame'],
+                p['quaternion_tolerance'], int(p['sync_tolerance'] * 1e9))
+            self.get_logger().info(f'test set of {len(self.q_test)} pairs from '
+                                   f'{p["test_set_bag"]} (skipped {skipped or "none"})')
+        else:
+            rng = np.random.default_rng(p['seed'])
+            self.q_test = rng.uniform(lower, upper, size=(p['test_size'], n))
+        self.answers = {}
+        self.round_stamp = None
+        self.last_stamp = 0
+        self.rejected = {}
+        self.online = deque(maxlen=p['online_window'])
+        self.sync = StampSync(int(p['sync_tolerance'] * 1e9), int(p['max_future_stamp'] * 1e9))
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
+        self.sources = {'model': p['model_query']}
+        if self.truth is None:
+            self.sources['truth'] = p['ground_truth_query']
+        self.query_pubs = {}
+        for key, topic in self.sources.items():
+            self.query_pubs[key] = self.create_publisher(JointTrajectory, topic, qos.QUERY)
+            self.create_subscription(PoseArray, answer_topic(topic),
+                                     lambda msg, key=key: self._on_answer(key, msg), qos.QUERY)
+        self.create_subscription(PoseStamped, 'learner/predicted_pose',
+                                 lambda msg: self._on_online(0, msg), qos.SAMPLES)
+        self.create_subscription(PoseStamped, 'end_effector_pose',
+                                 lambda msg: self._on_online(1, msg), qos.SAMPLES)
+        self.create_timer(p['period'], self._tick)
+
+    def _status_name(self, what: str) -> str:
+        return f'{self.get_name()}: {what}'
+
+    def _thresholds(self):
+        p = self.params
+        return p['warn_mm'], p['error_mm'], p['warn_deg'], p['error_deg']
+
+    def _publish(self, status) -> None:
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(msg)
+
+    def _tick(self) -> None:
+        if self.round_stamp is not None:
+            missing = [self.sources[k] for k in self.sources if k not in self.answers]
+            self._publish(make_status(self._status_name('test set'), STALE,
+                                      f'no answer from {", ".join(missing)} within '
+                                      f'{self.params["period"]:g} s', {'n_test': 0}))
+        self._publish_online()
+        # A stamp unique per request, so late answers to an old round are recognised.
+        self.round_stamp = max(self.get_clock().now().nanoseconds, self.last_stamp + 1)
+        self.last_stamp = self.round_stamp
+        self.answers = {}
+        query = query_msg(self.params['joint_names'], self.q_test,
+                          stamp_from_ns(self.round_stamp))
+        for pub in self.query_pubs.values():
+            pub.publish(query)
+
+    def _on_answer(self, key: str, msg: PoseArray) -> None:
+        if self.round_stamp is None or stamp_ns(msg.header.stamp) != self.round_stamp:
+            return                     # an answer to an old round or to someone else
+        if len(msg.poses) != len(self.q_test):
+            self._reject('fk_answer', InvalidMessage(
+                'answer_length', f'{self.sources[key]}: {len(msg.poses)} poses for '
+                f'{len(self.q_test)} queries'))
+            return
+        self.answers[key] = matrices_from_poses(msg.poses)
+        if 'model' in self.answers and (self.truth is not None or 'truth' in self.answers):
+            truth = self.truth if self.truth is not None else self.answers['truth']
+            self.round_stamp = None
+            self._publish(self._summary_status('test set', self.answers['model'], truth))
+
+    def _summary_status(self, what: str, T_pred: np.ndarray, T_true: np.ndarray):
+        with np.errstate(invalid='ignore'):
+            summary = summarize(T_pred, T_true)
+        level = error_level(summary, *self._thresholds())
+        values = {k: summary[k] for k in ('mean_mm', 'std_mm', 'q95_mm', 'max_mm', 'mean_deg',
+                                          'q95_deg')}
+        values['n_test'] = len(T_pred)
+        values['rejected'] = sum(self.rejected.values())
+        message = (f'{level_name(level)}: mean {summary["mean_mm"]:.3f} mm, '
+                   f'{summary["mean_deg"]:.3f} deg')
+        return make_status(self._status_name(what), level, message, values)
+
+    def _publish_online(self) -> None:
+        if not self.online:
+            self._publish(make_status(self._status_name('online'), STALE,
+                                      'no learner/predicted_pose + end_effector_pose pairs yet',
+                                      {'n_test': 0, 'rejected': sum(self.rejected.values())}))
+            return
+        pred, true = (np.stack(x) for x in zip(*self.online))
+        self._publish(self._summary_status('online', pred, true))
+
+    def _reject(self, what: str, exc: InvalidMessage) -> None:
+        self.rejected[exc.reason] = self.rejected.get(exc.reason, 0) + 1
+        self.get_logger().warning(f'ignored {what} ({exc.detail}); {exc.reason}: '
+                                  f'{self.rejected[exc.reason]} so far',
+                                  throttle_duration_sec=1.0)
+
+    def _on_online(self, stream: int, msg: PoseStamped) -> None:
+        what = ('learner/predicted_pose', 'end_effector_pose')[stream]
+        try:
+            T = check_pose(msg, self.params['base_frame'], self.params['quaternion_tolerance'])
+            result = self.sync.add(stream, stamp_ns(msg.header.stamp), T,
+                                   self.get_clock().now().nanoseconds)
+        except InvalidMessage as exc:
+            self._reject(what, exc)
+            return
+        if result.pair is not None:
+            self.online.append((result.pair.first, result.pair.second))
+
+
+def main(args=None) -> int:
+    """Run the evaluator; exit status 1 when it cannot start."""
+    return run_node(Evaluator, 'evaluator', args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

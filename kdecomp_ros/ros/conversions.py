@@ -1,0 +1,58 @@
+"""Messages <-> NumPy: stamps as integer nanoseconds, poses as 4x4 transforms (core.se3)."""
+
+from typing import Sequence
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Pose
+import numpy as np
+
+from ..core.se3 import matrix_from_pose, pose_from_matrix
+
+__all__ = ['matrices_from_poses', 'matrix_from_pose_msg', 'pose_arrays',
+           'pose_msgs_from_matrices', 'stamp_from_ns', 'stamp_ns']
+
+
+def stamp_ns(stamp: Time) -> int:
+    """A header stamp as integer nanoseconds (exact, so equal stamps compare equal)."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def stamp_from_ns(ns: int) -> Time:
+    """Integer nanoseconds as a builtin_interfaces/Time."""
+    sec, nanosec = divmod(int(ns), 1_000_000_000)
+    return Time(sec=sec, nanosec=nanosec)
+
+
+def pose_msgs_from_matrices(T: np.ndarray) -> list:
+    """Transforms (N, 4, 4) -> N geometry_msgs/Pose (quaternion x, y, z, w)."""
+    positions, quats = pose_from_matrix(np.asarray(T, dtype=float).reshape(-1, 4, 4))
+    out = []
+    for p, q in zip(positions.tolist(), quats.tolist()):
+        pose = Pose()
+        pose.position.x, pose.position.y, pose.position.z = p
+        pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = q
+        out.append(pose)
+    return out
+
+
+def pose_arrays(poses: Sequence[Pose]):
+    """Positions (N, 3) and quaternions (N, 4) of a sequence of geometry_msgs/Pose."""
+    positions = np.array([[p.position.x, p.position.y, p.position.z] for p in poses],
+                         dtype=float).reshape(-1, 3)
+    quats = np.array([[p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w]
+                      for p in poses], dtype=float).reshape(-1, 4)
+    return positions, quats
+
+
+def matrices_from_poses(poses: Sequence[Pose]) -> np.ndarray:
+    """N geometry_msgs/Pose -> transforms (N, 4, 4); quaternions are normalised first."""
+    positions, quats = pose_arrays(poses)
+    if not len(positions):
+        return np.zeros((0, 4, 4))
+    quats = quats / np.linalg.norm(quats, axis=1, keepdims=True)
+    return matrix_from_pose(positions, quats)
+
+
+def matrix_from_pose_msg(pose: Pose) -> np.ndarray:
+    """One geometry_msgs/Pose -> a (4, 4) transform."""
+    return matrices_from_poses([pose])[0]

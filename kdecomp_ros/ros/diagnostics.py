@@ -1,0 +1,52 @@
+"""DiagnosticStatus messages built by hand (diagnostic_updater is not available here)."""
+
+from typing import Dict, Mapping, Optional
+
+from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+
+__all__ = ['ERROR', 'METRIC_KEYS', 'OK', 'STALE', 'WARN', 'error_level', 'level_name',
+           'make_status', 'values_of']
+
+OK = DiagnosticStatus.OK
+WARN = DiagnosticStatus.WARN
+ERROR = DiagnosticStatus.ERROR
+STALE = DiagnosticStatus.STALE
+
+# The keys of an error summary, in mm and degrees (DESIGN.md), and of the count.
+METRIC_KEYS = ('mean_mm', 'std_mm', 'q95_mm', 'max_mm', 'mean_deg', 'q95_deg', 'n_test')
+
+
+def _text(value) -> str:
+    if isinstance(value, float):
+        return f'{value:.6g}'
+    return str(value)
+
+
+def make_status(name: str, level: bytes, message: str, values: Mapping[str, object],
+                hardware_id: str = '') -> DiagnosticStatus:
+    """A DiagnosticStatus with `values` as KeyValue strings (floats to 6 significant digits)."""
+    return DiagnosticStatus(level=level, name=name, message=message, hardware_id=hardware_id,
+                            values=[KeyValue(key=k, value=_text(v)) for k, v in values.items()])
+
+
+def values_of(status: DiagnosticStatus) -> Dict[str, str]:
+    """The KeyValue list of a status as a dict."""
+    return {kv.key: kv.value for kv in status.values}
+
+
+def error_level(summary: Optional[Mapping[str, float]], warn_mm: float, error_mm: float,
+                warn_deg: float, error_deg: float) -> bytes:
+    """OK / WARN / ERROR from the mean errors; ERROR when an error is not finite."""
+    if summary is None:
+        return STALE
+    mm, deg = summary['mean_mm'], summary['mean_deg']
+    if not (mm == mm and deg == deg) or mm >= error_mm or deg >= error_deg:   # NaN -> ERROR
+        return ERROR
+    if mm >= warn_mm or deg >= warn_deg:
+        return WARN
+    return OK
+
+
+def level_name(level: bytes) -> str:
+    """OK, WARN, ERROR or STALE."""
+    return {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR', STALE: 'STALE'}.get(level, str(level))

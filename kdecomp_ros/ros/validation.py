@@ -1,0 +1,79 @@
+"""Checks of incoming JointState and PoseStamped messages before anything learns from them.
+
+Every check raises `InvalidMessage` with a short `reason` key (what the nodes count in their
+diagnostics) and a human-readable `detail` (what they log).  Joint states are mapped by
+name, never by position, so a publisher may order its joints as it likes.
+"""
+
+from typing import Dict, Sequence
+
+from geometry_msgs.msg import PoseStamped
+import numpy as np
+from sensor_msgs.msg import JointState
+
+from .conversions import pose_arrays
+from ..core.se3 import matrix_from_pose
+
+__all__ = ['InvalidMessage', 'JointMap', 'check_pose']
+
+
+class InvalidMessage(ValueError):
+    """A message that must not be used; `reason` is a stable key for counting."""
+
+    def __init__(self, reason: str, detail: str):
+        super().__init__(f'{reason}: {detail}')
+        self.reason = reason
+        self.detail = detail
+
+
+class JointMap:
+    """Maps named joint positions onto the node's joint order."""
+
+    def __init__(self, names: Sequence[str]):
+        self.names = list(names)
+        self.index: Dict[str, int] = {n: i for i, n in enumerate(self.names)}
+
+    def positions(self, names: Sequence[str], values: Sequence[float]) -> np.ndarray:
+        """Positions in the node's joint order from a (names, values) pair, or InvalidMessage.
+
+        Requires exactly the known joints, each once, with one finite value per name.
+        """
+        names = list(names)
+        if len(values) != len(names):
+            raise InvalidMessage('length_mismatch',
+                                 f'{len(names)} names but {len(values)} positions')
+        if len(set(names)) != len(names):
+            raise InvalidMessage('duplicate_names', f'names {names} repeat a joint')
+        unknown = [n for n in names if n not in self.index]
+        if unknown:
+            raise InvalidMessage('unknown_names', f'unknown joints {unknown}')
+        if len(names) != len(self.names):
+            missing = [n for n in self.names if n not in names]
+            raise InvalidMessage('missing_names', f'missing joints {missing}')
+        q = np.empty(len(self.names))
+        q[[self.index[n] for n in names]] = np.asarray(values, dtype=float)
+        if not np.all(np.isfinite(q)):
+            raise InvalidMessage('non_finite', f'non-finite joint positions {q.tolist()}')
+        return q
+
+    def joint_state(self, msg: JointState) -> np.ndarray:
+        """Positions of a JointState message in the node's joint order."""
+        return self.positions(msg.name, msg.position)
+
+
+def check_pose(msg: PoseStamped, frame_id: str, quaternion_tolerance: float) -> np.ndarray:
+    """The (4, 4) transform of a PoseStamped, or InvalidMessage.
+
+    The frame must be `frame_id`; position and quaternion must be finite and the quaternion
+    of unit norm within `quaternion_tolerance` (it is then normalised exactly).
+    """
+    if msg.header.frame_id != frame_id:
+        raise InvalidMessage('wrong_frame',
+                             f'frame_id {msg.header.frame_id!r}, expected {frame_id!r}')
+    positions, quats = pose_arrays([msg.pose])
+    if not (np.all(np.isfinite(positions)) and np.all(np.isfinite(quats))):
+        raise InvalidMessage('non_finite', 'non-finite pose values')
+    norm = float(np.linalg.norm(quats[0]))
+    if abs(norm - 1.0) > quaternion_tolerance:
+        raise InvalidMessage('non_unit_quaternion', f'quaternion norm {norm:.6g}')
+    return matrix_from_pose(positions[0], quats[0] / norm)
