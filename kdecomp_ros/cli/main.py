@@ -4,10 +4,10 @@ import argparse
 import sys
 from typing import List, Optional
 
-from . import adapt, fit, reproduce
+from . import adapt, analyze, demo, fit, reproduce
 
 # Each verb module provides NAME, HELP, add_arguments(parser) and run(args) -> int.
-VERBS = [fit, adapt, reproduce]
+VERBS = [fit, adapt, reproduce, demo, analyze]
 
 
 class UsageError(Exception):

@@ -1,0 +1,1 @@
+"""Offline analysis of recorded runs: bag contents -> curves, plots and a report."""

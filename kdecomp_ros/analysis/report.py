@@ -1,0 +1,82 @@
+"""The summary table of a recorded run, cut into segments at every event."""
+
+from pathlib import Path
+from typing import List
+
+import numpy as np
+
+from .bag_data import BagData, event_groups
+from .plots import samples_at
+
+__all__ = ['format_table', 'segment_rows', 'write_report']
+
+
+def segment_rows(data: BagData) -> List[dict]:
+    """One row per segment between events: test-set error at its peak and at its end."""
+    starts = [(0.0, 'start')] + event_groups(data)
+    series = data.test_set
+    rows = []
+    for i, (t0, label) in enumerate(starts):
+        t1 = starts[i + 1][0] if i + 1 < len(starts) else data.duration
+        inside = (series.t >= t0) & (series.t < t1)
+        if not inside.any():
+            continue
+        mean = series.values['mean_mm'][inside]
+        last = np.flatnonzero(inside)[-1]
+        rows.append({
+            'segment': label, 'from_s': t0, 'to_s': t1,
+            'samples_learned': float(samples_at(data, np.array([t1]))[0]),
+            'peak_mean_mm': float(np.nanmax(mean)) if np.isfinite(mean).any() else np.nan,
+            'end_mean_mm': float(series.values['mean_mm'][last]),
+            'end_q95_mm': float(series.values['q95_mm'][last]),
+            'end_mean_deg': float(series.values['mean_deg'][last]),
+        })
+    return rows
+
+
+_COLUMNS = (('segment', 'segment', '{}'), ('from_s', 'from [s]', '{:.1f}'),
+            ('to_s', 'to [s]', '{:.1f}'), ('samples_learned', 'samples learned', '{:.0f}'),
+            ('peak_mean_mm', 'peak mean [mm]', '{:.3g}'),
+            ('end_mean_mm', 'end mean [mm]', '{:.3g}'), ('end_q95_mm', 'end q95 [mm]', '{:.3g}'),
+            ('end_mean_deg', 'end mean [deg]', '{:.3g}'))
+
+
+def format_table(rows: List[dict], markdown: bool = True) -> str:
+    """Render segment rows as a Markdown (or aligned plain-text) table."""
+    header = [title for _, title, _ in _COLUMNS]
+    body = [[fmt.format(row[key]) for key, _, fmt in _COLUMNS] for row in rows]
+    if markdown:
+        lines = ['| ' + ' | '.join(header) + ' |', '|' + '---|' * len(header)]
+        lines += ['| ' + ' | '.join(cells) + ' |' for cells in body]
+        return '\n'.join(lines)
+    widths = [max(len(r[i]) for r in [header] + body) for i in range(len(header))]
+    return '\n'.join('  '.join(c.ljust(w) for c, w in zip(cells, widths)).rstrip()
+                     for cells in [header] + body)
+
+
+def write_report(data: BagData, plots: List[Path], out: Path) -> Path:
+    """Write report.md beside the plots; return its path."""
+    rows = segment_rows(data)
+    final = data.test_set
+    lines = [
+        f'# Recalibration run: {data.path.name}', '',
+        f'Bag: `{data.path}`, {data.duration:.1f} s, made by `kdecomp analyze`.', '',
+        '## Test-set error per segment', '',
+        'Segments start at each event (deformation applied to sim_arm, learner phase or '
+        'mode change). Peak = largest test-set mean in the segment; end = last evaluation '
+        'before the next event.', '',
+        format_table(rows), '',
+        f'Final test-set error: mean {final.values["mean_mm"][-1]:.3g} mm, '
+        f'q95 {final.values["q95_mm"][-1]:.3g} mm, '
+        f'mean {final.values["mean_deg"][-1]:.3g} deg '
+        f'({final.levels[-1] if final.levels else "?"}).', '',
+        '## Events', '',
+    ]
+    lines += [f'- {t:.1f} s: {text}' for t, text in data.events] or ['- none recorded']
+    lines += ['', '## Messages', '', '| topic | messages |', '|---|---|']
+    lines += [f'| {topic} | {count} |' for topic, count in sorted(data.topic_counts.items())]
+    lines += ['', '## Plots', '']
+    lines += [f'![{p.stem}]({p.name})' for p in plots]
+    path = out / 'report.md'
+    path.write_text('\n'.join(lines) + '\n')
+    return path

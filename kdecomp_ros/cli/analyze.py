@@ -1,0 +1,26 @@
+"""`kdecomp analyze`: plots and a report from a recorded run."""
+
+from pathlib import Path
+
+from ..analysis.bag_data import read_bag
+from ..analysis.plots import plot_all
+from ..analysis.report import format_table, segment_rows, write_report
+
+NAME = 'analyze'
+HELP = 'turn a recorded bag (recorder / kdecomp demo) into plots and report.md'
+
+
+def add_arguments(parser) -> None:
+    """Options of DESIGN.md's `kdecomp analyze`."""
+    parser.add_argument('bag', metavar='BAG_DIR', type=Path, help='rosbag2 MCAP directory')
+    parser.add_argument('--out', required=True, type=Path, help='directory for plots + report')
+
+
+def run(args) -> int:
+    """Analyse the bag and print the summary table."""
+    data = read_bag(args.bag)
+    plots = plot_all(data, args.out)
+    report = write_report(data, plots, args.out)
+    print(format_table(segment_rows(data), markdown=False))
+    print(f'wrote {report} and {", ".join(p.name for p in plots)}')
+    return 0

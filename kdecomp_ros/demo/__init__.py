@@ -1,0 +1,1 @@
+"""The live recalibration demo: node processes, a client node, and the scenario."""

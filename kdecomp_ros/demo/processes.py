@@ -1,0 +1,127 @@
+"""
+Start and stop the graph's nodes as separate OS processes, leaving no orphans.
+
+Each node runs as `python -m kdecomp_ros.nodes.<node>` in its own session with a private
+ROS_DOMAIN_ID, its parameters in a generated `--params-file`, and its output in a log file.
+Stopping sends SIGINT (the nodes finalise, e.g. the recorder closes its bag), then SIGKILL
+after a grace period.
+"""
+
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+from typing import Dict, List, Optional
+
+import yaml
+
+__all__ = ['NodeCrashed', 'NodeProcess', 'ProcessGroup', 'ros_environment']
+
+
+class NodeCrashed(RuntimeError):
+    """A node process exited while it was still needed."""
+
+
+def ros_environment(domain_id: int) -> Dict[str, str]:
+    """Return the environment for nodes on a private domain, discovery on this machine."""
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+class NodeProcess:
+    """One running node and where its log goes."""
+
+    def __init__(self, name: str, popen: subprocess.Popen, log_path: Path):
+        self.name = name
+        self.popen = popen
+        self.log_path = log_path
+
+    def alive(self) -> bool:
+        """Tell whether the process is still running."""
+        return self.popen.poll() is None
+
+    def log_tail(self, lines: int = 15) -> str:
+        """Return the last lines of the node's log."""
+        try:
+            return '\n'.join(self.log_path.read_text(errors='replace').splitlines()[-lines:])
+        except OSError:
+            return ''
+
+    def stop(self, grace: float = 10.0) -> Optional[int]:
+        """SIGINT, wait up to `grace` seconds, then SIGKILL; return the exit status."""
+        if self.alive():
+            self.popen.send_signal(signal.SIGINT)
+            try:
+                self.popen.wait(grace)
+            except subprocess.TimeoutExpired:
+                self.popen.kill()
+                self.popen.wait()
+        return self.popen.returncode
+
+    def kill(self) -> None:
+        """SIGKILL now (fault injection)."""
+        if self.alive():
+            self.popen.kill()
+            self.popen.wait()
+
+
+class ProcessGroup:
+    """The nodes of one run; a context manager that always stops them all."""
+
+    def __init__(self, domain_id: int, log_dir: Path):
+        self.env = ros_environment(domain_id)
+        self.log_dir = Path(log_dir)
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        self.nodes: List[NodeProcess] = []
+
+    def start(self, node: str, params: Optional[dict] = None, name: Optional[str] = None,
+              module: Optional[str] = None) -> NodeProcess:
+        """Start `kdecomp_ros.nodes.<node>` (or `module`) with the given parameters."""
+        name = name or node
+        cmd = [sys.executable, '-m', module or f'kdecomp_ros.nodes.{node}', '--ros-args',
+               '-r', f'__node:={name}']
+        if params:
+            params_file = self.log_dir / f'{name}.params.yaml'
+            params_file.write_text(yaml.safe_dump({name: {'ros__parameters': params}}))
+            cmd += ['--params-file', str(params_file)]
+        log_path = self.log_dir / f'{name}.log'
+        with open(log_path, 'wb') as log:
+            popen = subprocess.Popen(cmd, env=self.env, stdout=log, stderr=subprocess.STDOUT,
+                                     stdin=subprocess.DEVNULL, start_new_session=True)
+        process = NodeProcess(name, popen, log_path)
+        self.nodes.append(process)
+        return process
+
+    def check(self) -> None:
+        """Raise NodeCrashed if any node has exited."""
+        for node in self.nodes:
+            if not node.alive():
+                raise NodeCrashed(f'{node.name} exited with status {node.popen.returncode}; '
+                                  f'last log lines:\n{node.log_tail()}')
+
+    def stop_all(self, grace: float = 10.0) -> Dict[str, Optional[int]]:
+        """Stop every node, recorders last so that they catch the others' final messages."""
+        others = [n for n in self.nodes if not n.name.startswith('recorder')]
+        recorders = [n for n in self.nodes if n.name.startswith('recorder')]
+        for batch in (others, recorders):
+            for node in batch:
+                if node.alive():
+                    node.popen.send_signal(signal.SIGINT)
+            deadline = time.monotonic() + grace
+            for node in batch:
+                try:
+                    node.popen.wait(max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    node.kill()
+        return {node.name: node.popen.returncode for node in self.nodes}
+
+    def __enter__(self) -> 'ProcessGroup':
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop_all()

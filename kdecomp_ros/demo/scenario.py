@@ -1,0 +1,179 @@
+"""
+The live recalibration scenario behind `kdecomp demo`.
+
+sim_arm (paper5, 100 Hz, small pose noise), learner, evaluator and recorder run as separate
+processes on a private ROS_DOMAIN_ID.  The scenario calls `learner/start_offline_phase`
+(Algorithms 1-2), lets the robot work (random joint targets, one per tick), puts a 0.4 m tool
+on the arm and switches the learner to N2-only adaptation, then removes the tool, shifts
+every encoder by +10 deg and switches to concurrent learning (Algorithm 3).  It prints one
+progress line per second, stops every process, and turns the bag into plots and a report.
+"""
+
+from dataclasses import dataclass
+from datetime import datetime
+import math
+import os
+from pathlib import Path
+import signal
+import sys
+import threading
+import time
+from typing import Optional, TextIO
+
+import numpy as np
+from std_srvs.srv import Trigger
+
+from .client import GraphClient
+from .processes import ProcessGroup
+from ..analysis.bag_data import read_bag
+from ..analysis.plots import plot_all
+from ..analysis.report import format_table, segment_rows, write_report
+from ..core.robot import load_robot
+
+__all__ = ['FULL', 'QUICK', 'Schedule', 'run_demo']
+
+ROBOT = 'paper5'
+TOOL = [0.4, 0.0, 0.0]
+ENCODER_SHIFT_DEG = 10.0
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """How long each stage of the scenario lasts, in seconds of robot work."""
+
+    baseline: float
+    tool: float
+    encoder: float
+    rate_hz: float = 100.0
+    evaluator_period: float = 1.0
+    startup_timeout: float = 60.0
+    offline_timeout: float = 300.0
+
+
+FULL = Schedule(baseline=10.0, tool=35.0, encoder=50.0)
+QUICK = Schedule(baseline=3.0, tool=15.0, encoder=22.0)
+
+
+class _Progress(threading.Thread):
+    """Print the stage, the learner's counters and the newest test-set error every second."""
+
+    def __init__(self, client: GraphClient, stream: TextIO, start: float):
+        super().__init__(daemon=True)
+        self.client, self.stream, self.start_time = client, stream, start
+        self.stage = 'starting'
+        self.stopped = threading.Event()
+        self.live = stream.isatty()
+
+    def line(self) -> str:
+        learner = self.client.status_with_key('samples_learned')
+        test = self.client.status('evaluator: test set')
+        text = f'[{time.monotonic() - self.start_time:6.1f} s] {self.stage:<26}'
+        if learner:
+            v = learner[2]
+            text += (f' | {v.get("phase", "?")}/{v.get("mode", "?")} '
+                     f'learned {v.get("samples_learned", "?"):>6}')
+        if test:
+            v = test[2]
+            level = ('OK', 'WARN', 'ERROR', 'STALE')[min(test[1], 3)]
+            text += (f' | test set mean {_mm(v.get("mean_mm"))} q95 {_mm(v.get("q95_mm"))}'
+                     f' ({level})')
+        return text
+
+    def run(self) -> None:
+        while not self.stopped.wait(1.0):
+            if self.live:
+                self.stream.write('\r' + self.line()[:150].ljust(150))
+            else:
+                self.stream.write(self.line() + '\n')
+            self.stream.flush()
+
+    def stop(self) -> None:
+        self.stopped.set()
+        self.join(timeout=2.0)
+        if self.live:
+            self.stream.write('\n')
+
+
+def _mm(text: Optional[str]) -> str:
+    try:
+        return f'{float(text):8.3f} mm'
+    except (TypeError, ValueError):
+        return '       ? mm'
+
+
+def _work(client: GraphClient, group: ProcessGroup, robot, seconds: float, rate: float,
+          rng: np.random.Generator) -> None:
+    """Command a new random configuration every tick for `seconds` (the robot's work)."""
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        group.check()
+        client.command(robot.joint_names, robot.random_configurations(1, rng)[0])
+        time.sleep(1.0 / rate)
+
+
+def _terminate(signum, frame):
+    raise KeyboardInterrupt
+
+
+def run_demo(out: Path, schedule: Schedule = FULL, domain_id: Optional[int] = None,
+             stream: TextIO = sys.stdout) -> Path:
+    """Run the scenario; return the bag directory (plots and report.md are beside it)."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    bag = out / datetime.now().strftime('bag_%Y%m%d_%H%M%S')
+    domain_id = domain_id if domain_id is not None else 100 + os.getpid() % 100
+    robot = load_robot(ROBOT)
+    rng = np.random.default_rng(0)
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    start = time.monotonic()
+    group = ProcessGroup(domain_id, out / 'logs')
+    client = progress = None
+    try:
+        group.start('sim_arm', {'robot': ROBOT, 'rate_hz': schedule.rate_hz,
+                                'max_joint_velocity': 0.0, 'position_noise_std': 1e-4,
+                                'orientation_noise_std': 2e-4, 'seed': 1})
+        group.start('learner', {'mode': 'concurrent'})
+        group.start('evaluator', {'period': schedule.evaluator_period})
+        group.start('recorder', {'output': str(bag.resolve()),
+                                 'topics': ['joint_states', 'end_effector_pose', 'joint_command',
+                                            'learner/predicted_pose', '/diagnostics',
+                                            '/parameter_events']})
+        client = GraphClient(domain_id)
+        progress = _Progress(client, stream, start)
+        progress.start()
+        client.wait_for_service(Trigger, 'learner/start_offline_phase',
+                                schedule.startup_timeout)
+        progress.stage = 'offline phase (Alg. 1-2)'
+        ok, message = client.trigger('learner/start_offline_phase', schedule.offline_timeout)
+        if not ok:
+            raise RuntimeError(f'offline phase failed: {message}')
+        stream.write(('\n' if progress.live else '') + f'offline phase: {message}\n')
+        progress.stage = 'working, intact robot'
+        _work(client, group, robot, schedule.baseline, schedule.rate_hz, rng)
+        progress.stage = 'tool 0.4 m, N2-only'
+        client.set_parameters('sim_arm', {'tool_offset': TOOL})
+        client.set_parameters('learner', {'mode': 'n2_only'})
+        _work(client, group, robot, schedule.tool, schedule.rate_hz, rng)
+        progress.stage = 'encoders +10 deg, concurrent'
+        client.set_parameters('sim_arm', {'tool_offset': [0.0, 0.0, 0.0],
+                                          'encoder_offset': [math.radians(ENCODER_SHIFT_DEG)]
+                                          * robot.n})
+        client.set_parameters('learner', {'mode': 'concurrent'})
+        _work(client, group, robot, schedule.encoder, schedule.rate_hz, rng)
+        # Let the evaluator report the final state before the graph stops.
+        time.sleep(2.0 * schedule.evaluator_period)
+    finally:
+        if progress:
+            progress.stop()
+        if client:
+            client.close()
+        codes = group.stop_all()
+        signal.signal(signal.SIGTERM, previous)
+    stream.write('stopped: ' + ', '.join(f'{n} ({c})' for n, c in codes.items()) + '\n')
+    data = read_bag(bag)
+    plots = plot_all(data, out)
+    report = write_report(data, plots, out)
+    stream.write(f'\nSummary (from {bag.name}, {time.monotonic() - start:.0f} s):\n')
+    stream.write(format_table(segment_rows(data), markdown=False) + '\n')
+    stream.write(f'\nwrote {report}, {", ".join(p.name for p in plots)} and the bag {bag}\n')
+    return bag
