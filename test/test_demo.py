@@ -1,0 +1,81 @@
+"""`kdecomp demo --quick` end to end: the bag, the error story, the plots, no orphans."""
+
+import os
+from pathlib import Path
+import subprocess
+import sys
+
+from bag_readers import read_both
+from graph_helpers import allocate_domain_id
+from kdecomp_ros.analysis.bag_data import read_bag
+from kdecomp_ros.analysis.report import segment_rows
+import matplotlib.image
+import psutil
+import pytest
+
+
+@pytest.fixture(scope='module')
+def demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp('demo')
+    proc = subprocess.run(
+        [sys.executable, '-m', 'kdecomp_ros.cli.main', 'demo', '--quick', '--out', str(out),
+         '--domain-id', str(allocate_domain_id())],
+        capture_output=True, text=True, timeout=600, env=dict(os.environ))
+    logs = '\n'.join(f'--- {p.name}\n{p.read_text(errors="replace")[-3000:]}'
+                     for p in sorted((out / 'logs').glob('*.log')))
+    assert proc.returncode == 0, f'{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}\n{logs}'
+    return out, proc.stdout
+
+
+def test_prints_progress_and_a_summary(demo):
+    _, stdout = demo
+    assert 'offline phase (Alg. 1-2)' in stdout
+    assert 'Summary' in stdout and 'peak mean [mm]' in stdout
+
+
+def test_bag_opens_with_both_readers(demo):
+    out, _ = demo
+    bags = list(out.glob('bag_*'))
+    assert len(bags) == 1
+    counts = read_both(bags[0])
+    for topic in ('/joint_states', '/end_effector_pose', '/joint_command',
+                  '/learner/predicted_pose', '/diagnostics', '/parameter_events'):
+        assert counts.get(topic, 0) > 0, topic
+
+
+def test_offline_phase_then_each_deformation_raised_and_adaptation_lowered_the_error(demo):
+    out, _ = demo
+    rows = segment_rows(read_bag(next(out.glob('bag_*'))))
+    by_label = {row['segment']: row for row in rows}
+    online = next(r for label, r in by_label.items() if label.startswith('phase online'))
+    assert online['end_mean_mm'] < 1.0
+    tool = next(r for label, r in by_label.items() if label.startswith('tool [0.4'))
+    encoder = next(r for label, r in by_label.items() if 'encoders +10 deg' in label)
+    assert tool['peak_mean_mm'] > 5 * online['end_mean_mm']
+    assert tool['end_mean_mm'] * 5 <= tool['peak_mean_mm']
+    assert encoder['peak_mean_mm'] > 5 * tool['end_mean_mm']
+    assert encoder['end_mean_mm'] * 5 <= encoder['peak_mean_mm']
+
+
+def test_plots_and_report_exist(demo):
+    out, _ = demo
+    for name in ('learning_curve.png', 'online_error.png', 'joint_coverage.png'):
+        path = out / name
+        assert path.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+        image = matplotlib.image.imread(path)
+        assert image.shape[0] > 200 and image.shape[1] > 400
+    report = (out / 'report.md').read_text()
+    assert '| segment |' in report and '![learning_curve](learning_curve.png)' in report
+
+
+def test_no_process_is_left_running(demo):
+    out, _ = demo
+    marker = str(Path(out) / 'logs')
+    left = []
+    for proc in psutil.process_iter(['pid', 'cmdline']):
+        try:
+            if any(marker in arg for arg in proc.info['cmdline'] or []):
+                left.append(proc.info)
+        except (psutil.NoSuchProcess, psutil.AccessDenied):
+            continue
+    assert left == []
