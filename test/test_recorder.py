@@ -3,9 +3,9 @@
 import signal
 import time
 
+from bag_readers import read_both
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
-from bag_readers import read_both
 from graph_helpers import allocate_domain_id
 from kdecomp_ros.demo.client import GraphClient
 from kdecomp_ros.demo.processes import ProcessGroup
