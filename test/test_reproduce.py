@@ -42,7 +42,7 @@ def test_files_and_pngs(out):
     for name in TABLES:
         assert (out / f'{name}.csv').stat().st_size > 0
         assert (out / f'{name}.md').read_text().startswith('# ')
-    assert (out / 'summary.json').is_file()
+    assert (out / 'summary_all.json').is_file()
 
 
 def test_csv_columns(out):

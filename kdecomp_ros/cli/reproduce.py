@@ -38,7 +38,7 @@ def run(args) -> int:
         + ([f'--spacing {args.spacing}'] if args.spacing != 'chebyshev' else []))
     summary = run_experiments(names, args.out, quick=args.quick, seeds=args.seeds,
                               spacing=args.spacing, progress=None if args.quiet else progress,
-                              command=command)
+                              command=command, label=args.experiment)
     for name, info in summary['experiments'].items():
         print(f'{name:<7} {info["wall_seconds"]:8.1f} s')
     print(f'total   {summary["wall_seconds"]:8.1f} s -> {args.out}')

@@ -114,8 +114,8 @@ def _fig2(ctx: _Context) -> dict:
     plots.plot_offline(rows, ctx.out / 'fig3.png', 'Fig. 3: the same on a linear scale',
                        logx=False, logy=False)
     plots.plot_offline(rows, ctx.out / 'fig4.png', 'Fig. 4: close-up (linear scale)',
-                       logx=False, logy=False, xlim=(0, 3000 if not ctx.quick else 7000),
-                       ylim=(0, 100), label_every=2)
+                       logx=False, logy=False, xlim=(0, 7000 if ctx.quick else 50000),
+                       ylim=(0, 100 if ctx.quick else 50), label_every=2)
     write_markdown(ctx.out / 'fig2.md', f'Figs. 2-4: offline learning of {name}', [
         f'Mode {ctx.mode}; {rows[0]["seeds"]} seeds (test sets of {rows[0]["test_size"]}); '
         'mean_mm_seed_std is the std over seeds (error bars), std_mm in fig2.csv is the '
@@ -242,8 +242,15 @@ def _machine() -> dict:
 
 def run_experiments(names: List[str], out: Path, quick: bool = False,
                     seeds: Optional[int] = None, spacing: str = 'chebyshev',
-                    progress=None, command: Optional[str] = None) -> dict:
-    """Run the named experiments into `out`; returns (and writes) the summary."""
+                    progress=None, command: Optional[str] = None,
+                    label: Optional[str] = None) -> dict:
+    """Run the named experiments into `out`; returns the summary.
+
+    The summary (command, machine, wall time per experiment) goes to summary_<label>.json
+    and .md, label defaulting to the experiment names, so that re-running one experiment
+    does not overwrite the record of an `all` run.
+    """
+    label = label or '_'.join(names)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     ctx = _Context(out, quick, seeds, spacing, progress)
@@ -260,7 +267,7 @@ def run_experiments(names: List[str], out: Path, quick: bool = False,
     summary['wall_seconds'] = time.perf_counter() - total
     summary['family_seconds'] = ctx.family_seconds
     summary['peak_rss_mb'] = peak_rss_mb()
-    (out / 'summary.json').write_text(json.dumps(summary, indent=2) + '\n')
+    (out / f'summary_{label}.json').write_text(json.dumps(summary, indent=2) + '\n')
     lines = [f'Command: `{summary["command"]}`', '',
              f'Mode: {ctx.mode}; machine: {summary["machine"].get("cpu", "?")}, '
              f'{summary["machine"]["cpus"]} CPUs (shared), Python {summary["machine"]["python"]}.',
@@ -273,5 +280,5 @@ def run_experiments(names: List[str], out: Path, quick: bool = False,
               'tool runs reused by fig8). Shared computations: ' + ', '.join(
                   f'{k} {v:.1f} s' for k, v in ctx.family_seconds.items()) + '.',
               f'Process peak RSS: {summary["peak_rss_mb"]:.0f} MB.', '']
-    (out / 'summary.md').write_text('# Reproduction run\n\n' + '\n'.join(lines))
+    (out / f'summary_{label}.md').write_text('# Reproduction run\n\n' + '\n'.join(lines))
     return summary
