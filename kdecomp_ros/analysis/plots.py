@@ -23,9 +23,10 @@ def _mark_events(ax, data: BagData, x_of_t=None) -> None:
                 transform=ax.get_xaxis_transform())
         labels.append(f'{i}: {text}')
     if labels:
-        ax.text(0.01, 0.02, '\n'.join(labels), transform=ax.transAxes, fontsize=7,
-                va='bottom', ha='left', bbox={'facecolor': 'white', 'alpha': 0.8,
-                                              'edgecolor': '0.8'})
+        # Outside the axes, on the right, so that it never hides the curves.
+        ax.text(1.02, 1.0, 'events\n' + '\n'.join(labels), transform=ax.transAxes,
+                fontsize=7, va='top', ha='left', wrap=True,
+                bbox={'facecolor': 'white', 'edgecolor': '0.8'})
 
 
 def _error_axes(ax, series, title: str, xlabel: str, x) -> None:
@@ -50,7 +51,7 @@ def samples_at(data: BagData, t: np.ndarray) -> np.ndarray:
 
 def plot_learning_curve(data: BagData, path: Path) -> None:
     """Test-set mean and q95 error vs time and vs samples learned, events marked."""
-    fig, (ax_t, ax_s) = plt.subplots(2, 1, figsize=(9, 8))
+    fig, (ax_t, ax_s) = plt.subplots(2, 1, figsize=(12, 8))
     series = data.test_set
     _error_axes(ax_t, series, 'Test-set error of the learned model vs time', 'time [s]',
                 series.t)
@@ -65,7 +66,7 @@ def plot_learning_curve(data: BagData, path: Path) -> None:
 
 def plot_online_error(data: BagData, path: Path) -> None:
     """Prequential error of predicted_pose against the observed pose, over a window."""
-    fig, ax = plt.subplots(figsize=(9, 4.5))
+    fig, ax = plt.subplots(figsize=(12, 4.5))
     if len(data.online):
         _error_axes(ax, data.online, 'Online (prequential) error: prediction before learning',
                     'time [s]', data.online.t)
