@@ -1,4 +1,5 @@
-"""Helpers for tests that run ROS 2 nodes as separate OS processes on a real DDS graph.
+"""
+Helpers for tests that run ROS 2 nodes as separate OS processes on a real DDS graph.
 
 * `allocate_domain_id()`: a ROS_DOMAIN_ID no other test run on this machine holds (a lock
   file per id, held until the process exits), so parallel runs cannot cross-talk.
@@ -38,7 +39,7 @@ _held_locks = []
 
 
 def allocate_domain_id(first: int = 100, last: int = 199) -> int:
-    """A ROS_DOMAIN_ID held exclusively by this process (until it exits)."""
+    """Return a ROS_DOMAIN_ID held exclusively by this process (until it exits)."""
     _LOCK_DIR.mkdir(exist_ok=True)
     start = os.getpid() % (last - first + 1)
     for k in range(last - first + 1):
@@ -55,7 +56,7 @@ def allocate_domain_id(first: int = 100, last: int = 199) -> int:
 
 
 def ros_env(domain_id: int) -> Dict[str, str]:
-    """The environment of a node process: its domain, loopback discovery, unbuffered output."""
+    """Return a node process environment: its domain, loopback discovery, no buffering."""
     env = dict(os.environ)
     env.update(ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
                PYTHONUNBUFFERED='1', RCUTILS_COLORIZED_OUTPUT='0')
@@ -82,11 +83,11 @@ class NodeProcess:
     log_path: Path
 
     def alive(self) -> bool:
-        """Whether the process is still running."""
+        """Tell whether the process is still running."""
         return self.proc.poll() is None
 
     def log(self) -> str:
-        """Everything the node wrote so far."""
+        """Return everything the node wrote so far."""
         try:
             return self.log_path.read_text(errors='replace')
         except OSError:
@@ -94,10 +95,15 @@ class NodeProcess:
 
 
 def node_command(executable: str, params: Optional[dict] = None, name: Optional[str] = None,
-                 remap: Optional[dict] = None, extra_args: Sequence[str] = ()) -> List[str]:
-    """The command line of a node: a module path runs with `python -m`, else an executable."""
+                 remap: Optional[dict] = None, extra_args: Sequence[str] = (),
+                 ros_args: Sequence[str] = ()) -> List[str]:
+    """
+    Return the command line of a node: a module path runs with `python -m`, else an executable.
+
+    `extra_args` go before `--ros-args`, `ros_args` (e.g. --params-file F) right after it.
+    """
     base = [PYTHON, '-m', executable] if '/' not in executable else [executable]
-    args = ['--ros-args']
+    args = ['--ros-args', *ros_args]
     for key, value in (params or {}).items():
         args += ['-p', f'{key}:={_param_text(value)}']
     if name:
@@ -110,12 +116,12 @@ def node_command(executable: str, params: Optional[dict] = None, name: Optional[
 def start_node(executable: str, params: Optional[dict], domain_id: int,
                name: Optional[str] = None, remap: Optional[dict] = None,
                log_dir: Optional[Path] = None, extra_args: Sequence[str] = (),
-               env: Optional[dict] = None) -> NodeProcess:
+               ros_args: Sequence[str] = (), env: Optional[dict] = None) -> NodeProcess:
     """Start a node process in `domain_id`, output to <log_dir>/<name>.log."""
     label = name or executable.rsplit('.', 1)[-1].rsplit('/', 1)[-1]
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix='kdecomp_ros_logs_'))
     log_path = log_dir / f'{label}-{time.monotonic_ns()}.log'
-    cmd = node_command(executable, params, name, remap, extra_args)
+    cmd = node_command(executable, params, name, remap, extra_args, ros_args)
     full_env = ros_env(domain_id)
     full_env.update(env or {})
     with open(log_path, 'w') as log:
@@ -155,7 +161,7 @@ class NodeGroup:
         return {h.name: stop(h) for h in reversed(self.nodes)}
 
     def logs(self) -> str:
-        """All logs, one section per node."""
+        """Return all logs, one section per node."""
         return '\n'.join(f'===== {h.name}: {" ".join(h.cmd)}\n{h.log()}' for h in self.nodes)
 
 
@@ -240,14 +246,15 @@ class GraphClient:
                          timeout).results
 
     def get_parameters(self, node_name: str, names: Sequence[str], timeout: float = 10.0):
-        """Values of remote parameters, as Python values."""
+        """Return the values of remote parameters, as Python values."""
         response = self.call(GetParameters, f'{node_name}/get_parameters',
                              GetParameters.Request(names=list(names)), timeout)
         return [parameter_value_to_python(v) for v in response.values]
 
     def wait_for_status(self, name: str, predicate: Callable = lambda s: True,
                         timeout: float = 30.0, since: Optional[float] = None):
-        """The first status `name` received after `since` (default: now) that satisfies it.
+        """
+        Return the first status `name` received after `since` (default: now) that satisfies it.
 
         TimeoutError names the last status seen, to make failures readable.
         """
@@ -267,7 +274,7 @@ class GraphClient:
                 self._lock.wait(min(remaining, 0.5))
 
     def node_names(self) -> List[str]:
-        """Fully qualified names of the nodes seen on the graph."""
+        """Return the fully qualified names of the nodes on the graph."""
         return [f'{ns.rstrip("/")}/{n}' for n, ns in self.node.get_node_names_and_namespaces()]
 
     def wait_for_node(self, name: str, timeout: float = 20.0) -> None:
@@ -281,12 +288,12 @@ class GraphClient:
 
 
 def status_values(status) -> Dict[str, str]:
-    """The KeyValue list of a DiagnosticStatus as a dict."""
+    """Return the KeyValue list of a DiagnosticStatus as a dict."""
     return {kv.key: kv.value for kv in status.values}
 
 
 def status_text(status) -> str:
-    """A one-line rendering of a DiagnosticStatus (or None)."""
+    """Render a DiagnosticStatus (or None) on one line."""
     if status is None:
         return 'none'
     return f'level {status.level!r} {status.message!r} {status_values(status)}'

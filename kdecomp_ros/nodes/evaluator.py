@@ -1,4 +1,5 @@
-"""evaluator: measures the learned model on a fixed test set and online.
+"""
+evaluator: measures the learned model on a fixed test set and online.
 
 Every `period` seconds it sends the same test configurations to `ground_truth_query` and
 `model_query` (the fk_query protocol of kdecomp_ros.ros.fk_query) and publishes a status
@@ -19,6 +20,7 @@ import numpy as np
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory
 
+from .learner import PAPER5_JOINTS
 from ..core.metrics import summarize
 from ..ros import qos
 from ..ros.bag_test_set import read_test_set
@@ -30,7 +32,6 @@ from ..ros.params import (as_float, as_float_list, as_int, as_str, as_str_list,
 from ..ros.spin import run_node
 from ..ros.sync import StampSync
 from ..ros.validation import check_pose, InvalidMessage
-from .learner import PAPER5_JOINTS
 
 __all__ = ['Evaluator', 'SPECS', 'main']
 

@@ -1,4 +1,5 @@
-"""learner: learns the forward kinematics from joint_states + end_effector_pose only.
+"""
+learner: learns the forward kinematics from joint_states + end_effector_pose only.
 
 It knows joint names and ranges, never the DH parameters.  Pairs of the two streams, matched
 by stamp, are learned online in `mode` (Algorithm 3 or its N2-only / N1-only restrictions,
@@ -129,7 +130,7 @@ class Learner(Node):
     # -- model ---------------------------------------------------------------------------
 
     def _new_decomposition(self):
-        """An untrained decomposition from the parameters; ParameterError if they clash."""
+        """Build an untrained decomposition from the parameters; ParameterError if they clash."""
         p = self.params
         n = len(p['joint_names'])
         for key in ('joint_lower', 'joint_upper'):
@@ -153,7 +154,7 @@ class Learner(Node):
             raise ParameterError(f'parameters chains/grid: {exc}') from None
 
     def _check_mode(self, mode, rates) -> None:
-        """ParameterError unless the learner can learn online in `mode` with `rates`."""
+        """Raise ParameterError unless the learner can learn online in `mode` with `rates`."""
         if mode != 'frozen' and not all(c.supports_online for c in self._decomp.chains):
             raise ParameterError(f'parameter mode: learner_type {self._decomp.kind} learns '
                                  'offline only; use mode frozen')

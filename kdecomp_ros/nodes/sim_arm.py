@@ -1,4 +1,5 @@
-"""sim_arm: a simulated serial arm and its end-effector tracker.
+"""
+sim_arm: a simulated serial arm and its end-effector tracker.
 
 Every tick it moves the joints toward the last `joint_command` (at `max_joint_velocity`)
 and publishes `joint_states` and `end_effector_pose` with one shared stamp; the pose is the
@@ -77,7 +78,7 @@ class SimArm(Node):
                                f'{self.params["rate_hz"]:g} Hz')
 
     def _deformed(self, tool, encoder):
-        """The true robot under the given deformation; ValueError when it does not fit."""
+        """Return the true robot under a deformation; ValueError when it does not fit."""
         if len(encoder) not in (1, self.robot.n):
             raise ValueError(f'encoder_offset needs 1 or {self.robot.n} values, '
                              f'got {len(encoder)}')

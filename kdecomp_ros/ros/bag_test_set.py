@@ -1,4 +1,5 @@
-"""A test set read from a recorded rosbag2 (MCAP or sqlite3): the real-robot case.
+"""
+A test set read from a recorded rosbag2 (MCAP or sqlite3): the real-robot case.
 
 The bag's `joint_states` and `end_effector_pose` topics (any namespace) are paired by
 header stamp exactly as the learner pairs them live; the pairs are the test configurations

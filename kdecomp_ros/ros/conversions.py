@@ -13,18 +13,18 @@ __all__ = ['matrices_from_poses', 'matrix_from_pose_msg', 'pose_arrays',
 
 
 def stamp_ns(stamp: Time) -> int:
-    """A header stamp as integer nanoseconds (exact, so equal stamps compare equal)."""
+    """Return a header stamp as integer nanoseconds (exact: equal stamps compare equal)."""
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 def stamp_from_ns(ns: int) -> Time:
-    """Integer nanoseconds as a builtin_interfaces/Time."""
+    """Return integer nanoseconds as a builtin_interfaces/Time."""
     sec, nanosec = divmod(int(ns), 1_000_000_000)
     return Time(sec=sec, nanosec=nanosec)
 
 
 def pose_msgs_from_matrices(T: np.ndarray) -> list:
-    """Transforms (N, 4, 4) -> N geometry_msgs/Pose (quaternion x, y, z, w)."""
+    """Convert transforms (N, 4, 4) to N geometry_msgs/Pose (quaternion x, y, z, w)."""
     positions, quats = pose_from_matrix(np.asarray(T, dtype=float).reshape(-1, 4, 4))
     out = []
     for p, q in zip(positions.tolist(), quats.tolist()):
@@ -36,7 +36,7 @@ def pose_msgs_from_matrices(T: np.ndarray) -> list:
 
 
 def pose_arrays(poses: Sequence[Pose]):
-    """Positions (N, 3) and quaternions (N, 4) of a sequence of geometry_msgs/Pose."""
+    """Return positions (N, 3) and quaternions (N, 4) of a sequence of geometry_msgs/Pose."""
     positions = np.array([[p.position.x, p.position.y, p.position.z] for p in poses],
                          dtype=float).reshape(-1, 3)
     quats = np.array([[p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w]
@@ -45,7 +45,7 @@ def pose_arrays(poses: Sequence[Pose]):
 
 
 def matrices_from_poses(poses: Sequence[Pose]) -> np.ndarray:
-    """N geometry_msgs/Pose -> transforms (N, 4, 4); quaternions are normalised first."""
+    """Convert N geometry_msgs/Pose to transforms (N, 4, 4), normalising quaternions."""
     positions, quats = pose_arrays(poses)
     if not len(positions):
         return np.zeros((0, 4, 4))
@@ -54,5 +54,5 @@ def matrices_from_poses(poses: Sequence[Pose]) -> np.ndarray:
 
 
 def matrix_from_pose_msg(pose: Pose) -> np.ndarray:
-    """One geometry_msgs/Pose -> a (4, 4) transform."""
+    """Convert one geometry_msgs/Pose to a (4, 4) transform."""
     return matrices_from_poses([pose])[0]

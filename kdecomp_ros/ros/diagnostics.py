@@ -24,19 +24,19 @@ def _text(value) -> str:
 
 def make_status(name: str, level: bytes, message: str, values: Mapping[str, object],
                 hardware_id: str = '') -> DiagnosticStatus:
-    """A DiagnosticStatus with `values` as KeyValue strings (floats to 6 significant digits)."""
+    """Build a DiagnosticStatus; `values` become KeyValue strings (floats: 6 digits)."""
     return DiagnosticStatus(level=level, name=name, message=message, hardware_id=hardware_id,
                             values=[KeyValue(key=k, value=_text(v)) for k, v in values.items()])
 
 
 def values_of(status: DiagnosticStatus) -> Dict[str, str]:
-    """The KeyValue list of a status as a dict."""
+    """Return the KeyValue list of a status as a dict."""
     return {kv.key: kv.value for kv in status.values}
 
 
 def error_level(summary: Optional[Mapping[str, float]], warn_mm: float, error_mm: float,
                 warn_deg: float, error_deg: float) -> bytes:
-    """OK / WARN / ERROR from the mean errors; ERROR when an error is not finite."""
+    """Return OK / WARN / ERROR from the mean errors; ERROR when one is not finite."""
     if summary is None:
         return STALE
     mm, deg = summary['mean_mm'], summary['mean_deg']
@@ -48,5 +48,5 @@ def error_level(summary: Optional[Mapping[str, float]], warn_mm: float, error_mm
 
 
 def level_name(level: bytes) -> str:
-    """OK, WARN, ERROR or STALE."""
+    """Return OK, WARN, ERROR or STALE."""
     return {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR', STALE: 'STALE'}.get(level, str(level))

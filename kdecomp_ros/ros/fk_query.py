@@ -1,4 +1,5 @@
-"""The forward-kinematics query protocol shared by sim_arm, learner and evaluator.
+"""
+The forward-kinematics query protocol shared by sim_arm, learner and evaluator.
 
 A query is a trajectory_msgs/JointTrajectory on `<prefix>/fk_query` with `joint_names` and
 one point per configuration (positions only) and a header stamp unique per request.  The
@@ -21,13 +22,13 @@ ANSWER = 'fk_answer'
 
 
 def answer_topic(query_topic: str) -> str:
-    """The answer topic of a query topic: its last segment replaced by `fk_answer`."""
+    """Return the answer topic of a query topic: its last segment replaced by `fk_answer`."""
     head, sep, _ = query_topic.rpartition('/')
     return f'{head}{sep}{ANSWER}'
 
 
 def query_msg(joint_names, q: np.ndarray, stamp) -> JointTrajectory:
-    """A query for the configurations q (N, n) with the given header stamp."""
+    """Build a query for the configurations q (N, n) with the given header stamp."""
     msg = JointTrajectory(joint_names=list(joint_names))
     msg.header.stamp = stamp
     msg.points = [JointTrajectoryPoint(positions=row) for row in np.asarray(q, float).tolist()]
@@ -35,14 +36,14 @@ def query_msg(joint_names, q: np.ndarray, stamp) -> JointTrajectory:
 
 
 def parse_query(msg: JointTrajectory, joints: JointMap) -> np.ndarray:
-    """The configurations (N, n) of a query in `joints` order, or InvalidMessage."""
+    """Return the configurations (N, n) of a query in `joints` order, or InvalidMessage."""
     if not msg.points:
         raise InvalidMessage('empty_query', 'query has no points')
     return np.stack([joints.positions(msg.joint_names, p.positions) for p in msg.points])
 
 
 def answer_msg(query: JointTrajectory, T: np.ndarray, frame_id: str) -> PoseArray:
-    """The answer to `query`: poses T (N, 4, 4) in query order, stamp copied."""
+    """Build the answer to `query`: poses T (N, 4, 4) in query order, stamp copied."""
     msg = PoseArray(poses=pose_msgs_from_matrices(T))
     msg.header.stamp = query.header.stamp
     msg.header.frame_id = frame_id

@@ -1,4 +1,5 @@
-"""Node parameters from a spec table: declared with descriptions, checked at start and at run time.
+"""
+Node parameters from a spec table: declared with descriptions, checked at start and at run time.
 
 Each `ParamSpec` has a name, a default, a description and a converter that returns the
 checked value or raises ValueError with the reason.  Parameters are declared with dynamic
@@ -34,13 +35,13 @@ class ParamSpec:
 
 
 def as_float(low: float = -math.inf, high: float = math.inf, low_open: bool = False):
-    """Converter: a finite number in [low, high] (or (low, high] with low_open)."""
+    """Convert to a finite number in [low, high] (or (low, high] with low_open)."""
     def convert(value):
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ValueError(f'expected a number, got {value!r}')
         value = float(value)
-        if not math.isfinite(value) or value > high or value < low or (low_open
-                                                                          and value == low):
+        if (not math.isfinite(value) or value > high or value < low
+                or (low_open and value == low)):
             bound = '(' if low_open else '['
             raise ValueError(f'{value} is outside {bound}{low}, {high}]')
         return value
@@ -48,7 +49,7 @@ def as_float(low: float = -math.inf, high: float = math.inf, low_open: bool = Fa
 
 
 def as_int(low: int = -2 ** 63, high: int = 2 ** 63 - 1):
-    """Converter: an integer in [low, high]."""
+    """Convert to an integer in [low, high]."""
     def convert(value):
         if isinstance(value, bool) or not isinstance(value, int):
             raise ValueError(f'expected an integer, got {value!r}')
@@ -59,14 +60,14 @@ def as_int(low: int = -2 ** 63, high: int = 2 ** 63 - 1):
 
 
 def as_bool(value) -> bool:
-    """Convert: a boolean."""
+    """Convert to a boolean."""
     if not isinstance(value, bool):
         raise ValueError(f'expected true or false, got {value!r}')
     return value
 
 
 def as_str(choices: Optional[Sequence[str]] = None):
-    """Converter: a string, one of `choices` when given."""
+    """Convert to a string, one of `choices` when given."""
     def convert(value):
         if not isinstance(value, str):
             raise ValueError(f'expected a string, got {value!r}')
@@ -86,7 +87,7 @@ def _sequence(value) -> list:
 
 def as_float_list(lengths: Optional[Sequence[int]] = None, low: float = -math.inf,
                   high: float = math.inf):
-    """Converter: a list of finite numbers in [low, high], of one of `lengths` when given."""
+    """Convert to a list of finite numbers in [low, high], of one of `lengths` when given."""
     item = as_float(low, high)
 
     def convert(value):
@@ -99,7 +100,7 @@ def as_float_list(lengths: Optional[Sequence[int]] = None, low: float = -math.in
 
 
 def as_str_list(non_empty: bool = True, unique: bool = True):
-    """Converter: a list of non-empty strings, unique when asked."""
+    """Convert to a list of non-empty strings, unique when asked."""
     def convert(value):
         values = _sequence(value)
         if any(not isinstance(v, str) or not v for v in values):
@@ -113,7 +114,7 @@ def as_str_list(non_empty: bool = True, unique: bool = True):
 
 
 def as_int_or_list(low: int = 1):
-    """Converter: an integer >= low, or a non-empty list of them (e.g. grid: 5 or [5, 5, 4])."""
+    """Convert to a non-empty list of integers >= low; one integer gives a list of one."""
     item = as_int(low)
 
     def convert(value):
@@ -142,7 +143,8 @@ def declare_parameters(node, specs: Sequence[ParamSpec]) -> Dict[str, Any]:
 
 def on_set_parameters(node, specs: Sequence[ParamSpec],
                       apply: Callable[[Dict[str, Any]], Optional[str]]) -> None:
-    """Check run-time changes with the specs, then hand them to `apply` (all or nothing).
+    """
+    Check run-time changes with the specs, then hand them to `apply` (all or nothing).
 
     `apply` gets the converted changes and returns None to accept them or a reason to
     refuse; it must change no state when it refuses.

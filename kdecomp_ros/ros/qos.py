@@ -1,4 +1,5 @@
-"""The QoS profile of every topic of the graph, in one place (documented in docs/ROS.md).
+"""
+The QoS profile of every topic of the graph, in one place (documented in docs/ROS.md).
 
 * SAMPLES (`joint_states`, `end_effector_pose`, `~/predicted_pose`): reliable, volatile,
   keep last 200.  The learner must not lose samples, and matching needs both halves of a

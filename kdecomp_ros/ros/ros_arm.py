@@ -1,4 +1,5 @@
-"""The core's Arm over ROS: command a configuration, wait for a settled observation.
+"""
+The core's Arm over ROS: command a configuration, wait for a settled observation.
 
 `RosArm.observe` publishes each target on `joint_command` (through the callable it is given)
 and waits until a synchronised (joints, pose) pair arrives whose reported joints are within
@@ -37,7 +38,7 @@ class RosArm:
         self.samples = 0
 
     def offer(self, q: np.ndarray, T: np.ndarray) -> None:
-        """A synchronised pair from the robot; kept if it is the awaited settled observation."""
+        """Take a synchronised pair from the robot; kept if it is the awaited observation."""
         with self._cond:
             self._seen += 1
             self._last_q = q

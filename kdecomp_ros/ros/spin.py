@@ -13,7 +13,8 @@ __all__ = ['run_node']
 
 def run_node(make_node: Callable[[], object], name: str, args=None,
              threads: int = 0) -> int:
-    """Run a node until shutdown; 0 on a clean stop, 1 when it could not start.
+    """
+    Run a node until shutdown; 0 on a clean stop, 1 when it could not start.
 
     Startup errors the node raises as ValueError (bad parameters, unloadable model file,
     unreadable bag, ...) are logged as one line and end the process with status 1.

@@ -1,4 +1,5 @@
-"""A stamp synchroniser for two message streams (no message_filters needed).
+"""
+A stamp synchroniser for two message streams (no message_filters needed).
 
 `StampSync` pairs items of stream 0 (e.g. joint states) with items of stream 1 (e.g.
 end-effector poses) whose header stamps agree within a tolerance.  Each stream must come
@@ -60,7 +61,8 @@ class StampSync:
                                  f'stamp {(stamp - now) / 1e9:.3f} s in the future')
 
     def add(self, stream: int, stamp: int, item: Any, now: int) -> SyncResult:
-        """Add an item with its stamp; returns the pair it completes, if any.
+        """
+        Add an item with its stamp; returns the pair it completes, if any.
 
         Raises InvalidMessage (and changes nothing) when the stamp is refused.
         """

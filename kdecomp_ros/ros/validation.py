@@ -1,4 +1,5 @@
-"""Checks of incoming JointState and PoseStamped messages before anything learns from them.
+"""
+Checks of incoming JointState and PoseStamped messages before anything learns from them.
 
 Every check raises `InvalidMessage` with a short `reason` key (what the nodes count in their
 diagnostics) and a human-readable `detail` (what they log).  Joint states are mapped by
@@ -34,7 +35,8 @@ class JointMap:
         self.index: Dict[str, int] = {n: i for i, n in enumerate(self.names)}
 
     def positions(self, names: Sequence[str], values: Sequence[float]) -> np.ndarray:
-        """Positions in the node's joint order from a (names, values) pair, or InvalidMessage.
+        """
+        Return positions in the node's joint order from (names, values), or InvalidMessage.
 
         Requires exactly the known joints, each once, with one finite value per name.
         """
@@ -57,12 +59,13 @@ class JointMap:
         return q
 
     def joint_state(self, msg: JointState) -> np.ndarray:
-        """Positions of a JointState message in the node's joint order."""
+        """Return the positions of a JointState message in the node's joint order."""
         return self.positions(msg.name, msg.position)
 
 
 def check_pose(msg: PoseStamped, frame_id: str, quaternion_tolerance: float) -> np.ndarray:
-    """The (4, 4) transform of a PoseStamped, or InvalidMessage.
+    """
+    Return the (4, 4) transform of a PoseStamped, or raise InvalidMessage.
 
     The frame must be `frame_id`; position and quaternion must be finite and the quaternion
     of unit norm within `quaternion_tolerance` (it is then normalised exactly).

@@ -1,0 +1,228 @@
+"""
+Integration tests on a live graph: sim_arm, learner and evaluator as separate processes.
+
+One module-scoped graph (paper5, 2 chains, grid 5, noise off; sim_arm at 100 Hz moving at
+once to speed up the offline phase) runs the scenarios of issue 3 in order:
+1. the offline phase (Algorithms 1-2 over ROS) brings the test-set mean below 0.5 mm;
+2. after ~/save_model, a learner killed and restarted with model_path shows the same error;
+3. tool_offset [0.4, 0, 0] set on sim_arm at run time: the error jumps, then with mode
+   n2_only falls below 10 mm within 1000 online samples.
+A separate short graph checks startup failures (bad parameter, bad model file) and the
+test set read from a recorded MCAP bag.
+"""
+
+import time
+
+from graph_helpers import allocate_domain_id, GraphClient, NodeGroup, status_values
+from kdecomp_ros.core.arm import SimulatedArm
+from kdecomp_ros.core.factory import make_decomposition
+from kdecomp_ros.core.metrics import summarize
+from kdecomp_ros.core.model_io import save_model
+from kdecomp_ros.core.robot import load_robot
+from kdecomp_ros.core.training import fit_offline
+from kdecomp_ros.ros import qos
+import numpy as np
+import pytest
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+
+SIM = 'kdecomp_ros.nodes.sim_arm'
+LEARNER = 'kdecomp_ros.nodes.learner'
+EVALUATOR = 'kdecomp_ros.nodes.evaluator'
+FAST_ARM = {'rate_hz': 100.0, 'max_joint_velocity': 0.0}
+
+
+def mean_mm(status) -> float:
+    """Return the mean_mm value of an evaluator status."""
+    return float(status_values(status)['mean_mm'])
+
+
+def learned(client) -> int:
+    """Return samples_learned of a fresh learner status."""
+    status = client.wait_for_status('learner: learner', timeout=10)
+    return int(status_values(status)['samples_learned'])
+
+
+@pytest.fixture(scope='module')
+def graph(tmp_path_factory):
+    """Start the three nodes and a client; a clean SIGINT stop (exit 0) of each is checked."""
+    tmp = tmp_path_factory.mktemp('graph')
+    group = NodeGroup(allocate_domain_id(), tmp)
+    model_path = str(tmp / 'model.npz')
+    group.start(SIM, FAST_ARM)
+    learner = group.start(LEARNER, {'model_path': model_path})
+    group.start(EVALUATOR, {'period': 0.5})
+    client = GraphClient(group.domain_id)
+    state = {'group': group, 'client': client, 'learner': learner, 'model_path': model_path}
+    yield state
+    client.close()
+    statuses = group.stop_all()
+    print(group.logs())      # pytest shows it only when something failed
+    assert all(code == 0 for code in statuses.values()), statuses
+
+
+def test_untrained_learner_answers_with_large_error(graph):
+    client = graph['client']
+    status = client.wait_for_status('evaluator: test set', lambda s: s.level != s.STALE,
+                                    timeout=40)
+    assert status.level == status.ERROR
+    assert mean_mm(status) > 100.0
+    learner = status_values(client.wait_for_status('learner: learner', timeout=10))
+    assert learner['phase'] == 'idle'
+
+
+def test_offline_phase_reaches_half_a_millimetre(graph):
+    client = graph['client']
+    first = client.call_async(Trigger, '/learner/start_offline_phase')
+    time.sleep(0.3)
+    second = client.call(Trigger, '/learner/start_offline_phase', timeout=5)
+    assert not second.success and 'already running' in second.message
+    answer = client.wait_future(first, 120, 'start_offline_phase')
+    assert answer.success, answer.message
+    # paper5 in 3 + 2 joints, grid 5: 125 + 25 poses; the reference is a grid node.
+    assert 'samples per chain [125, 25]' in answer.message and 'total 150' in answer.message
+    status = client.wait_for_status('evaluator: test set',
+                                    lambda s: s.level != s.STALE, timeout=10)
+    print('after offline phase:', status_values(status), answer.message)
+    assert mean_mm(status) < 0.5
+    assert status.level == status.OK
+    values = status_values(status)
+    assert int(values['n_test']) == 1000
+    assert {'mean_mm', 'std_mm', 'q95_mm', 'max_mm', 'mean_deg', 'q95_deg'} <= set(values)
+
+
+def test_restarted_learner_with_saved_model_has_the_same_error(graph):
+    client, group = graph['client'], graph['group']
+    results = client.set_parameters('/learner', {'mode': 'frozen'})
+    assert results[0].successful, results[0].reason
+    saved = client.call(Trigger, '/learner/save_model')
+    assert saved.success, saved.message
+    before = mean_mm(client.wait_for_status('evaluator: test set',
+                                            lambda s: s.level != s.STALE, timeout=10))
+    # Kill the learner (SIGKILL: nothing is written at exit), restart from the model file.
+    graph['learner'].proc.kill()
+    graph['learner'].proc.wait(10)
+    group.nodes.remove(graph['learner'])
+    stale = client.wait_for_status('evaluator: test set', lambda s: s.level == s.STALE,
+                                   timeout=10)
+    assert 'learner/fk_query' in stale.message
+    graph['learner'] = group.start(LEARNER, {'model_path': graph['model_path'],
+                                             'mode': 'frozen'})
+    status = client.wait_for_status('evaluator: test set', lambda s: s.level != s.STALE,
+                                    timeout=40)
+    print('before restart', before, 'after', mean_mm(status))
+    assert abs(mean_mm(status) - before) < 1e-6
+    learner = status_values(client.wait_for_status('learner: learner', timeout=10))
+    assert learner['phase'] == 'online' and learner['mode'] == 'frozen'
+
+
+def test_tool_offset_is_learned_by_n2_only_within_1000_samples(graph):
+    client = graph['client']
+    rng = np.random.default_rng(5)
+    robot = load_robot('paper5')
+    command = client.node.create_publisher(JointState, 'joint_command', qos.COMMAND)
+
+    def wander():
+        q = robot.random_configurations(1, rng)[0]
+        command.publish(JointState(name=robot.joint_names, position=q.tolist()))
+
+    timer = client.node.create_timer(0.01, wander)     # new random target every 10 ms
+    try:
+        before = mean_mm(client.wait_for_status('evaluator: test set',
+                                                lambda s: s.level != s.STALE, timeout=10))
+        results = client.set_parameters('/sim_arm', {'tool_offset': [0.4, 0.0, 0.0]})
+        assert results[0].successful, results[0].reason
+        jumped = client.wait_for_status('evaluator: test set', lambda s: mean_mm(s) > 100.0,
+                                        timeout=10)
+        assert jumped.level == jumped.ERROR
+        start = learned(client)        # frozen: nothing learned since the restart
+        results = client.set_parameters('/learner', {'mode': 'n2_only'})
+        assert results[0].successful, results[0].reason
+        settled = client.wait_for_status('evaluator: test set', lambda s: s.level != s.STALE
+                                         and mean_mm(s) < 10.0, timeout=60)
+        used = learned(client) - start   # counted after the fact: an upper bound
+        print(f'tool 0.4 m: {before:.3f} mm -> {mean_mm(jumped):.1f} mm -> '
+              f'{mean_mm(settled):.2f} mm after <= {used} n2_only samples')
+        assert used <= 1000
+    finally:
+        client.node.destroy_timer(timer)
+        client.node.destroy_publisher(command)
+
+
+def test_bad_runtime_parameters_are_refused_and_change_nothing(graph):
+    client = graph['client']
+    for node, values in [('/sim_arm', {'tool_offset': [0.1, 0.2]}),
+                         ('/sim_arm', {'encoder_offset': [0.1, 0.2]}),
+                         ('/sim_arm', {'rate_hz': 50.0}),
+                         ('/learner', {'mode': 'sideways'}),
+                         ('/learner', {'learning_rate': [0.5, 0.5, 0.5]}),
+                         ('/learner', {'chains': 3})]:
+        name = next(iter(values))
+        old = client.get_parameters(node, [name])
+        result = client.set_parameters(node, values)[0]
+        assert not result.successful and result.reason, (node, values)
+        assert client.get_parameters(node, [name]) == old
+
+
+def _trained_model(path, **kwargs):
+    robot = load_robot('paper5')
+    decomp = make_decomposition('psom', robot.joint_names, robot.lower, robot.upper, 5)
+    fit_offline(decomp, SimulatedArm(robot))
+    save_model(path, decomp)
+    return robot, decomp
+
+
+def test_startup_failures_exit_non_zero(tmp_path):
+    """A bad parameter or an unloadable model file: logged, exit status 1, never a start."""
+    group = NodeGroup(allocate_domain_id(), tmp_path)
+    torn = tmp_path / 'torn.npz'
+    _trained_model(torn)
+    torn.write_bytes(torn.read_bytes()[:200])
+    other = tmp_path / 'other.npz'
+    robot = load_robot('paper8')
+    save_model(other, make_decomposition('psom', robot.joint_names, robot.lower, robot.upper, 3))
+    alien = tmp_path / 'alien.npz'
+    np.savez(alien, x=np.zeros(3))
+    cases = [(SIM, {'rate_hz': -1.0}, 'rate_hz'),
+             (SIM, {'robot': 'no_such_robot'}, 'robot'),
+             (LEARNER, {'mode': 'sideways'}, 'mode'),
+             (LEARNER, {'learner_type': 'gmm'}, 'offline only'),
+             (LEARNER, {'model_path': str(torn)}, 'torn.npz'),
+             (LEARNER, {'model_path': str(other)}, 'does not match'),
+             (LEARNER, {'model_path': str(alien)}, 'not a kdecomp_ros model'),
+             (EVALUATOR, {'test_size': 0}, 'test_size'),
+             (EVALUATOR, {'test_set_bag': str(tmp_path / 'missing_bag')}, 'missing_bag')]
+    handles = [(group.start(exe, params), why) for exe, params, why in cases]
+    try:
+        for handle, why in handles:
+            assert handle.proc.wait(60) == 1, handle.log()
+            assert 'cannot start' in handle.log() and why in handle.log(), handle.log()
+    finally:
+        group.stop_all()
+
+
+def test_test_set_from_a_recorded_bag(tmp_path):
+    """The evaluator's real-robot case: test set and ground truth from an MCAP bag."""
+    from bag_helpers import write_pose_bag
+    robot, decomp = _trained_model(tmp_path / 'model.npz')
+    rng = np.random.default_rng(3)
+    q = robot.random_configurations(50, rng)
+    T = robot.fk(q)
+    bag = tmp_path / 'bag'
+    write_pose_bag(bag, robot.joint_names, q, T, 'base')
+    expected = summarize(decomp.predict(q), T)['mean_mm']
+    group = NodeGroup(allocate_domain_id(), tmp_path)
+    client = None
+    try:
+        group.start(LEARNER, {'model_path': str(tmp_path / 'model.npz'), 'mode': 'frozen'})
+        group.start(EVALUATOR, {'period': 0.5, 'test_set_bag': str(bag)})
+        client = GraphClient(group.domain_id)
+        status = client.wait_for_status('evaluator: test set', lambda s: s.level != s.STALE,
+                                        timeout=40)
+        assert int(status_values(status)['n_test']) == 50
+        assert abs(mean_mm(status) - expected) < 1e-3
+    finally:
+        if client:
+            client.close()
+        group.stop_all()

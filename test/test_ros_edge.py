@@ -1,0 +1,153 @@
+"""Unit tests of the ROS-edge modules that need no running node."""
+
+import math
+import threading
+import time
+
+from geometry_msgs.msg import PoseStamped
+from graph_helpers import REPO
+from kdecomp_ros.core.robot import load_robot
+from kdecomp_ros.nodes import evaluator, learner, sim_arm
+from kdecomp_ros.ros.conversions import (matrices_from_poses, pose_msgs_from_matrices,
+                                         stamp_from_ns, stamp_ns)
+from kdecomp_ros.ros.fk_query import answer_msg, answer_topic, parse_query, query_msg
+from kdecomp_ros.ros.params import as_float, as_float_list, as_int_or_list, as_str_list
+from kdecomp_ros.ros.ros_arm import ArmTimeout, RosArm
+from kdecomp_ros.ros.sync import StampSync
+from kdecomp_ros.ros.validation import check_pose, InvalidMessage, JointMap
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+import yaml
+
+
+ROBOT = load_robot('paper5')
+
+
+def test_pose_and_stamp_round_trip():
+    T = ROBOT.fk(ROBOT.random_configurations(20, np.random.default_rng(0)))
+    np.testing.assert_allclose(matrices_from_poses(pose_msgs_from_matrices(T)), T, atol=1e-12)
+    assert stamp_ns(stamp_from_ns(1_700_000_000_123_456_789)) == 1_700_000_000_123_456_789
+
+
+def test_joint_map_maps_by_name_and_rejects_bad_states():
+    joints = JointMap(['a', 'b', 'c'])
+    np.testing.assert_array_equal(joints.positions(['c', 'a', 'b'], [3, 1, 2]), [1, 2, 3])
+    cases = {'length_mismatch': (['a', 'b', 'c'], [1, 2]),
+             'duplicate_names': (['a', 'a', 'c'], [1, 2, 3]),
+             'unknown_names': (['a', 'b', 'x'], [1, 2, 3]),
+             'missing_names': (['a', 'b'], [1, 2]),
+             'non_finite': (['a', 'b', 'c'], [1, math.nan, 3])}
+    for reason, (names, values) in cases.items():
+        with pytest.raises(InvalidMessage) as info:
+            joints.joint_state(JointState(name=names, position=[float(v) for v in values]))
+        assert info.value.reason == reason
+
+
+def _pose(quat=(0.0, 0.0, 0.0, 1.0), frame='base', x=0.1):
+    msg = PoseStamped()
+    msg.header.frame_id = frame
+    msg.pose.position.x = x
+    o = msg.pose.orientation
+    o.x, o.y, o.z, o.w = quat
+    return msg
+
+
+def test_check_pose():
+    np.testing.assert_allclose(check_pose(_pose(), 'base', 1e-3)[:3, 3], [0.1, 0, 0])
+    for reason, msg in [('wrong_frame', _pose(frame='world')),
+                        ('non_unit_quaternion', _pose(quat=(0, 0, 0, 0))),
+                        ('non_unit_quaternion', _pose(quat=(0, 0, 0, 1.1))),
+                        ('non_finite', _pose(x=math.nan))]:
+        with pytest.raises(InvalidMessage) as info:
+            check_pose(msg, 'base', 1e-3)
+        assert info.value.reason == reason
+
+
+def test_sync_pairs_in_either_order_and_refuses_bad_stamps():
+    sync = StampSync(tolerance_ns=100, max_future_ns=10 ** 9)
+    assert sync.add(0, 1000, 'q1', 0).pair is None
+    pair = sync.add(1, 1050, 'T1', 0).pair
+    assert (pair.stamp, pair.first, pair.second) == (1000, 'q1', 'T1')
+    assert sync.add(1, 2000, 'T2', 0).pair is None          # pose first
+    assert sync.add(0, 2000, 'q2', 0).pair.second == 'T2'
+    for reason, stamp in [('duplicate_stamp', 2000), ('stamp_out_of_order', 1500),
+                          ('future_stamp', 2 * 10 ** 9)]:
+        with pytest.raises(InvalidMessage) as info:
+            sync.add(0, stamp, 'bad', 0)
+        assert info.value.reason == reason
+    sync.add(1, 3000, 'lonely pose', 0)
+    result = sync.add(0, 4000, 'q4', 0)          # passes the pose: it can never pair now
+    assert result.pair is None and result.dropped == [(1, 3000)]
+
+
+def test_sync_buffers_are_bounded():
+    sync = StampSync(0, 10 ** 9, capacity=3)
+    dropped = [d for k in range(5) for d in sync.add(0, k, k, 0).dropped]
+    assert dropped == [(0, 0), (0, 1)] and sync.pending(0) == 3
+
+
+def test_fk_query_protocol():
+    assert answer_topic('sim_arm/fk_query') == 'sim_arm/fk_answer'
+    assert answer_topic('/robot/learner/fk_query') == '/robot/learner/fk_answer'
+    assert answer_topic('fk_query') == 'fk_answer'
+    q = ROBOT.random_configurations(4, np.random.default_rng(1))
+    msg = query_msg(ROBOT.joint_names[::-1], q[:, ::-1], stamp_from_ns(7))
+    np.testing.assert_allclose(parse_query(msg, JointMap(ROBOT.joint_names)), q)
+    answer = answer_msg(msg, ROBOT.fk(q), 'base')
+    assert stamp_ns(answer.header.stamp) == 7 and len(answer.poses) == 4
+
+
+def test_converters():
+    assert as_float(0.0, low_open=True)(200) == 200.0
+    assert as_int_or_list()(5) == [5] and as_int_or_list()([5, 4]) == [5, 4]
+    assert as_float_list()(None) == []                 # ROS YAML's []
+    for convert, value in [(as_float(0.0, low_open=True), 0.0), (as_float(), math.inf),
+                           (as_float(), 'x'), (as_float_list([3]), [1.0]),
+                           (as_int_or_list(), [0]), (as_str_list(), ['a', 'a'])]:
+        with pytest.raises(ValueError):
+            convert(value)
+
+
+@pytest.mark.parametrize('module', [sim_arm, learner, evaluator])
+def test_yaml_defaults_match_code(module):
+    name = module.__name__.rsplit('.', 1)[-1]
+    data = yaml.safe_load((REPO / 'config' / f'{name}.yaml').read_text())
+    values = data[name]['ros__parameters']
+    assert list(values) == [s.name for s in module.SPECS]
+    for spec in module.SPECS:
+        assert spec.convert(values[spec.name]) == spec.convert(spec.default), spec.name
+        assert spec.description.endswith('.'), spec.name
+        Parameter(spec.name, value=spec.default)      # a value rclpy can declare
+
+
+def test_ros_arm_waits_for_a_settled_observation():
+    commands = []
+    arm = RosArm(commands.append, settle_tolerance=1e-3, settle_timeout=5.0)
+    targets = np.array([[0.1, 0.2], [0.3, 0.4]])
+
+    def robot():
+        while len(commands) < 2 or arm._target is None or not np.allclose(arm._target,
+                                                                          targets[1]):
+            time.sleep(0.01)
+            if commands:
+                arm.offer(commands[-1] + 0.5, np.eye(4))     # not there yet: ignored
+                arm.offer(commands[-1], np.eye(4) * len(commands))
+        arm.offer(targets[1], np.eye(4) * 7)
+
+    thread = threading.Thread(target=robot)
+    thread.start()
+    poses = arm.observe(targets)
+    thread.join()
+    assert arm.samples == 2 and poses.shape == (2, 4, 4)
+    np.testing.assert_array_equal(commands[0], targets[0])
+
+
+def test_ros_arm_timeouts_say_why():
+    arm = RosArm(lambda q: None, settle_tolerance=1e-3, settle_timeout=0.2)
+    with pytest.raises(ArmTimeout, match='no synchronised'):
+        arm.observe(np.zeros((1, 2)))
+    arm = RosArm(lambda q: arm.offer(q + 1.0, np.eye(4)), 1e-3, 0.2, resend_period=0.05)
+    with pytest.raises(ArmTimeout, match='did not settle'):
+        arm.observe(np.zeros((1, 2)))
