@@ -1,4 +1,5 @@
-"""The experiments behind `kdecomp fit` and `kdecomp adapt`, as plain functions.
+"""
+The experiments behind `kdecomp fit` and `kdecomp adapt`, as plain functions.
 
 They return JSON-ready dicts (the keys of DESIGN.md) so the CLI, the reproduction scripts
 and the benchmarks all print the same numbers.

@@ -16,7 +16,7 @@ LEARNER_TYPES = tuple(_LEARNERS)
 
 
 def learner_class(kind: str):
-    """The class implementing learner type `kind`."""
+    """Return the class implementing learner type `kind`."""
     try:
         return _LEARNERS[kind]
     except KeyError:
@@ -29,7 +29,8 @@ def parse_grid(grid: Union[int, str, Sequence[int]], n: int) -> list:
         try:
             values = [int(v) for v in grid.split(',')]
         except ValueError:
-            raise ValueError(f'grid must be an int or a comma list of ints, got {grid!r}') from None
+            raise ValueError(
+                f'grid must be an int or a comma list of ints, got {grid!r}') from None
     elif isinstance(grid, (int, np.integer)):
         values = [int(grid)]
     else:
@@ -48,7 +49,8 @@ def make_decomposition(kind: str, joint_names: Sequence[str], lower: Sequence[fl
                        split: Optional[Sequence[int]] = None, spacing: Optional[str] = None,
                        reference: Optional[Sequence[float]] = None, variant: str = 'K',
                        **options) -> Decomposition:
-    """An untrained decomposition: `chains` chains by the ceil rule, or an explicit `split`.
+    """
+    Build an untrained decomposition: `chains` chains by the ceil rule, or a `split`.
 
     The reference configuration defaults to the middle of every joint range.  `options`
     go to the learner (e.g. `components` and `seed` for gmm).
