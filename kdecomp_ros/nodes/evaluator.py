@@ -68,6 +68,9 @@ SPECS = [
               'pose pair (and of bag pairs), s.', as_float(0.0)),
     ParamSpec('max_future_stamp', 1.0, 'Stamps further ahead of the node clock are refused, s.',
               as_float(0.0)),
+    ParamSpec('clock_jump_threshold', 1.0, 'A stamp this much before the last one of its '
+              'stream is a clock restart (new epoch, no pair across it), s; 0: refuse every '
+              'backward stamp.', as_float(0.0)),
     ParamSpec('base_frame', 'base', 'Expected frame_id of end_effector_pose and of the bag '
               'poses.', as_str()),
     ParamSpec('quaternion_tolerance', 0.001, 'Largest | |quaternion| - 1 | accepted.',
@@ -104,7 +107,8 @@ class Evaluator(Node):
         self.last_stamp = 0
         self.rejected = {}
         self.online = deque(maxlen=p['online_window'])
-        self.sync = StampSync(int(p['sync_tolerance'] * 1e9), int(p['max_future_stamp'] * 1e9))
+        self.sync = StampSync(int(p['sync_tolerance'] * 1e9), int(p['max_future_stamp'] * 1e9),
+                              jump_ns=int(p['clock_jump_threshold'] * 1e9))
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
         self.sources = {'model': p['model_query']}
         if self.truth is None:

@@ -69,6 +69,9 @@ SPECS = [
               'end_effector_pose pair, s.', as_float(0.0)),
     ParamSpec('max_future_stamp', 1.0, 'Stamps further ahead of the node clock are refused, s.',
               as_float(0.0)),
+    ParamSpec('clock_jump_threshold', 1.0, 'A stamp this much before the last one of its '
+              'stream is a clock restart (new epoch, no pair across it), not an '
+              'out-of-order message, s; 0: refuse every backward stamp.', as_float(0.0)),
     ParamSpec('base_frame', 'base', 'Expected frame_id of end_effector_pose; frame of '
               'predicted_pose and fk_answer.', as_str()),
     ParamSpec('quaternion_tolerance', 0.001, 'Largest | |quaternion| - 1 | accepted.',
@@ -98,7 +101,8 @@ class Learner(Node):
         self._phase = 'online' if self._trained else 'idle'
         self._phase_lock = threading.Lock()
         self._arm = None
-        self.sync = StampSync(int(p['sync_tolerance'] * 1e9), int(p['max_future_stamp'] * 1e9))
+        self.sync = StampSync(int(p['sync_tolerance'] * 1e9), int(p['max_future_stamp'] * 1e9),
+                              jump_ns=int(p['clock_jump_threshold'] * 1e9))
         self.learned = 0
         self.predictions = 0
         self.rejected = {}
@@ -241,6 +245,10 @@ class Learner(Node):
         except InvalidMessage as exc:
             self._reject(('joint_states', 'end_effector_pose')[stream], exc)
             return
+        if result.clock_jump:
+            self.get_logger().warning(f'clock jumped back on '
+                                      f'{("joint_states", "end_effector_pose")[stream]} (stamp '
+                                      f'{stamp} ns): new epoch, no pair across it')
         for dropped_stream, dropped_stamp in result.dropped:
             self._reject('unpaired message', InvalidMessage(
                 ('joint_state_without_pose', 'pose_without_joint_state')[dropped_stream],
@@ -344,7 +352,8 @@ class Learner(Node):
         values = {'mode': self.params['mode'], 'phase': self._phase,
                   'learner_type': self._decomp.kind, 'chains': self._decomp.d,
                   'samples_learned': self.learned, 'predictions': self.predictions,
-                  'samples_rejected': sum(self.rejected.values()), 'rate_hz': rate}
+                  'samples_rejected': sum(self.rejected.values()), 'rate_hz': rate,
+                  'clock_jumps': self.sync.jumps}
         values.update({f'rejected_{k}': v for k, v in sorted(self.rejected.items())})
         if not self._trained:
             level, message = WARN, 'untrained: call ~/start_offline_phase or set model_path'

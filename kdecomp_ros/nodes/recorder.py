@@ -12,11 +12,11 @@ import sys
 
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..recording.bag_writer import BagWriter, BagWriterError
+from ..ros.spin import run_node
 
 DEFAULT_TOPICS = ['joint_states', 'end_effector_pose', 'joint_command',
                   'learner/predicted_pose', '/diagnostics']
@@ -94,24 +94,10 @@ class Recorder(Node):
             print(f'[recorder] {report}', file=sys.stderr)
 
 
-def main(args=None):
+def main(args=None) -> int:
     """Run the recorder until SIGINT or SIGTERM, then finalise the bag."""
-    rclpy.init(args=args)
-    try:
-        node = Recorder()
-    except (BagWriterError, ValueError) as exc:
-        rclpy.logging.get_logger('recorder').fatal(str(exc))
-        rclpy.try_shutdown()
-        return 1
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.close()
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(Recorder, 'recorder', args, errors=(BagWriterError,),
+                    finalise=Recorder.close)
 
 
 if __name__ == '__main__':

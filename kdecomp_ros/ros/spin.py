@@ -1,43 +1,70 @@
-"""The common `main()` of the nodes: init, build, spin, shut down, exit status."""
+"""
+The common `main()` of the nodes: init, build, spin, shut down, exit status.
 
-from typing import Callable
+SIGINT and SIGTERM stop the node cleanly (exit status 0).  rclpy's own signal handlers are
+not installed: they shut the context down from the signal handler while the executor may be
+inside `take_message`, which then fails with `RuntimeError: Unable to convert call argument`
+(a race that made nodes exit 1 with a traceback on SIGINT).  Here a signal only sets a flag;
+the executor loop sees it within `_POLL` seconds, stops, and only then are the node and the
+context destroyed, in that order, from the main thread.
+"""
+
+import signal
+import threading
+from typing import Callable, Optional
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.logging import get_logger
+from rclpy.signals import SignalHandlerOptions
 
 from .params import ParameterError
 
-__all__ = ['run_node']
+__all__ = ['run_node', 'STOP_SIGNALS']
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_POLL = 0.1             # s: longest delay between a stop signal and the end of spinning
+_DRAIN = 2.0            # s: how long running callbacks may take to finish at a stop
 
 
-def run_node(make_node: Callable[[], object], name: str, args=None,
-             threads: int = 0) -> int:
+def run_node(make_node: Callable[[], object], name: str, args=None, threads: int = 0,
+             errors: tuple = (), finalise: Optional[Callable[[object], None]] = None) -> int:
     """
-    Run a node until shutdown; 0 on a clean stop, 1 when it could not start.
+    Run a node until SIGINT/SIGTERM; 0 on a clean stop, 1 when it could not start.
 
     Startup errors the node raises as ValueError (bad parameters, unloadable model file,
-    unreadable bag, ...) are logged as one line and end the process with status 1.
-    `threads` > 0 spins a MultiThreadedExecutor with that many threads.
+    unreadable bag, ...), OSError or one of `errors` are logged as one line and end the
+    process with status 1.  `threads` > 0 spins a MultiThreadedExecutor with that many
+    threads.  `finalise(node)` runs after spinning stopped, before the node is destroyed
+    (the recorder closes its bag there).
     """
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in STOP_SIGNALS}
     node = None
     try:
-        node = make_node()
-    except (ParameterError, ValueError, OSError) as exc:
-        get_logger(name).error(f'cannot start: {exc}')
-        rclpy.try_shutdown()
-        return 1
-    try:
-        if threads > 0:
-            executor = MultiThreadedExecutor(num_threads=threads)
-            executor.add_node(node)
-            executor.spin()
-        else:
-            rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        try:
+            node = make_node()
+        except (ParameterError, ValueError, OSError, *errors) as exc:
+            get_logger(name).error(f'cannot start: {exc}')
+            return 1
+        executor = (MultiThreadedExecutor(num_threads=threads) if threads > 0
+                    else SingleThreadedExecutor())
+        executor.add_node(node)
+        try:
+            while not stop.is_set() and rclpy.ok():
+                executor.spin_once(timeout_sec=_POLL)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        finally:
+            executor.shutdown(timeout_sec=_DRAIN)
+            if finalise is not None:
+                finalise(node)
+        return 0
     finally:
-        node.destroy_node()
+        if node is not None:
+            node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
