@@ -1,4 +1,5 @@
-"""Benchmarks of kdecomp_ros (`make bench`): sample efficiency, compute cost and how it grows.
+"""
+Benchmarks of kdecomp_ros (`make bench`): sample efficiency, compute cost and how it grows.
 
 Prints Markdown tables and writes them to docs/BENCHMARKS.md (or --out).  Timings are
 medians of repeated runs on this (shared, 2-core) machine; nothing here is asserted.

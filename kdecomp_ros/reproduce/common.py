@@ -17,7 +17,8 @@ FK_BATCH = 1 << 15
 
 
 def interleaved_order(sizes: Sequence[int]) -> List[int]:
-    """Joint indices taking turns over the chains: for 4,4 -> 0,4,1,5,2,6,3,7.
+    """
+    Joint indices taking turns over the chains: for 4,4 -> 0,4,1,5,2,6,3,7.
 
     Growing a grid one joint at a time in this order keeps the chains of a decomposition
     equally fine, so the same per-joint grid serves the single network and the chains.
@@ -33,7 +34,8 @@ def interleaved_order(sizes: Sequence[int]) -> List[int]:
 
 def grid_ladder(n: int, gmin: int, gmax: int, order: Sequence[int],
                 max_nodes: float = np.inf, step: int = 1) -> List[List[int]]:
-    """Per-joint grids from gmin**n to gmax**n, one joint refined at a time in `order`.
+    """
+    Per-joint grids from gmin**n to gmax**n, one joint refined at a time in `order`.
 
     These are the mixed grids of the paper's labels (e.g. 5,5,5,5,4,4,4,4).  `step` keeps
     every step-th mixed grid (uniform grids are always kept); grids with more than

@@ -1,4 +1,5 @@
-"""Fig. 10 (Section V-C): GMM/GMR on paper8_gmm, single GMM vs 2-chain GMM decomposition.
+"""
+Fig. 10 (Section V-C): GMM/GMR on paper8_gmm, single GMM vs 2-chain GMM decomposition.
 
 The decomposition is trained by Algorithms 1-2 on PSOM-like (equidistant) grids per chain,
 as in the paper.  An 8-joint grid cannot hit the decomposition's sample counts (2^8 = 256 is

@@ -1,4 +1,5 @@
-"""Offline learning experiments (Section V-A): single PSOM vs decomposition over grids.
+"""
+Offline learning experiments (Section V-A): single PSOM vs decomposition over grids.
 
 `offline_sweep` fits one model per grid with Algorithms 1-2 (the single network is the
 one-chain case), evaluates it on one test set per seed and returns plain rows.  The grids
@@ -37,7 +38,8 @@ _STAT_KEYS = ('mean_mm', 'std_mm', 'q95_mm', 'max_mm', 'mean_deg', 'q95_deg')
 def offline_sweep(robot: Robot, model: str, sizes: Sequence[int], grids: Sequence[Sequence[int]],
                   seeds: Sequence[int], test_size: int = 1000, spacing: str = 'chebyshev',
                   progress=None) -> Dict[str, List[dict]]:
-    """Fit a PSOM decomposition with chain lengths `sizes` on every grid; evaluate per seed.
+    """
+    Fit a PSOM decomposition with chain lengths `sizes` on every grid; evaluate per seed.
 
     Returns {'rows': one aggregated row per grid, 'raw': one row per grid and seed}.
     Error bars: `*_seed_std` is the std over the seeds' test sets; `std_mm` is the std of

@@ -1,4 +1,5 @@
-"""Online adaptation experiments (Section V-B, Figs. 7-9) on paper5.
+"""
+Online adaptation experiments (Section V-B, Figs. 7-9) on paper5.
 
 Every run is `core.experiments.adapt_experiment`: offline models of the intact robot
 (grid 5: single 5^5 = 3125 nodes, decomposition 3+2 joints, 5^3 + 5^2 = 150 nodes), the
@@ -35,7 +36,8 @@ ONLINE_RUNS = {
 
 def online_family(name: str, quick: bool = False, seeds: Optional[int] = None,
                   cache: Optional[dict] = None, progress=None) -> dict:
-    """All runs of one online figure; curves averaged over seeds, with the std over seeds.
+    """
+    All runs of one online figure; curves averaged over seeds, with the std over seeds.
 
     `cache` (a dict) shares runs between figures (fig8's 'both' is fig7's decomposition).
     """

@@ -1,4 +1,5 @@
-"""Figures of the reproduction, drawn with matplotlib's Agg backend (no display needed).
+"""
+Figures of the reproduction, drawn with matplotlib's Agg backend (no display needed).
 
 Each function takes the rows produced by the experiment modules and writes one PNG.
 Error bars are the standard deviation over repeated seeds.

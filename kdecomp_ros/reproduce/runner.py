@@ -1,4 +1,5 @@
-"""`kdecomp reproduce`: run the experiments, write CSV + PNG + Markdown per figure/table.
+"""
+`kdecomp reproduce`: run the experiments, write CSV + PNG + Markdown per figure/table.
 
 Families of experiments that share data (paper8 offline for Table I and Figs. 2-5, the
 tool-use runs of Figs. 7-8) are computed once per invocation and reused.
@@ -244,7 +245,8 @@ def run_experiments(names: List[str], out: Path, quick: bool = False,
                     seeds: Optional[int] = None, spacing: str = 'chebyshev',
                     progress=None, command: Optional[str] = None,
                     label: Optional[str] = None) -> dict:
-    """Run the named experiments into `out`; returns the summary.
+    """
+    Run the named experiments into `out`; returns the summary.
 
     The summary (command, machine, wall time per experiment) goes to summary_<label>.json
     and .md, label defaulting to the experiment names, so that re-running one experiment

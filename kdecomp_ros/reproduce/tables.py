@@ -20,7 +20,8 @@ PAPER_TABLE1 = [
 
 
 def samples_at_precision(samples: Sequence[float], errors: Sequence[float], precision: float):
-    """Find the samples at which a measured curve first reaches `precision`, interpolated log-log.
+    """
+    Find the samples at which a measured curve first reaches `precision`, interpolated log-log.
 
     Returns (n, how): how is 'interpolated', 'first point' (already reached by the
     smallest model, n is its sample count) or 'not reached' (n is None).
@@ -48,7 +49,8 @@ def _ratio(n_s: Optional[float], n_d: Optional[float]) -> Optional[float]:
 
 def table1(rows: List[dict], metric: str = 'mean_mm',
            levels: Optional[Sequence[float]] = None) -> List[dict]:
-    """Our Table I: n_s, n_d and ln(n_s)/ln(n_d/2) at the paper's precision levels.
+    """
+    Our Table I: n_s, n_d and ln(n_s)/ln(n_d/2) at the paper's precision levels.
 
     `rows` are the aggregated rows of the paper8 offline sweep (models 'single' and
     'decomposition'); the precision is measured by `metric` (the paper's is the mean error).
