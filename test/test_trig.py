@@ -6,7 +6,7 @@ from kdecomp_ros.core.factory import LEARNER_TYPES, make_decomposition
 from kdecomp_ros.core.model_io import load_model, save_model
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.training import fit_offline, learn_sample
-from kdecomp_ros.core.trig import TrigLearner
+from kdecomp_ros.core.trig import refine_jointly, TrigLearner
 import numpy as np
 import pytest
 
@@ -52,14 +52,27 @@ def test_exact_outputs_are_rigid_before_gram_schmidt():
     assert np.allclose(R @ np.swapaxes(R, 1, 2), np.eye(3), atol=1e-10)
 
 
-def test_noise_one_mm_half_degree():
-    # 1 mm / 0.5 deg (per axis) pose noise; 1296 + 625 = 1921 samples on equidistant grids.
-    # This reaches ~1.2 mm, not the 1 mm target (see docs/LEARNERS.md).
+def test_noise_one_mm_half_degree_below_one_mm_from_2000_samples():
+    # 1 mm / 0.5 deg (per axis) pose noise; 1296 + 625 = 1921 samples on equidistant grids,
+    # every observed pose counted (chain 2 is swept with chain 1 at random configurations,
+    # then both chains are refitted together to all 1921 poses).
     result = fit_experiment(load_robot('paper8'), 'trig', grid='6,6,6,6,5,5,5,5', chains=2,
                             spacing='equidistant', noise_position_mm=1.0,
                             noise_orientation_deg=0.5, seed=0)
+    assert result['samples'] == sum(result['samples_per_chain']) + result['reference_samples']
     assert result['samples'] <= 2000
-    assert result['mean_mm'] <= 1.5
+    assert result['mean_mm'] <= 1.0
+
+
+def test_joint_refinement_refuses_other_learners_and_bad_shapes():
+    robot = load_robot('paper8')
+    psom = make_decomposition('psom', robot.joint_names, robot.lower, robot.upper, 3)
+    q = robot.random_configurations(10, np.random.default_rng(8))
+    with pytest.raises(ValueError, match='trig learners'):
+        refine_jointly(psom, q, robot.fk(q))
+    trig = make_decomposition('trig', robot.joint_names, robot.lower, robot.upper, 3)
+    with pytest.raises(ValueError, match='needs q'):
+        refine_jointly(trig, q[:, :4], robot.fk(q))
 
 
 def test_gcv_keeps_noise_free_fits_exact_and_fixed_ridge_is_used():

@@ -5,6 +5,7 @@ They return JSON-ready dicts (the keys of DESIGN.md) so the CLI, the reproductio
 and the benchmarks all print the same numbers.
 """
 
+from functools import partial
 import time
 from typing import Callable, Optional, Sequence
 
@@ -16,6 +17,7 @@ from .factory import make_decomposition
 from .metrics import summarize
 from .robot import Robot
 from .training import fit_offline, learn_sample
+from .trig import refine_jointly
 
 __all__ = ['adapt_experiment', 'evaluate', 'fit_experiment', 'parse_deformation']
 
@@ -79,12 +81,18 @@ def fit_experiment(robot: Robot, learner: str = 'psom', grid='5', chains: int = 
         return _fit_dh(robot, arm, grid, sizes, spacing, q_test, T_test, test_size)
     model = make_decomposition(learner, robot.joint_names, robot.lower, robot.upper, grid,
                                split=sizes, spacing=spacing, **options)
-    # trig: later chains' targets use the fitted chains at the reference instead of one noisy
-    # observed reference pose (the Algorithm-2 variant of fit_offline, every row at the
-    # reference); the same pose when noise-free, since the fit is exact.
-    rest = (lambda m: np.tile(model.reference, (m, 1))) if learner == 'trig' else None
+    rest = None
+    if learner == 'trig':
+        # trig: later chains are swept with the leading joints at random configurations (the
+        # Algorithm-2 variant of fit_offline, targets through the fitted earlier chains), then
+        # all chains are refitted together to every observed pose: the poses of those sweeps
+        # carry N1's rotation through the precise positions (same samples; see trig.py).
+        rest = partial(robot.random_configurations, rng=np.random.default_rng(seed + 2))
+        arm = _RecordingArm(arm)
     start = time.perf_counter()
     report = fit_offline(model, arm, rest_sampler=rest)
+    if learner == 'trig':
+        refine_jointly(model, np.concatenate(arm.q), np.concatenate(arm.T))
     fit_seconds = time.perf_counter() - start
     result = {
         'robot': robot.name, 'learner': learner, 'chains': len(sizes), 'split': sizes,

@@ -24,6 +24,19 @@ excited directions.  When fewer than 2 p samples are given (p = 3^k features, to
 residual degrees of freedom for GCV) the smallest value is used.  A float `ridge` fixes lam
 as that multiple of the mean eigenvalue.
 
+Joint refinement (`refine_jointly`).  The per-chain fits learn the rotation of N1 only from
+the observed orientations of chain 1's sweep, and that rotation error is multiplied by the
+lever arm of the later chains.  When the later chains' sweeps move the leading joints too
+(fit_offline's rest_sampler), every pose p = p1(q1) + R1(q1) p2(q2) also carries R1 through
+the much more precise positions.  So after the per-chain fits all chains are refitted
+together to every observed pose by alternating least squares: with the other chains fixed
+(orthonormalised), N1(q1) ... Nd(qd) is linear in chain j's weights, and with a rigid prefix
+P the residual T - P Nj S has the norm of P^-1 T - Nj S, whose three rows decouple into
+three least-squares problems sharing one normal matrix (4 p unknowns each).  Positions and
+rotation entries are weighted by the inverse of their residual variances, estimated afresh
+on every pass, so no noise level has to be given (paper8, 1 mm / 0.5 deg noise, 1921
+samples: 0.56 mm instead of 1.2 mm; the weighting alone is worth 0.75 -> 0.56 mm).
+
 Online updates: recursive least squares with exponential forgetting, in information form
 with regularised forgetting:
 
@@ -53,12 +66,14 @@ averages each unknown over a few samples.  The offline data count as R_0 until f
 from typing import Optional, Sequence
 
 import numpy as np
-from scipy.linalg import cho_factor, cho_solve
+from scipy.linalg import cho_factor, cho_solve, LinAlgError
 
+from .decomposition import _product, Decomposition
 from .learner import flatten_poses, unflatten_poses
 from .psom import grid_nodes
+from .se3 import gram_schmidt, invert
 
-__all__ = ['TrigLearner', 'default_forgetting', 'trig_basis']
+__all__ = ['TrigLearner', 'default_forgetting', 'refine_jointly', 'trig_basis']
 
 # Candidate ridge strengths for GCV, relative to the mean eigenvalue of Phi^T Phi.
 _RIDGE_GRID = np.logspace(-12, 2, 29)
@@ -66,6 +81,10 @@ _RIDGE_GRID = np.logspace(-12, 2, 29)
 _PRIOR_INFORMATION = 1e-3
 # Quadrature nodes for the per-joint orthonormalisation.
 _QUADRATURE = 64
+# Joint refinement: passes over all chains, and the relative decrease of the weighted
+# residual below which it stops (ALS converges in about 5 passes on paper8).
+_REFINE_PASSES = 20
+_REFINE_TOLERANCE = 1e-6
 
 
 def default_forgetting(features: int) -> float:
@@ -211,6 +230,33 @@ class TrigLearner:
         floor = self.prior_information
         self.information += max(0.0, floor - lam) * np.eye(p)
 
+    def refit(self, q: np.ndarray, Y: np.ndarray, suffix: np.ndarray,
+              weights: np.ndarray) -> None:
+        """
+        Weighted least squares for the top rows of N(q) S ~ Y, N this chain (one ALS step).
+
+        q (M, k) inputs, Y (M, 4, 4) targets (the observed pose with the rigid chains before
+        this one removed), suffix S (M, 4, 4) the product of the chains after it, weights (4,)
+        per column (three rotation columns, then the position).  Row c of the model is
+        phi^T W_c S with W_c (p, 4), so the three rows share one normal matrix.
+        """
+        phi = self._features(np.atleast_2d(np.asarray(q, dtype=float)))
+        m, p = phi.shape
+        root = np.sqrt(np.asarray(weights, dtype=float))
+        # Z[(f, e), (i, b)] = phi_i[f] S_i[e, b] sqrt(w_b): the design, transposed.
+        Z = (phi[:, :, None, None] * (suffix * root)[:, None, :, :]).reshape(m, 4 * p, 4)
+        Z = np.transpose(Z, (1, 0, 2)).reshape(4 * p, 4 * m)
+        targets = (Y[:, :3, :] * root).transpose(0, 2, 1).reshape(4 * m, 3)
+        try:
+            factor = cho_factor(Z @ Z.T, lower=True, check_finite=False)
+        except LinAlgError:
+            raise ValueError('trig joint refinement: the observed configurations do not '
+                             'determine the chain weights') from None
+        W = cho_solve(factor, Z @ targets, check_finite=False).reshape(p, 4, 3)
+        self.weights = np.transpose(W, (0, 2, 1)).reshape(p, 12)
+        self.information = phi.T @ phi
+        self.information[np.diag_indices(p)] += max(self.ridge_used, self.prior_information)
+
     # -- queries ----------------------------------------------------------------------------
     def predict(self, q: np.ndarray) -> np.ndarray:
         """Raw outputs (N, 4, 4) at inputs (N, k)."""
@@ -271,3 +317,46 @@ class TrigLearner:
         learner.information = info.copy()
         learner.ridge_used = float(arrays.get('ridge_used', 0.0))
         return learner
+
+
+def refine_jointly(decomp: Decomposition, q: np.ndarray, T: np.ndarray,
+                   max_passes: int = _REFINE_PASSES,
+                   tolerance: float = _REFINE_TOLERANCE) -> int:
+    """
+    Refit all trig chains together to every observed pose (alternating least squares).
+
+    q (M, n) and T (M, 4, 4) are all the observed configurations and poses (the sweeps of
+    fit_offline and any others).  Each pass refits chain 1, ..., chain d in turn with the
+    others fixed, weighting positions and rotation entries by the inverse of their residual
+    variances; it stops when a pass lowers the weighted residual by less than `tolerance`
+    (relative) or after `max_passes`.  Returns the number of passes.
+    """
+    if not all(isinstance(c, TrigLearner) for c in decomp.chains):
+        raise ValueError('joint refinement needs trig learners for every chain')
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    T = np.asarray(T, dtype=float)
+    if q.shape != (len(T), decomp.n_joints) or T.shape[1:] != (4, 4):
+        raise ValueError(f'joint refinement needs q (M, {decomp.n_joints}) and T (M, 4, 4), '
+                         f'got {q.shape} and {T.shape}')
+    eye = np.broadcast_to(np.eye(4), (len(q), 4, 4))
+    for passes in range(1, max_passes + 1):
+        outputs = decomp.chain_outputs(q)
+        residual = T - _product(outputs)
+        # Floors keep the weights finite when the fit is already exact (noise-free data).
+        tiny = np.finfo(float).tiny
+        weights = 1.0 / np.maximum([np.mean(residual[:, :3, :3] ** 2)] * 3
+                                   + [np.mean(residual[:, :3, 3] ** 2)], tiny)
+        before = _weighted_cost(residual, weights)
+        for j, chain in enumerate(decomp.chains):
+            prefix = _product([eye] + outputs[:j])
+            suffix = _product([eye] + outputs[j + 1:])
+            chain.refit(q[:, decomp.slices[j]], invert(prefix) @ T, suffix, weights)
+            outputs[j] = gram_schmidt(chain.predict(q[:, decomp.slices[j]]))
+        after = _weighted_cost(T - _product(outputs), weights)
+        if before - after <= tolerance * before:
+            break
+    return passes
+
+
+def _weighted_cost(residual: np.ndarray, weights: np.ndarray) -> float:
+    return float(np.sum(residual[:, :3, :] ** 2 * weights))
