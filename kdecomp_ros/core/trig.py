@@ -35,7 +35,7 @@ P the residual T - P Nj S has the norm of P^-1 T - Nj S, whose three rows decoup
 three least-squares problems sharing one normal matrix (4 p unknowns each).  Positions and
 rotation entries are weighted by the inverse of their residual variances, estimated afresh
 on every pass, so no noise level has to be given (paper8, 1 mm / 0.5 deg noise, 1921
-samples: 0.56 mm instead of 1.2 mm; the weighting alone is worth 0.75 -> 0.56 mm).
+samples: 0.62 mm instead of 1.22 mm, docs/LEARNERS.md).
 
 Online updates: recursive least squares with exponential forgetting, in information form
 with regularised forgetting:
