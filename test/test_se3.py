@@ -54,3 +54,23 @@ def test_rotation_angle(angle):
     from scipy.spatial.transform import Rotation
     R = Rotation.from_rotvec(axis * angle).as_matrix()
     assert se3.rotation_angle(np.eye(3), R) == pytest.approx(angle, abs=1e-8)
+
+
+def test_quaternions_match_scipy_and_survive_every_branch():
+    from scipy.spatial.transform import Rotation
+    rng = np.random.default_rng(4)
+    R = se3.random_rotations(2.0, 200, rng)
+    # Rotations by pi about each axis exercise the x, y and z branches of Shepperd's method.
+    R = np.concatenate([R, np.diag([1.0, -1, -1])[None], np.diag([-1.0, 1, -1])[None],
+                        np.diag([-1.0, -1, 1])[None], np.eye(3)[None]])
+    q = se3.quaternion_from_rotation(R)
+    reference = Rotation.from_matrix(R).as_quat()
+    reference *= np.where(reference[:, 3:] < 0, -1.0, 1.0)
+    same = np.minimum(np.abs(q - reference).max(axis=1), np.abs(q + reference).max(axis=1))
+    assert same.max() < 1e-12
+    assert np.allclose(se3.rotation_from_quaternion(q), R, atol=1e-12)
+    assert np.allclose(se3.rotation_from_quaternion(2.5 * q), R, atol=1e-12)
+    # The single-matrix path (one pose per message in the nodes) agrees with the batch one.
+    single = np.stack([se3.quaternion_from_rotation(Ri) for Ri in R])
+    same = np.minimum(np.abs(single - q).max(axis=1), np.abs(single + q).max(axis=1))
+    assert same.max() < 1e-12

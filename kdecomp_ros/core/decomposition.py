@@ -16,7 +16,7 @@ import numpy as np
 
 from .se3 import gram_schmidt, gram_schmidt_tangent
 
-__all__ = ['Decomposition', 'VARIANTS', 'parse_split', 'split_chains']
+__all__ = ['compose', 'Decomposition', 'VARIANTS', 'parse_split', 'split_chains']
 
 VARIANTS = ('K', 'L')
 
@@ -98,7 +98,7 @@ class Decomposition:
 
     def predict(self, q: np.ndarray) -> np.ndarray:
         """Learned forward kinematics (N, 4, 4) = N1(q1) ... Nd(qd) (eq. 8)."""
-        return _product(self.chain_outputs(q))
+        return compose(self.chain_outputs(q))
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """
@@ -125,7 +125,8 @@ class Decomposition:
         return np.concatenate(parts, axis=1)
 
 
-def _product(factors: List[np.ndarray]) -> np.ndarray:
+def compose(factors: List[np.ndarray]) -> np.ndarray:
+    """Return the product N1 ... Nd of chain outputs (batches of 4x4 transforms)."""
     out = factors[0]
     for f in factors[1:]:
         out = out @ f

@@ -8,6 +8,7 @@ Widrow-Hoff rule of eq. 17), written in the normalised form in which learning ra
 the output at the presented input equal the presented sample.
 """
 
+import functools
 from typing import Sequence
 
 import numpy as np
@@ -46,6 +47,13 @@ def grid_nodes(lower: float, upper: float, count: int, spacing: str) -> np.ndarr
     return nodes
 
 
+@functools.lru_cache(maxsize=None)
+def _eye(m: int) -> np.ndarray:
+    eye = np.eye(m)
+    eye.setflags(write=False)
+    return eye
+
+
 def _inverse_differences(nodes: np.ndarray) -> np.ndarray:
     """1 / (x_a - x_c) for a != c, 0 on the diagonal: shape (m, m)."""
     denom = nodes[:, None] - nodes[None, :]
@@ -63,7 +71,7 @@ def lagrange_basis(nodes: np.ndarray, x: np.ndarray, inv_diff: np.ndarray = None
         inv_diff = _inverse_differences(nodes)
     ratio = (x[:, None, None] - nodes[None, None, :]) * inv_diff[None]
     # The diagonal of inv_diff is 0, so adding the identity makes each c = a factor 1.
-    return (ratio + np.eye(len(nodes))).prod(axis=2)
+    return (ratio + _eye(len(nodes))).prod(axis=2)
 
 
 def lagrange_basis_derivative(nodes: np.ndarray, x: np.ndarray) -> np.ndarray:

@@ -7,6 +7,8 @@ part of every output with Gram-Schmidt before it is composed or inverted; `gram_
 and its derivative `gram_schmidt_tangent` do that here.
 """
 
+import math
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -17,8 +19,10 @@ __all__ = [
     'invert',
     'matrix_from_pose',
     'pose_from_matrix',
+    'quaternion_from_rotation',
     'random_rotations',
     'rotation_angle',
+    'rotation_from_quaternion',
     'translation',
 ]
 
@@ -57,7 +61,7 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _normalise(v: np.ndarray):
-    norm = np.linalg.norm(v, axis=-1, keepdims=True)
+    norm = np.sqrt(np.sum(v * v, axis=-1, keepdims=True))
     return v / norm, norm
 
 
@@ -124,20 +128,92 @@ def random_rotations(std_rad: float, count: int, rng: np.random.Generator) -> np
     return Rotation.from_rotvec(rng.normal(0.0, std_rad, size=(count, 3))).as_matrix()
 
 
+def quaternion_from_rotation(R: np.ndarray) -> np.ndarray:
+    """
+    Convert rotation matrices (..., 3, 3) to unit quaternions (..., 4) in (x, y, z, w), w >= 0.
+
+    Plain NumPy (Shepperd's method: take the largest of w, x, y, z from the diagonal, the
+    rest from the off-diagonal terms), because scipy's Rotation costs ~100 us per call and
+    the nodes convert one pose per message.
+    """
+    R = np.asarray(R, dtype=float)
+    if R.shape == (3, 3):
+        return _quaternion_from_one_rotation(R)
+    m00, m11, m22 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
+    # 4 * each component squared; the largest one is computed directly, stably.
+    cand = np.stack([1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22,
+                     1 + m00 + m11 + m22], axis=-1)
+    k = cand.argmax(axis=-1)
+    t = np.take_along_axis(cand, k[..., None], axis=-1)[..., 0]
+    s = 0.5 / np.sqrt(np.maximum(t, 1e-300))
+    d21, d12 = R[..., 2, 1], R[..., 1, 2]
+    d02, d20 = R[..., 0, 2], R[..., 2, 0]
+    d10, d01 = R[..., 1, 0], R[..., 0, 1]
+    q = np.empty(R.shape[:-2] + (4,))
+    rows = {
+        0: (t, d01 + d10, d02 + d20, d21 - d12),
+        1: (d01 + d10, t, d12 + d21, d02 - d20),
+        2: (d02 + d20, d12 + d21, t, d10 - d01),
+        3: (d21 - d12, d02 - d20, d10 - d01, t),
+    }
+    for case, comps in rows.items():
+        mask = k == case
+        if np.any(mask):
+            q[mask] = np.stack([c[mask] for c in comps], axis=-1) * s[mask][..., None]
+    q *= np.where(q[..., 3:] < 0, -1.0, 1.0)
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def _quaternion_from_one_rotation(R: np.ndarray) -> np.ndarray:
+    """Shepperd's method for a single matrix, in Python floats (the per-message case)."""
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = R.tolist()
+    trace = m00 + m11 + m22
+    if trace >= max(m00, m11, m22):
+        w = 0.5 * math.sqrt(max(1.0 + trace, 0.0))
+        q = ((m21 - m12) / (4 * w), (m02 - m20) / (4 * w), (m10 - m01) / (4 * w), w)
+    elif m00 >= m11 and m00 >= m22:
+        x = 0.5 * math.sqrt(max(1.0 + m00 - m11 - m22, 0.0))
+        q = (x, (m01 + m10) / (4 * x), (m02 + m20) / (4 * x), (m21 - m12) / (4 * x))
+    elif m11 >= m22:
+        y = 0.5 * math.sqrt(max(1.0 - m00 + m11 - m22, 0.0))
+        q = ((m01 + m10) / (4 * y), y, (m12 + m21) / (4 * y), (m02 - m20) / (4 * y))
+    else:
+        z = 0.5 * math.sqrt(max(1.0 - m00 - m11 + m22, 0.0))
+        q = ((m02 + m20) / (4 * z), (m12 + m21) / (4 * z), z, (m10 - m01) / (4 * z))
+    out = np.array(q)
+    if out[3] < 0:
+        out = -out
+    return out / math.sqrt(float(out @ out))
+
+
+def rotation_from_quaternion(quaternion: np.ndarray) -> np.ndarray:
+    """Convert quaternions (..., 4) in (x, y, z, w) to rotation matrices; normalised first."""
+    q = np.asarray(quaternion, dtype=float)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    R = np.empty(q.shape[:-1] + (3, 3))
+    R[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    R[..., 0, 1] = 2 * (x * y - z * w)
+    R[..., 0, 2] = 2 * (x * z + y * w)
+    R[..., 1, 0] = 2 * (x * y + z * w)
+    R[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    R[..., 1, 2] = 2 * (y * z - x * w)
+    R[..., 2, 0] = 2 * (x * z - y * w)
+    R[..., 2, 1] = 2 * (y * z + x * w)
+    R[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return R
+
+
 def pose_from_matrix(T: np.ndarray):
     """Split transforms into positions (..., 3) and quaternions (..., 4) in (x, y, z, w)."""
     T = np.asarray(T, dtype=float)
-    flat = T.reshape(-1, 4, 4)
-    quat = Rotation.from_matrix(flat[:, :3, :3]).as_quat()
-    return T[..., :3, 3].copy(), quat.reshape(*T.shape[:-2], 4)
+    return T[..., :3, 3].copy(), quaternion_from_rotation(T[..., :3, :3])
 
 
 def matrix_from_pose(position, quaternion) -> np.ndarray:
-    """Build transforms from positions (..., 3) and unit quaternions (..., 4) in (x, y, z, w)."""
+    """Build transforms from positions (..., 3) and quaternions (..., 4) in (x, y, z, w)."""
     position = np.asarray(position, dtype=float)
-    quaternion = np.asarray(quaternion, dtype=float)
     out = identity(*position.shape[:-1])
-    out[..., :3, :3] = Rotation.from_quat(quaternion.reshape(-1, 4)).as_matrix().reshape(
-        *quaternion.shape[:-1], 3, 3)
+    out[..., :3, :3] = rotation_from_quaternion(quaternion)
     out[..., :3, 3] = position
     return out

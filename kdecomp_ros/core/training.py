@@ -17,7 +17,7 @@ from typing import Callable, List, Optional, Sequence
 import numpy as np
 
 from .arm import Arm
-from .decomposition import _product, Decomposition
+from .decomposition import compose, Decomposition
 from .se3 import invert
 
 __all__ = ['MODES', 'OfflineReport', 'chain_targets', 'default_rates', 'fit_offline',
@@ -84,7 +84,7 @@ def fit_offline(decomp: Decomposition, arm: Arm,
                 ref_pose = arm.observe(decomp.reference[None])[0]
                 report.reference_samples += 1
             if varied:
-                head = _product(decomp.chain_outputs(q)[:j])
+                head = compose(decomp.chain_outputs(q)[:j])
                 target = invert(head) @ T
             elif decomp.variant == 'K':
                 target = invert(ref_pose) @ T
@@ -136,13 +136,20 @@ def chain_targets(decomp: Decomposition, q: np.ndarray, T: np.ndarray,
 
 
 def learn_sample(decomp: Decomposition, q: np.ndarray, T: np.ndarray, mode: str = 'concurrent',
-                 rates: Optional[Sequence[float]] = None) -> None:
-    """One online step: all targets are computed before any chain is updated (Algorithm 3)."""
+                 rates: Optional[Sequence[float]] = None,
+                 outputs: Optional[List[np.ndarray]] = None) -> None:
+    """
+    One online step: all targets are computed before any chain is updated (Algorithm 3).
+
+    `outputs` may pass the orthonormalised chain outputs at q, each (4, 4), when the caller
+    has just computed them with the current model (the learner node predicts every joint
+    state before learning from it).
+    """
     chains = learning_chains(mode, decomp.d)
     if not chains:
         return
     rates = default_rates(mode, decomp.d) if rates is None else rates
     q = np.asarray(q, dtype=float)
-    targets = chain_targets(decomp, q, T)
+    targets = chain_targets(decomp, q, T, outputs)
     for j in chains:
         decomp.chains[j].learn(q[decomp.slices[j]], targets[j], rates[j])

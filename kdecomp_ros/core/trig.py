@@ -68,7 +68,7 @@ from typing import Optional, Sequence
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve, LinAlgError
 
-from .decomposition import _product, Decomposition
+from .decomposition import compose, Decomposition
 from .learner import flatten_poses, unflatten_poses
 from .psom import grid_nodes
 from .se3 import gram_schmidt, invert
@@ -341,18 +341,18 @@ def refine_jointly(decomp: Decomposition, q: np.ndarray, T: np.ndarray,
     eye = np.broadcast_to(np.eye(4), (len(q), 4, 4))
     for passes in range(1, max_passes + 1):
         outputs = decomp.chain_outputs(q)
-        residual = T - _product(outputs)
+        residual = T - compose(outputs)
         # Floors keep the weights finite when the fit is already exact (noise-free data).
         tiny = np.finfo(float).tiny
         weights = 1.0 / np.maximum([np.mean(residual[:, :3, :3] ** 2)] * 3
                                    + [np.mean(residual[:, :3, 3] ** 2)], tiny)
         before = _weighted_cost(residual, weights)
         for j, chain in enumerate(decomp.chains):
-            prefix = _product([eye] + outputs[:j])
-            suffix = _product([eye] + outputs[j + 1:])
+            prefix = compose([eye] + outputs[:j])
+            suffix = compose([eye] + outputs[j + 1:])
             chain.refit(q[:, decomp.slices[j]], invert(prefix) @ T, suffix, weights)
             outputs[j] = gram_schmidt(chain.predict(q[:, decomp.slices[j]]))
-        after = _weighted_cost(T - _product(outputs), weights)
+        after = _weighted_cost(T - compose(outputs), weights)
         if before - after <= tolerance * before:
             break
     return passes

@@ -18,12 +18,14 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray, PoseStamped
 import numpy as np
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
+from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
+from ..core.decomposition import compose
 from ..core.factory import LEARNER_TYPES, make_decomposition
 from ..core.model_io import load_model, ModelFileError, save_model
 from ..core.se3 import identity
@@ -85,6 +87,14 @@ SPECS = [
 ]
 
 
+def _run_into(future: Future, function, *args) -> None:
+    """Call function(*args) and put its result, or its ArmTimeout, into `future`."""
+    try:
+        future.set_result(function(*args))
+    except ArmTimeout as exc:
+        future.set_exception(exc)
+
+
 class Learner(Node):
     """The learner node: one decomposition, learned offline and online."""
 
@@ -97,36 +107,33 @@ class Learner(Node):
         self._check_mode(p['mode'], p['learning_rate'])
         self._trained = False
         self._load_model()
-        self._model_lock = threading.Lock()
         self._phase = 'online' if self._trained else 'idle'
-        self._phase_lock = threading.Lock()
         self._arm = None
         self.sync = StampSync(int(p['sync_tolerance'] * 1e9), int(p['max_future_stamp'] * 1e9),
                               jump_ns=int(p['clock_jump_threshold'] * 1e9))
         self.learned = 0
+        # Chain outputs of the newest prediction, reused when its pair is learned (if the
+        # model has not changed since): (stamp, model version, outputs).
+        self._version = 0
+        self._prediction = (None, -1, None)
         self.predictions = 0
         self.rejected = {}
         self._learned_at_last_status = (0, time.monotonic())
 
-        samples = MutuallyExclusiveCallbackGroup()
         self.predicted_pub = self.create_publisher(PoseStamped, '~/predicted_pose', qos.SAMPLES)
         self.command_pub = self.create_publisher(JointState, 'joint_command', qos.COMMAND)
         self.answer_pub = self.create_publisher(PoseArray, '~/fk_answer', qos.QUERY)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
-        self.create_subscription(JointState, 'joint_states', self._on_joints, qos.SAMPLES,
-                                 callback_group=samples)
-        self.create_subscription(PoseStamped, 'end_effector_pose', self._on_pose, qos.SAMPLES,
-                                 callback_group=samples)
-        self.create_subscription(JointTrajectory, '~/fk_query', self._on_query, qos.QUERY,
-                                 callback_group=MutuallyExclusiveCallbackGroup())
-        # Reentrant, so that a second call while the phase runs is answered (refused) at once.
+        self.create_subscription(JointState, 'joint_states', self._on_joints, qos.SAMPLES)
+        self.create_subscription(PoseStamped, 'end_effector_pose', self._on_pose, qos.SAMPLES)
+        self.create_subscription(JointTrajectory, '~/fk_query', self._on_query, qos.QUERY)
+        # Reentrant: its pending coroutine must not hold the default (mutually exclusive)
+        # group that the samples need, and a second call is answered (refused) at once.
         self.create_service(Trigger, '~/start_offline_phase', self._on_start_offline,
                             callback_group=ReentrantCallbackGroup())
-        self.create_service(Trigger, '~/save_model', self._on_save,
-                            callback_group=MutuallyExclusiveCallbackGroup())
+        self.create_service(Trigger, '~/save_model', self._on_save)
         on_set_parameters(self, SPECS, self._apply)
-        self.create_timer(p['diagnostics_period'], self._publish_status,
-                          callback_group=MutuallyExclusiveCallbackGroup())
+        self.create_timer(p['diagnostics_period'], self._publish_status)
         self.get_logger().info(f'{self._decomp.kind} decomposition, chains of '
                                f'{self._decomp.sizes} joints, phase {self._phase}, mode '
                                f'{p["mode"]}')
@@ -196,13 +203,20 @@ class Learner(Node):
 
     def _predict(self, q: np.ndarray) -> np.ndarray:
         """Model poses (N, 4, 4); an untrained offline-only learner answers identities."""
-        with self._model_lock:
-            try:
-                return self._decomp.predict(q)
-            except RuntimeError:
-                if self._trained:
-                    raise
-                return identity(len(q))
+        try:
+            return self._decomp.predict(q)
+        except RuntimeError:
+            if self._trained:
+                raise
+            return identity(len(q))
+
+    def _predict_joint_state(self, stamp: int, q: np.ndarray) -> np.ndarray:
+        """Predict one joint state (1, 4, 4), keeping the chain outputs for learning."""
+        if not self._trained:
+            return self._predict(q[None])
+        outputs = self._decomp.chain_outputs(q[None])
+        self._prediction = (stamp, self._version, [o[0] for o in outputs])
+        return compose(outputs)
 
     # -- samples -------------------------------------------------------------------------
 
@@ -223,7 +237,7 @@ class Learner(Node):
         except InvalidMessage as exc:
             self._reject('joint_states', exc)
             return
-        out = PoseStamped(pose=pose_msgs_from_matrices(self._predict(q[None]))[0])
+        out = PoseStamped(pose=pose_msgs_from_matrices(self._predict_joint_state(stamp, q))[0])
         out.header.stamp = msg.header.stamp
         out.header.frame_id = self.params['base_frame']
         self.predicted_pub.publish(out)
@@ -254,9 +268,9 @@ class Learner(Node):
                 ('joint_state_without_pose', 'pose_without_joint_state')[dropped_stream],
                 f'stamp {dropped_stamp} ns'))
         if result.pair is not None:
-            self._learn(result.pair.first, result.pair.second)
+            self._learn(result.pair.stamp, result.pair.first, result.pair.second)
 
-    def _learn(self, q: np.ndarray, T: np.ndarray) -> None:
+    def _learn(self, stamp: int, q: np.ndarray, T: np.ndarray) -> None:
         arm = self._arm
         if arm is not None:              # offline phase: observations go to the arm only
             arm.offer(q, T)
@@ -264,8 +278,11 @@ class Learner(Node):
         mode = self.params['mode']
         if mode == 'frozen' or self._phase != 'online':
             return
-        with self._model_lock:
-            learn_sample(self._decomp, q, T, mode, self.params['learning_rate'] or None)
+        cached_stamp, version, outputs = self._prediction
+        if cached_stamp != stamp or version != self._version:
+            outputs = None
+        learn_sample(self._decomp, q, T, mode, self.params['learning_rate'] or None, outputs)
+        self._version += 1
         self.learned += 1
 
     # -- services, queries, parameters ---------------------------------------------------
@@ -275,35 +292,43 @@ class Learner(Node):
         msg.header.stamp = self.get_clock().now().to_msg()
         self.command_pub.publish(msg)
 
-    def _on_start_offline(self, request, response):
-        with self._phase_lock:
-            if self._arm is not None:
-                response.success = False
-                response.message = 'offline phase already running'
-                return response
-            p = self.params
-            self._arm = RosArm(self._publish_command, p['settle_tolerance'],
-                               p['settle_timeout'])
-            previous, self._phase = self._phase, 'offline'
+    async def _on_start_offline(self, request, response):
+        """
+        Run Algorithms 1-2 in a worker thread and answer when it is done.
+
+        The callback is a coroutine: while it awaits the worker, the single-threaded
+        executor goes on delivering the samples the worker waits for, and answers (refuses)
+        a second call at once.  (A MultiThreadedExecutor would do the same at ~10x the CPU
+        per message in rclpy.)
+        """
+        if self._arm is not None:
+            response.success = False
+            response.message = 'offline phase already running'
+            return response
+        p = self.params
+        self._arm = RosArm(self._publish_command, p['settle_tolerance'],
+                           p['settle_timeout'])
+        previous, self._phase = self._phase, 'offline'
         self.get_logger().info('offline phase started')
         start = time.monotonic()
         decomp, arm = self._new_decomposition(), self._arm
+        done = Future()
+        threading.Thread(target=_run_into, args=(done, fit_offline, decomp, arm),
+                         daemon=True).start()
         try:
-            report = fit_offline(decomp, arm)
+            report = await done
         except ArmTimeout as exc:
-            with self._phase_lock:
-                self._arm, self._phase = None, previous
+            self._arm, self._phase = None, previous
             response.success = False
             response.message = (f'offline phase failed after {arm.samples} observations: '
                                 f'{exc}')
             self.get_logger().error(response.message)
             return response
         seconds = time.monotonic() - start
-        with self._model_lock:
-            self._decomp = decomp
-            self._trained = True
-        with self._phase_lock:
-            self._arm, self._phase = None, 'online'
+        self._decomp = decomp
+        self._trained = True
+        self._version += 1
+        self._arm, self._phase = None, 'online'
         response.success = True
         response.message = (f'samples per chain {report.samples_per_chain}, reference samples '
                             f'{report.reference_samples}, total {report.samples}, '
@@ -317,8 +342,7 @@ class Learner(Node):
             response.success, response.message = False, 'model_path is empty'
             return response
         try:
-            with self._model_lock:
-                save_model(path, self._decomp)
+            save_model(path, self._decomp)
         except OSError as exc:
             response.success, response.message = False, f'cannot write {path}: {exc}'
             return response
@@ -367,7 +391,7 @@ class Learner(Node):
 
 def main(args=None) -> int:
     """Run the learner; exit status 1 when it cannot start (bad parameter or model file)."""
-    return run_node(Learner, 'learner', args, threads=4)
+    return run_node(Learner, 'learner', args)
 
 
 if __name__ == '__main__':
