@@ -5,6 +5,7 @@ from pathlib import Path
 from ..analysis.bag_data import read_bag
 from ..analysis.plots import plot_all
 from ..analysis.report import format_table, segment_rows, write_report
+from ..recording.recover import needs_recovery, recover
 
 NAME = 'analyze'
 HELP = 'turn a recorded bag (recorder / kdecomp demo) into plots and report.md'
@@ -17,8 +18,16 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    """Analyse the bag and print the summary table."""
-    data = read_bag(args.bag)
+    """Analyse the bag (recovered first if its recorder was killed); print the summary."""
+    bag = args.bag
+    if needs_recovery(bag):
+        args.out.mkdir(parents=True, exist_ok=True)
+        bag = args.out / 'recovered_bag'
+        report = recover(args.bag, bag)
+        print(f'{args.bag} was not finalised (recorder killed?): recovered '
+              f'{report.messages} messages to {bag}'
+              + (f'; {report.end}' if report.torn_tail else ''))
+    data = read_bag(bag)
     plots = plot_all(data, args.out)
     report = write_report(data, plots, args.out)
     print(format_table(segment_rows(data), markdown=False))

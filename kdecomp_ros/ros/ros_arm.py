@@ -35,6 +35,7 @@ class RosArm:
         self._pose: Optional[np.ndarray] = None
         self._seen = 0                # pairs offered since the current target was set
         self._last_q: Optional[np.ndarray] = None
+        self._last_offer = 0.0          # time.monotonic() of the newest pair
         self.samples = 0
 
     def offer(self, q: np.ndarray, T: np.ndarray) -> None:
@@ -42,6 +43,7 @@ class RosArm:
         with self._cond:
             self._seen += 1
             self._last_q = q
+            self._last_offer = time.monotonic()
             if (self._target is not None and self._pose is None
                     and np.max(np.abs(q - self._target)) <= self.settle_tolerance):
                 self._pose = np.array(T, dtype=float)
@@ -63,6 +65,12 @@ class RosArm:
                     if self._seen == 0:
                         raise ArmTimeout('no synchronised joint_states/end_effector_pose pair '
                                          f'arrived within {self.settle_timeout:g} s')
+                    silent = now - self._last_offer
+                    if silent > min(1.0, self.settle_timeout / 2):
+                        # Not a slow arm: one that vanished (killed, unplugged) mid-move.
+                        raise ArmTimeout('the arm stopped publishing: no synchronised '
+                                         'joint_states/end_effector_pose pair for the last '
+                                         f'{silent:.1f} s')
                     raise ArmTimeout(f'arm did not settle within {self.settle_tolerance:g} rad '
                                      f'of {np.round(target, 4).tolist()} within '
                                      f'{self.settle_timeout:g} s (last reported '

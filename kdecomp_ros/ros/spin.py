@@ -4,11 +4,16 @@ The common `main()` of the nodes: init, build, spin, shut down, exit status.
 SIGINT and SIGTERM stop the node cleanly (exit status 0).  rclpy's own signal handlers are
 not installed: they shut the context down from the signal handler while the executor may be
 inside `take_message`, which then fails with `RuntimeError: Unable to convert call argument`
-(a race that made nodes exit 1 with a traceback on SIGINT).  Here a signal only sets a flag;
-the executor loop sees it within `_POLL` seconds, stops, and only then are the node and the
-context destroyed, in that order, from the main thread.
+(a race that made nodes exit 1 with a traceback on SIGINT).  Here a stop signal, whichever
+thread the kernel hands it to, is written by Python's C-level handler to a wakeup pipe; a
+watcher thread reading that pipe completes a future.  The main thread spins until that
+future completes (this wakes the executor even when no callback is ready, e.g. under
+use_sim_time without /clock, where a flag checked between callbacks would never be seen),
+lets running callbacks finish (up to `_DRAIN` s), and only then destroys the node and the
+context, in that order.
 """
 
+import os
 import signal
 import threading
 from typing import Callable, Optional
@@ -18,13 +23,13 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.logging import get_logger
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
 from .params import ParameterError
 
 __all__ = ['run_node', 'STOP_SIGNALS']
 
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
-_POLL = 0.1             # s: longest delay between a stop signal and the end of spinning
+STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 _DRAIN = 2.0            # s: how long running callbacks may take to finish at a stop
 
 
@@ -39,9 +44,16 @@ def run_node(make_node: Callable[[], object], name: str, args=None, threads: int
     threads.  `finalise(node)` runs after spinning stopped, before the node is destroyed
     (the recorder closes its bag there).
     """
+    stop = Future()
+    read_fd, write_fd = os.pipe()
+    os.set_blocking(write_fd, False)
+    old_wakeup = signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
+    # A Python-level handler must exist for the C handler to write the pipe; it does nothing.
+    previous = {s: signal.signal(s, lambda *_: None) for s in STOP_SIGNALS}
+    threading.Thread(target=lambda: stop.set_result(os.read(read_fd, 1)),
+                     name='stop_signals', daemon=True).start()
+
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    stop = threading.Event()
-    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in STOP_SIGNALS}
     node = None
     try:
         try:
@@ -53,8 +65,7 @@ def run_node(make_node: Callable[[], object], name: str, args=None, threads: int
                     else SingleThreadedExecutor())
         executor.add_node(node)
         try:
-            while not stop.is_set() and rclpy.ok():
-                executor.spin_once(timeout_sec=_POLL)
+            executor.spin_until_future_complete(stop)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         finally:
@@ -66,5 +77,6 @@ def run_node(make_node: Callable[[], object], name: str, args=None, threads: int
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        signal.set_wakeup_fd(old_wakeup)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
