@@ -40,5 +40,12 @@ learner:
     settle_tolerance: 0.0001
     # Offline phase: longest wait for a settled observation of one target, s.
     settle_timeout: 5.0
+    # IK on ~/ik_goal: damped-least-squares restarts (the first from the newest joint state).
+    ik_restarts: 8
+    # IK: weight of the orientation error, m/rad (0: position only).
+    ik_orientation_weight: 0.5
+    # IK: a solution whose model position residual exceeds this (m) is answered as the best
+    # found and logged as unreachable.
+    ik_tolerance: 0.0001
     # Period of the /diagnostics status, s.
     diagnostics_period: 1.0

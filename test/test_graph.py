@@ -13,6 +13,7 @@ test set read from a recorded MCAP bag.
 
 import time
 
+from geometry_msgs.msg import PoseStamped
 from graph_helpers import allocate_domain_id, GraphClient, NodeGroup, status_values
 from kdecomp_ros.core.arm import SimulatedArm
 from kdecomp_ros.core.factory import make_decomposition
@@ -21,6 +22,7 @@ from kdecomp_ros.core.model_io import save_model
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.training import fit_offline
 from kdecomp_ros.ros import qos
+from kdecomp_ros.ros.conversions import pose_msgs_from_matrices, stamp_from_ns, stamp_ns
 import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
@@ -115,6 +117,39 @@ def test_restarted_learner_with_saved_model_has_the_same_error(graph):
     assert abs(mean_mm(status) - before) < 1e-6
     learner = status_values(client.wait_for_status('learner: learner', timeout=10))
     assert learner['phase'] == 'online' and learner['mode'] == 'frozen'
+
+
+def test_ik_goals_are_answered_from_the_learned_model(graph):
+    client, robot = graph['client'], load_robot('paper5')
+    node = client.node
+    answers = {}
+    node.create_subscription(JointState, 'learner/ik_solution',
+                             lambda m: answers.__setitem__(stamp_ns(m.header.stamp), m),
+                             qos.QUERY)
+    goals = node.create_publisher(PoseStamped, 'learner/ik_goal', qos.QUERY)
+    deadline = time.monotonic() + 20
+    while goals.get_subscription_count() == 0:
+        assert time.monotonic() < deadline, 'learner never subscribed to ~/ik_goal'
+        time.sleep(0.1)
+    q_goal = robot.random_configurations(5, np.random.default_rng(9))
+    targets = robot.fk(q_goal)
+    targets = np.concatenate([targets, targets[:1]])
+    targets[-1, :3, 3] = [10.0, 0.0, 0.0]               # far out of reach
+    for i, T in enumerate(targets):
+        msg = PoseStamped(pose=pose_msgs_from_matrices(T[None])[0])
+        msg.header.stamp = stamp_from_ns(1_000 + i)
+        msg.header.frame_id = 'base'
+        goals.publish(msg)
+    deadline = time.monotonic() + 20
+    while len(answers) < len(targets):
+        assert time.monotonic() < deadline, f'{len(answers)} of {len(targets)} IK answers'
+        time.sleep(0.05)
+    q = np.array([answers[1_000 + i].position for i in range(len(targets))])
+    assert np.all(q >= robot.lower - 1e-12) and np.all(q <= robot.upper + 1e-12)
+    # The true error of the solutions: the learned model is accurate to ~0.1 mm.
+    true_error_mm = np.linalg.norm(robot.fk(q[:-1])[:, :3, 3] - targets[:-1, :3, 3], axis=1)
+    assert true_error_mm.max() < 2.0, true_error_mm
+    assert answers[1_005].name == robot.joint_names
 
 
 def test_tool_offset_is_learned_by_n2_only_within_1000_samples(graph):

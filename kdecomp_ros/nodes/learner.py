@@ -27,6 +27,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ..core.decomposition import compose
 from ..core.factory import LEARNER_TYPES, make_decomposition
+from ..core.ik import solve_ik
 from ..core.model_io import load_model, ModelFileError, save_model
 from ..core.se3 import identity
 from ..core.training import fit_offline, learn_sample, MODES
@@ -82,6 +83,12 @@ SPECS = [
               'commanded target of an observation that counts, rad.', as_float(0.0)),
     ParamSpec('settle_timeout', 5.0, 'Offline phase: longest wait for a settled observation '
               'of one target, s.', as_float(0.0, low_open=True)),
+    ParamSpec('ik_restarts', 8, 'IK on ~/ik_goal: damped-least-squares restarts (the first '
+              'from the newest joint state).', as_int(1)),
+    ParamSpec('ik_orientation_weight', 0.5, 'IK: weight of the orientation error, m/rad (0: '
+              'position only).', as_float(0.0)),
+    ParamSpec('ik_tolerance', 1e-4, 'IK: a solution whose model position residual exceeds this '
+              '(m) is answered as the best found and logged as unreachable.', as_float(0.0)),
     ParamSpec('diagnostics_period', 1.0, 'Period of the /diagnostics status, s.',
               as_float(0.0, low_open=True)),
 ]
@@ -124,6 +131,9 @@ class Learner(Node):
         self.command_pub = self.create_publisher(JointState, 'joint_command', qos.COMMAND)
         self.answer_pub = self.create_publisher(PoseArray, '~/fk_answer', qos.QUERY)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
+        self.ik_pub = self.create_publisher(JointState, '~/ik_solution', qos.QUERY)
+        self.create_subscription(PoseStamped, '~/ik_goal', self._on_ik_goal, qos.QUERY)
+        self._last_q = None
         self.create_subscription(JointState, 'joint_states', self._on_joints, qos.SAMPLES)
         self.create_subscription(PoseStamped, 'end_effector_pose', self._on_pose, qos.SAMPLES)
         self.create_subscription(JointTrajectory, '~/fk_query', self._on_query, qos.QUERY)
@@ -237,6 +247,7 @@ class Learner(Node):
         except InvalidMessage as exc:
             self._reject('joint_states', exc)
             return
+        self._last_q = q
         out = PoseStamped(pose=pose_msgs_from_matrices(self._predict_joint_state(stamp, q))[0])
         out.header.stamp = msg.header.stamp
         out.header.frame_id = self.params['base_frame']
@@ -356,6 +367,29 @@ class Learner(Node):
             self._reject('fk_query', exc)
             return
         self.answer_pub.publish(answer_msg(msg, self._predict(q), self.params['base_frame']))
+
+    def _on_ik_goal(self, msg: PoseStamped) -> None:
+        """Solve IK on the learned model (eq. 12 Jacobian); answer with the same stamp."""
+        try:
+            T_goal = check_pose(msg, self.params['base_frame'],
+                                self.params['quaternion_tolerance'])
+        except InvalidMessage as exc:
+            self._reject('ik_goal', exc)
+            return
+        p = self.params
+        result = solve_ik(self._decomp, T_goal, self._decomp.lower, self._decomp.upper,
+                          restarts=p['ik_restarts'], q0=self._last_q,
+                          orientation_weight=p['ik_orientation_weight'],
+                          position_tolerance=p['ik_tolerance'])
+        answer = JointState(name=self.joints.names, position=result.q.tolist())
+        answer.header.stamp = msg.header.stamp
+        self.ik_pub.publish(answer)
+        if result.position_residual_m > p['ik_tolerance']:
+            self.get_logger().warning(
+                f'ik_goal unreachable on the learned model: best residual '
+                f'{result.position_residual_m * 1000:.3g} mm, '
+                f'{np.degrees(result.orientation_residual_rad):.3g} deg',
+                throttle_duration_sec=1.0)
 
     def _apply(self, changes):
         mode = changes.get('mode', self.params['mode'])
