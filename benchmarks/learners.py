@@ -23,6 +23,7 @@ from kdecomp_ros.core.metrics import pose_errors
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.training import fit_offline, learn_sample
 import numpy as np
+from timing import median_seconds
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / 'docs' / 'LEARNERS.md'
@@ -43,15 +44,6 @@ def _table(header, rows) -> str:
 
 def _fmt(x: float) -> str:
     return f'{x:.2g}' if x < 0.01 else f'{x:.3g}'
-
-
-def _median_seconds(fn, repeats: int = 5) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
 
 
 def _perturbed(paper8):
@@ -134,9 +126,9 @@ def timings(paper5, paper8):
     for learner in ('psom', 'gmm', 'trig'):
         model = make_decomposition(learner, paper8.joint_names, paper8.lower, paper8.upper, 5)
         fit_offline(model, SimulatedArm(paper8))
-        query[learner] = _median_seconds(lambda: model.predict(q)) / len(q)
+        query[learner] = median_seconds(lambda: model.predict(q)) / len(q)
     truth = robot_with_offsets(paper8, np.zeros(4 * paper8.n + 3))
-    query['dh'] = _median_seconds(lambda: truth.fk(q)) / len(q)
+    query['dh'] = median_seconds(lambda: truth.fk(q)) / len(q)
     stream = paper5.random_configurations(300, np.random.default_rng(3))
     T = paper5.with_tool([0.1, 0, 0]).fk(stream)
     for learner in ('psom', 'trig'):
@@ -146,7 +138,7 @@ def timings(paper5, paper8):
         for qi, Ti in zip(stream, T):
             learn_sample(model, qi, Ti, 'concurrent')
         update[learner] = (time.perf_counter() - start) / len(stream)
-    update['dh'] = _median_seconds(lambda: calibrate_dh(paper5, stream[:100], T[:100]), 3)
+    update['dh'] = median_seconds(lambda: calibrate_dh(paper5, stream[:100], T[:100]), 3)
     return query, update
 
 

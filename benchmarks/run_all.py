@@ -23,6 +23,7 @@ from kdecomp_ros.reproduce.common import (BatchedArm, grid_ladder, interleaved_o
 from kdecomp_ros.reproduce.offline import offline_sweep
 from kdecomp_ros.reproduce.tables import markdown_table, samples_at_precision
 import numpy as np
+from timing import median_seconds
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -43,15 +44,6 @@ row['baseline_rss_mb'] = base
 row['peak_rss_mb'] = hwm_mb()
 print(json.dumps(row))
 """
-
-
-def _median_seconds(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
 
 
 def _model(robot, grid, chains):
@@ -93,11 +85,11 @@ def compute(quick: bool, repeats: int) -> dict:
     results = {'query': [], 'update': [], 'fit': []}
     paper8 = load_robot('paper8')
     q = paper8.random_configurations(1000, np.random.default_rng(0))
-    analytic = _median_seconds(lambda: paper8.fk(q), repeats)
+    analytic = median_seconds(lambda: paper8.fk(q), repeats)
     for chains, grid in ((2, '5'), (1, '4' if quick else '5')):
         model = _fitted(paper8, grid, chains)
-        learned = _median_seconds(lambda: model.predict(q), max(3, repeats // 3)
-                                  if chains == 1 else repeats)
+        learned = median_seconds(lambda: model.predict(q), max(3, repeats // 3)
+                                 if chains == 1 else repeats)
         results['query'].append({
             'robot': paper8.name, 'chains': chains, 'grid': grid, 'batch': len(q),
             'learned_ms': learned * 1e3, 'analytic_ms': analytic * 1e3,
@@ -122,8 +114,8 @@ def compute(quick: bool, repeats: int) -> dict:
                                   else None})
     for chains in (2, 1):
         fit_repeats = 3 if chains == 1 else repeats
-        seconds = _median_seconds(lambda: fit_offline(_model(paper8, '5', chains),
-                                                      BatchedArm(paper8)), fit_repeats)
+        seconds = median_seconds(lambda: fit_offline(_model(paper8, '5', chains),
+                                                     BatchedArm(paper8)), fit_repeats)
         results['fit'].append({'robot': paper8.name, 'chains': chains, 'grid': '5',
                                'samples': 1250 if chains == 2 else 390625,
                                'fit_s': seconds})
@@ -161,9 +153,9 @@ def growth(quick: bool, repeats: int) -> list:
                     start = time.perf_counter()
                     model = _fitted(robot, g, chains)
                     fit_s = time.perf_counter() - start
-                    query = _median_seconds(lambda: model.predict(q),
-                                            1 if nodes > 1e5 else repeats)
-                update = _median_seconds(
+                    query = median_seconds(lambda: model.predict(q),
+                                           1 if nodes > 1e5 else repeats)
+                update = median_seconds(
                     lambda: learn_sample(model, sample_q, sample_T, 'concurrent'), repeats * 4)
                 out.append({'robot': name, 'joints': robot.n, 'chains': chains, 'grid': g,
                             'nodes': nodes, 'weights_mb': nodes * 12 * 8 / 2 ** 20,

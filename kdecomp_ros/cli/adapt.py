@@ -1,7 +1,6 @@
 """`kdecomp adapt`: online adaptation after a deformation (Section V-B)."""
 
-from .common import positive_int, print_result, robot_arg
-from ..core.decomposition import parse_split
+from .common import chain_split, positive_int, print_result, robot_arg
 from ..core.experiments import adapt_experiment, parse_deformation
 from ..core.training import MODES
 
@@ -42,9 +41,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     """Adapt and print the result (with the learning curve)."""
-    split = parse_split(args.split, args.robot.n) if args.split else None
-    if split is None and args.chains > args.robot.n:
-        raise ValueError(f'--chains {args.chains}: the robot has only {args.robot.n} joints')
+    split = chain_split(args)
     result = adapt_experiment(
         args.robot, args.deformation, mode=args.mode, samples=args.samples,
         chains=args.chains, split=split, grid=args.grid, eval_every=args.eval_every,

@@ -4,9 +4,10 @@ import argparse
 import json
 import math
 
+from ..core.decomposition import parse_split
 from ..core.robot import load_robot, Robot, RobotFileError
 
-__all__ = ['non_negative_float', 'positive_int', 'print_result', 'robot_arg']
+__all__ = ['chain_split', 'non_negative_float', 'positive_int', 'print_result', 'robot_arg']
 
 
 def robot_arg(spec: str) -> Robot:
@@ -49,3 +50,12 @@ def print_result(result: dict, as_json: bool, keys) -> None:
         value = result[key]
         text = f'{value:.4g}' if isinstance(value, float) else str(value)
         print(f'{key:<{width}}  {text}')
+
+
+def chain_split(args):
+    """Return the explicit `--split` chain lengths, or None to split `--chains` by the rule."""
+    if args.split:
+        return parse_split(args.split, args.robot.n)
+    if args.chains > args.robot.n:
+        raise ValueError(f'--chains {args.chains}: the robot has only {args.robot.n} joints')
+    return None

@@ -2,8 +2,7 @@
 
 import argparse
 
-from .common import non_negative_float, positive_int, print_result, robot_arg
-from ..core.decomposition import parse_split
+from .common import chain_split, non_negative_float, positive_int, print_result, robot_arg
 from ..core.dh_calibration import load_truth
 from ..core.experiments import fit_experiment
 from ..core.factory import LEARNER_TYPES
@@ -54,9 +53,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     """Fit and print the result."""
-    split = parse_split(args.split, args.robot.n) if args.split else None
-    if split is None and args.chains > args.robot.n:
-        raise ValueError(f'--chains {args.chains}: the robot has only {args.robot.n} joints')
+    split = chain_split(args)
     result = fit_experiment(
         args.robot, learner=args.learner, grid=args.grid, chains=args.chains, split=split,
         spacing=args.spacing, components=args.components,
