@@ -80,20 +80,26 @@ class ProcessGroup:
         self.nodes: List[NodeProcess] = []
 
     def start(self, node: str, params: Optional[dict] = None, name: Optional[str] = None,
-              module: Optional[str] = None) -> NodeProcess:
+              module: Optional[str] = None, namespace: Optional[str] = None) -> NodeProcess:
         """Start `kdecomp_ros.nodes.<node>` (or `module`) with the given parameters."""
         name = name or node
+        label = f'{namespace.strip("/").replace("/", "_")}_{name}' if namespace else name
         cmd = [sys.executable, '-m', module or f'kdecomp_ros.nodes.{node}', '--ros-args',
                '-r', f'__node:={name}']
+        if namespace:
+            cmd += ['-r', f'__ns:={namespace}']
         if params:
-            params_file = self.log_dir / f'{name}.params.yaml'
-            params_file.write_text(yaml.safe_dump({name: {'ros__parameters': params}}))
+            params_file = self.log_dir / f'{label}.params.yaml'
+            # '/**' matches the node in any namespace.
+            params_file.write_text(yaml.safe_dump({'/**': {'ros__parameters': params}}
+                                                  if namespace else
+                                                  {name: {'ros__parameters': params}}))
             cmd += ['--params-file', str(params_file)]
-        log_path = self.log_dir / f'{name}.log'
+        log_path = self.log_dir / f'{label}.log'
         with open(log_path, 'wb') as log:
             popen = subprocess.Popen(cmd, env=self.env, stdout=log, stderr=subprocess.STDOUT,
                                      stdin=subprocess.DEVNULL, start_new_session=True)
-        process = NodeProcess(name, popen, log_path)
+        process = NodeProcess(label, popen, log_path)
         self.nodes.append(process)
         return process
 
