@@ -172,9 +172,10 @@ class PSOM:
         out = np.empty((n, 12))
         for start in range(0, n, step):
             sl = slice(start, start + step)
-            acc = (bases[0][sl] @ flat_w).reshape((-1,) + self.grid[1:] + (12,))
-            for b in bases[1:]:
-                acc = np.einsum('na,na...->n...', b[sl], acc)
+            acc = bases[0][sl] @ flat_w                       # (n, rest of the grid * 12)
+            for b, m in zip(bases[1:], self.grid[1:]):
+                # A batched (1 x m) @ (m x rest) product per query: BLAS, not einsum loops.
+                acc = (b[sl][:, None, :] @ acc.reshape(len(acc), m, -1))[:, 0]
             out[sl] = acc
         return out
 
