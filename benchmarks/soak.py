@@ -1,5 +1,5 @@
 """
-Soak and load of the live graph: does the learner keep up, stay fast and stay small?
+Soak and load of the live graph: whether the learner keeps up, stays fast, stays small.
 
 Part 1, soak (`--minutes`, default 10): sim_arm at `--rate` Hz (default 1000, paper5, arm
 wandering between random targets), a learner from a trained paper5 model learning online in
@@ -40,7 +40,6 @@ from kdecomp_ros.ros.conversions import stamp_ns
 import numpy as np
 import psutil
 from sensor_msgs.msg import JointState
-from std_srvs.srv import Trigger
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
 from graph_helpers import allocate_domain_id  # noqa: E402, I100 - the tests' domain locks
@@ -109,10 +108,10 @@ class Probe:
         return out
 
 
-def wait_learning(probe: Probe, timeout: float = 60.0) -> None:
-    """Wait until the learner reports learned samples (or, in a namespace, predicts)."""
+def wait_learning(probe: Probe, timeout: float = 60.0, status: bool = True) -> None:
+    """Wait until the learner reports learned samples (without `status`: predicts)."""
     deadline = time.monotonic() + timeout
-    while not (probe.learned or probe.predicted):
+    while not (probe.learned if status else probe.predicted):
         if time.monotonic() > deadline:
             raise TimeoutError('the learner never reported learned samples')
         time.sleep(0.2)
@@ -213,7 +212,7 @@ def load(args, tmp: Path) -> list:
             stop_wander = wander(client, namespaces, 0.5)
             try:
                 for probe in probes:
-                    wait_learning(probe, timeout=120)
+                    wait_learning(probe, timeout=120, status=False)
                 for probe in probes:
                     probe.take()
                 cpu = [psutil.Process(h.popen.pid) for h in group.nodes]

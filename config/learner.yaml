@@ -23,6 +23,9 @@ learner:
     joint_lower: [-0.7853981633974483, -0.7853981633974483, -0.7853981633974483, -0.7853981633974483, -0.7853981633974483]
     # Upper joint limits, rad.
     joint_upper: [0.7853981633974483, 0.7853981633974483, 0.7853981633974483, 0.7853981633974483, 0.7853981633974483]
+    # Joint states further than this outside joint_lower/joint_upper are refused (out_of_range),
+    # rad.
+    joint_range_margin: 0.1
     # Model file (.npz): loaded at start when it exists, written by ~/save_model; empty: none.
     model_path: ''
     # Largest stamp difference of a joint_states / end_effector_pose pair, s.

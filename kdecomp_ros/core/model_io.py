@@ -78,7 +78,10 @@ def load_model(path) -> Decomposition:
     data = _read(path)
     if 'magic' not in data or str(data['magic']) != MAGIC:
         raise ModelFileError(f'{path}: not a kdecomp_ros model file')
-    version = int(data.get('format_version', -1))
+    try:
+        version = int(data.get('format_version', -1))
+    except (ValueError, TypeError, OverflowError):
+        version = -1
     if version != FORMAT_VERSION:
         raise ModelFileError(f'{path}: model format version {version}, '
                              f'this build reads version {FORMAT_VERSION}')
@@ -99,7 +102,11 @@ def load_model(path) -> Decomposition:
     except (KeyError, ValueError, TypeError, IndexError) as exc:
         raise ModelFileError(f'{path}: inconsistent model file ({exc})') from None
     for key in ('lower', 'upper'):
-        if not np.allclose(getattr(decomp, key), np.asarray(data[key], dtype=float)):
+        try:
+            limits = np.asarray(data[key], dtype=float)
+        except (KeyError, ValueError, TypeError) as exc:
+            raise ModelFileError(f'{path}: inconsistent model file ({key}: {exc})') from None
+        if limits.shape != decomp.lower.shape or not np.allclose(getattr(decomp, key), limits):
             raise ModelFileError(f'{path}: {key} joint limits disagree with the chains')
     values = [decomp.reference] + [np.asarray(v) for k, v in data.items()
                                    if k.startswith('chain') and np.asarray(v).dtype.kind == 'f']

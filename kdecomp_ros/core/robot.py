@@ -213,6 +213,9 @@ def load_robot(spec: str) -> Robot:
         text = path.read_text()
     except OSError as exc:
         raise RobotFileError(f'{spec}: cannot read: {exc.strerror}') from None
+    except UnicodeDecodeError as exc:
+        raise RobotFileError(f'{spec}: not a text file ({exc.reason} at byte {exc.start})') \
+            from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

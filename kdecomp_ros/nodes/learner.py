@@ -41,7 +41,7 @@ from ..ros.params import (as_float, as_float_list, as_int, as_int_or_list, as_st
 from ..ros.ros_arm import ArmTimeout, RosArm
 from ..ros.spin import run_node
 from ..ros.sync import StampSync
-from ..ros.validation import check_pose, InvalidMessage, JointMap
+from ..ros.validation import check_pose, check_range, InvalidMessage, JointMap
 
 __all__ = ['Learner', 'SPECS', 'main']
 
@@ -66,6 +66,8 @@ SPECS = [
     ParamSpec('joint_names', PAPER5_JOINTS, 'Joint names, base to tip.', as_str_list()),
     ParamSpec('joint_lower', [-_QUARTER] * 5, 'Lower joint limits, rad.', as_float_list()),
     ParamSpec('joint_upper', [_QUARTER] * 5, 'Upper joint limits, rad.', as_float_list()),
+    ParamSpec('joint_range_margin', 0.1, 'Joint states further than this outside '
+              'joint_lower/joint_upper are refused (out_of_range), rad.', as_float(0.0)),
     ParamSpec('model_path', '', 'Model file (.npz): loaded at start when it exists, written by '
               '~/save_model; empty: none.', as_str()),
     ParamSpec('sync_tolerance', 0.0001, 'Largest stamp difference of a joint_states / '
@@ -243,6 +245,8 @@ class Learner(Node):
         stamp, now = stamp_ns(msg.header.stamp), self._now()
         try:
             q = self.joints.joint_state(msg)
+            check_range(q, self._decomp.lower, self._decomp.upper,
+                        self.params['joint_range_margin'])
             self.sync.check_stamp(0, stamp, now)
         except InvalidMessage as exc:
             self._reject('joint_states', exc)

@@ -15,7 +15,11 @@ from sensor_msgs.msg import JointState
 from .conversions import pose_arrays
 from ..core.se3 import matrix_from_pose
 
-__all__ = ['InvalidMessage', 'JointMap', 'check_pose']
+__all__ = ['InvalidMessage', 'JointMap', 'MAX_POSITION', 'check_pose', 'check_range']
+
+# m: a pose further from the base than this is a broken tracker, not a robot; the bound also
+# keeps every online update finite.
+MAX_POSITION = 1e6
 
 
 class InvalidMessage(ValueError):
@@ -63,6 +67,19 @@ class JointMap:
         return self.positions(msg.name, msg.position)
 
 
+def check_range(q: np.ndarray, lower: np.ndarray, upper: np.ndarray, margin: float) -> None:
+    """
+    Refuse joint positions more than `margin` outside [lower, upper] (InvalidMessage).
+
+    The learners extrapolate polynomially outside the joint ranges: one joint state at 1000
+    rad would wreck the model, one at 1e60 rad would fill it with NaN.
+    """
+    outside = (q < lower - margin) | (q > upper + margin)
+    if np.any(outside):
+        raise InvalidMessage('out_of_range', f'joint positions {q.tolist()} more than '
+                             f'{margin:g} rad outside the joint ranges')
+
+
 def check_pose(msg: PoseStamped, frame_id: str, quaternion_tolerance: float) -> np.ndarray:
     """
     Return the (4, 4) transform of a PoseStamped, or raise InvalidMessage.
@@ -76,6 +93,9 @@ def check_pose(msg: PoseStamped, frame_id: str, quaternion_tolerance: float) -> 
     positions, quats = pose_arrays([msg.pose])
     if not (np.all(np.isfinite(positions)) and np.all(np.isfinite(quats))):
         raise InvalidMessage('non_finite', 'non-finite pose values')
+    if np.any(np.abs(positions) > MAX_POSITION):
+        raise InvalidMessage('position_out_of_bounds',
+                             f'position {positions[0].tolist()} beyond {MAX_POSITION:g} m')
     norm = float(np.linalg.norm(quats[0]))
     if abs(norm - 1.0) > quaternion_tolerance:
         raise InvalidMessage('non_unit_quaternion', f'quaternion norm {norm:.6g}')
