@@ -174,8 +174,10 @@ def test_sim_arm_killed_mid_offline_phase_fails_cleanly_then_recovers(graph):
     answer = client.call(Trigger, '/learner/start_offline_phase', timeout=120)
     assert answer.success, answer.message
     assert 'total 150' in answer.message
-    status = client.wait_for_status('evaluator: test set', not_stale, timeout=20)
-    assert mean_mm(status) < 0.5
+    # The round in flight at the swap may still carry the old model's answer.
+    status = client.wait_for_status('evaluator: test set',
+                                    lambda s: not_stale(s) and mean_mm(s) < 0.5, timeout=20)
+    assert status.level == status.OK
 
 
 def test_learner_killed_while_learning_and_saving_leaves_a_complete_model(graph):

@@ -6,11 +6,12 @@ not installed: they shut the context down from the signal handler while the exec
 inside `take_message`, which then fails with `RuntimeError: Unable to convert call argument`
 (a race that made nodes exit 1 with a traceback on SIGINT).  Here a stop signal, whichever
 thread the kernel hands it to, is written by Python's C-level handler to a wakeup pipe; a
-watcher thread reading that pipe completes a future.  The main thread spins until that
-future completes (this wakes the executor even when no callback is ready, e.g. under
-use_sim_time without /clock, where a flag checked between callbacks would never be seen),
-lets running callbacks finish (up to `_DRAIN` s), and only then destroys the node and the
-context, in that order.
+watcher thread reading that pipe shuts the executor down (waking it even when no callback
+is ready, e.g. under use_sim_time without /clock, where a flag checked between callbacks
+would never be seen; running callbacks get up to `_DRAIN` s).  The main thread, back from
+`spin()`, waits for the watcher, then destroys the node and the context, in that order.
+(`spin_until_future_complete` is not used: it adds a done-callback to the future on every
+callback it runs, which grows without bound in a long-running node.)
 """
 
 import os
@@ -23,7 +24,6 @@ from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.logging import get_logger
 from rclpy.signals import SignalHandlerOptions
-from rclpy.task import Future
 
 from .params import ParameterError
 
@@ -44,14 +44,11 @@ def run_node(make_node: Callable[[], object], name: str, args=None, threads: int
     threads.  `finalise(node)` runs after spinning stopped, before the node is destroyed
     (the recorder closes its bag there).
     """
-    stop = Future()
     read_fd, write_fd = os.pipe()
     os.set_blocking(write_fd, False)
     old_wakeup = signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
     # A Python-level handler must exist for the C handler to write the pipe; it does nothing.
     previous = {s: signal.signal(s, lambda *_: None) for s in STOP_SIGNALS}
-    threading.Thread(target=lambda: stop.set_result(os.read(read_fd, 1)),
-                     name='stop_signals', daemon=True).start()
 
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
@@ -64,12 +61,21 @@ def run_node(make_node: Callable[[], object], name: str, args=None, threads: int
         executor = (MultiThreadedExecutor(num_threads=threads) if threads > 0
                     else SingleThreadedExecutor())
         executor.add_node(node)
+        stopped = threading.Event()
+
+        def watch() -> None:
+            os.read(read_fd, 1)
+            executor.shutdown(timeout_sec=_DRAIN)
+            stopped.set()
+
+        threading.Thread(target=watch, name='stop_signals', daemon=True).start()
         try:
-            executor.spin_until_future_complete(stop)
+            executor.spin()
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         finally:
-            executor.shutdown(timeout_sec=_DRAIN)
+            stopped.wait(_DRAIN + 1.0)
+            executor.shutdown(timeout_sec=0)
             if finalise is not None:
                 finalise(node)
         return 0
