@@ -129,8 +129,13 @@ def wander(client: GraphClient, namespaces, period: float, seed: int = 0):
             for pub in pubs:
                 q = ROBOT.random_configurations(1, rng)[0]
                 pub.publish(JointState(name=ROBOT.joint_names, position=q.tolist()))
-    threading.Thread(target=run, daemon=True).start()
-    return stop.set
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+
+    def stopper():
+        stop.set()
+        thread.join(5.0)            # before the client (and its publishers) go away
+    return stopper
 
 
 def percentile(values, q):
