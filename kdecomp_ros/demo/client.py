@@ -99,8 +99,9 @@ class GraphClient:
         self._command.publish(msg)
 
     def close(self) -> None:
-        """Stop the executor thread and shut the context down."""
+        """Stop the executor thread, then destroy the node and shut the context down."""
         self._executor.shutdown()
+        # The spinning thread must be out of the executor before its node goes away.
+        self._thread.join(timeout=5.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
-        self._thread.join(timeout=5.0)

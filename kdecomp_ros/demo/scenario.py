@@ -51,7 +51,7 @@ class Schedule:
 
 
 FULL = Schedule(baseline=10.0, tool=35.0, encoder=50.0)
-QUICK = Schedule(baseline=3.0, tool=15.0, encoder=22.0)
+QUICK = Schedule(baseline=3.0, tool=15.0, encoder=30.0)
 
 
 class _Progress(threading.Thread):
