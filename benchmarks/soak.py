@@ -183,6 +183,10 @@ def soak(args, tmp: Path) -> dict:
             stop_wander()
             client.close()
         codes = group.stop_all()
+        for node in group.nodes:
+            if codes[node.name] != 0:      # the logs go with the temporary directory
+                print(f'--- {node.name} exited {codes[node.name]}:\n{node.log_tail(40)}',
+                      file=sys.stderr)
     final = load_model(model)
     finite = all(np.all(np.isfinite(c.to_arrays()['weights'])) for c in final.chains)
     return {'rate_hz': args.rate, 'minutes': args.minutes, 'rows': rows,

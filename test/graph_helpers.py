@@ -7,9 +7,10 @@ Helpers for tests that run ROS 2 nodes as separate OS processes on a real DDS gr
   executable path) with parameters and remappings, its output captured to a log file; stop
   it with SIGINT, then SIGKILL after a timeout.  `NodeGroup` stops everything it started,
   and prints the logs of nodes when asked (e.g. on a test failure).
-* `GraphClient`: an rclpy node of the test itself, spun in a background thread, with
-  helpers to call services and to set parameters on remote nodes with timeouts, to wait
-  for a DiagnosticStatus by name that satisfies a predicate, and to subscribe/publish.
+* `GraphClient` (kdecomp_ros.demo.client, re-exported): an rclpy node of the test itself,
+  spun in a background thread, with helpers to call services and to set parameters on
+  remote nodes with timeouts, and to wait for a DiagnosticStatus by name that satisfies a
+  predicate.  `status_values` gives a status's values as a dict.
 """
 
 from dataclasses import dataclass, field
@@ -20,17 +21,11 @@ import signal
 import subprocess
 import sys
 import tempfile
-import threading
 import time
-from typing import Callable, Dict, List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence
 
-from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.srv import GetParameters, SetParameters
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
-from rclpy.parameter import Parameter, parameter_value_to_python
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from kdecomp_ros.demo.client import GraphClient, status_text  # noqa: F401 - re-exported
+from kdecomp_ros.ros.diagnostics import values_of as status_values  # noqa: F401 - re-exported
 
 REPO = Path(__file__).resolve().parents[1]
 PYTHON = sys.executable
@@ -163,137 +158,3 @@ class NodeGroup:
     def logs(self) -> str:
         """Return all logs, one section per node."""
         return '\n'.join(f'===== {h.name}: {" ".join(h.cmd)}\n{h.log()}' for h in self.nodes)
-
-
-def _wait_future(future, timeout: float, what: str):
-    done = threading.Event()
-    future.add_done_callback(lambda _: done.set())
-    if not done.wait(timeout):
-        future.cancel()
-        raise TimeoutError(f'{what}: no answer within {timeout:g} s')
-    return future.result()
-
-
-class GraphClient:
-    """The test's own node, in its own context and domain, spun in a background thread."""
-
-    def __init__(self, domain_id: int, name: str = 'test_client'):
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = Node(name, context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-        self._lock = threading.Condition()
-        self._statuses: Dict[str, list] = {}        # name -> [(receive time, status)]
-        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
-                                      QoSProfile(depth=100,
-                                                 reliability=ReliabilityPolicy.RELIABLE))
-        self._thread = threading.Thread(target=self._spin, daemon=True)
-        self._thread.start()
-
-    def _spin(self) -> None:
-        try:
-            self.executor.spin()
-        except Exception:   # noqa: B902 - the context is shut down at close()
-            pass
-
-    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
-        now = time.monotonic()
-        with self._lock:
-            for status in msg.status:
-                history = self._statuses.setdefault(status.name, [])
-                history.append((now, status))
-                del history[:-50]
-            self._lock.notify_all()
-
-    def close(self) -> None:
-        """Shut the client down."""
-        self.executor.shutdown(timeout_sec=2.0)
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-        self._thread.join(5.0)
-
-    def call(self, srv_type, name: str, request=None, timeout: float = 10.0,
-             service_timeout: float = 20.0):
-        """Call a service; TimeoutError when it does not appear or answer in time."""
-        client = self.node.create_client(srv_type, name)
-        try:
-            if not client.wait_for_service(timeout_sec=service_timeout):
-                raise TimeoutError(f'service {name} did not appear within {service_timeout} s')
-            future = client.call_async(request if request is not None else srv_type.Request())
-            return _wait_future(future, timeout, f'service {name}')
-        finally:
-            self.node.destroy_client(client)
-
-    def call_async(self, srv_type, name: str, request=None, service_timeout: float = 20.0):
-        """Start a service call; returns the future (wait with `wait_future`)."""
-        client = self.node.create_client(srv_type, name)
-        if not client.wait_for_service(timeout_sec=service_timeout):
-            raise TimeoutError(f'service {name} did not appear within {service_timeout} s')
-        return client.call_async(request if request is not None else srv_type.Request())
-
-    @staticmethod
-    def wait_future(future, timeout: float, what: str = 'call'):
-        """Wait for a future from `call_async`."""
-        return _wait_future(future, timeout, what)
-
-    def set_parameters(self, node_name: str, values: dict, timeout: float = 10.0) -> list:
-        """Set parameters of a remote node; its SetParametersResult list."""
-        request = SetParameters.Request(parameters=[
-            Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
-        return self.call(SetParameters, f'{node_name}/set_parameters', request,
-                         timeout).results
-
-    def get_parameters(self, node_name: str, names: Sequence[str], timeout: float = 10.0):
-        """Return the values of remote parameters, as Python values."""
-        response = self.call(GetParameters, f'{node_name}/get_parameters',
-                             GetParameters.Request(names=list(names)), timeout)
-        return [parameter_value_to_python(v) for v in response.values]
-
-    def wait_for_status(self, name: str, predicate: Callable = lambda s: True,
-                        timeout: float = 30.0, since: Optional[float] = None):
-        """
-        Return the first status `name` received after `since` (default: now) that satisfies it.
-
-        TimeoutError names the last status seen, to make failures readable.
-        """
-        since = time.monotonic() if since is None else since
-        deadline = time.monotonic() + timeout
-        with self._lock:
-            while True:
-                for received, status in self._statuses.get(name, []):
-                    if received >= since and predicate(status):
-                        return status
-                remaining = deadline - time.monotonic()
-                if remaining <= 0:
-                    history = self._statuses.get(name, [])
-                    last = history[-1][1] if history else None
-                    raise TimeoutError(f'no status {name!r} as wanted within {timeout:g} s; '
-                                       f'last: {status_text(last)}')
-                self._lock.wait(min(remaining, 0.5))
-
-    def node_names(self) -> List[str]:
-        """Return the fully qualified names of the nodes on the graph."""
-        return [f'{ns.rstrip("/")}/{n}' for n, ns in self.node.get_node_names_and_namespaces()]
-
-    def wait_for_node(self, name: str, timeout: float = 20.0) -> None:
-        """Wait until a node named `name` (fully qualified, e.g. /sim_arm) is on the graph."""
-        deadline = time.monotonic() + timeout
-        while name not in self.node_names():
-            if time.monotonic() > deadline:
-                raise TimeoutError(f'node {name} not seen within {timeout} s: '
-                                   f'{self.node_names()}')
-            time.sleep(0.2)
-
-
-def status_values(status) -> Dict[str, str]:
-    """Return the KeyValue list of a DiagnosticStatus as a dict."""
-    return {kv.key: kv.value for kv in status.values}
-
-
-def status_text(status) -> str:
-    """Render a DiagnosticStatus (or None) on one line."""
-    if status is None:
-        return 'none'
-    return f'level {status.level!r} {status.message!r} {status_values(status)}'

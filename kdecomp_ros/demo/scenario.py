@@ -21,7 +21,6 @@ import time
 from typing import Optional, TextIO
 
 import numpy as np
-from std_srvs.srv import Trigger
 
 from .client import GraphClient
 from .processes import ProcessGroup
@@ -29,6 +28,7 @@ from ..analysis.bag_data import read_bag
 from ..analysis.plots import plot_all
 from ..analysis.report import format_table, segment_rows, write_report
 from ..core.robot import load_robot
+from ..ros.diagnostics import level_name, values_of
 
 __all__ = ['FULL', 'QUICK', 'Schedule', 'run_demo']
 
@@ -39,19 +39,26 @@ ENCODER_SHIFT_DEG = 10.0
 
 @dataclass(frozen=True)
 class Schedule:
-    """How long each stage of the scenario lasts, in seconds of robot work."""
+    """
+    How long each stage of the scenario lasts.
+
+    The intact robot works for `baseline` seconds; each deformation stage lasts until the
+    learner has learned `tool` / `encoder` more samples (so a slow, shared machine gets the
+    same adaptation, only later), or `stage_timeout` seconds at most.
+    """
 
     baseline: float
-    tool: float
-    encoder: float
+    tool: int
+    encoder: int
+    stage_timeout: float = 240.0
     rate_hz: float = 100.0
     evaluator_period: float = 1.0
     startup_timeout: float = 60.0
     offline_timeout: float = 300.0
 
 
-FULL = Schedule(baseline=10.0, tool=35.0, encoder=50.0)
-QUICK = Schedule(baseline=3.0, tool=15.0, encoder=30.0)
+FULL = Schedule(baseline=10.0, tool=3000, encoder=4500)
+QUICK = Schedule(baseline=3.0, tool=1200, encoder=2500)
 
 
 class _Progress(threading.Thread):
@@ -65,18 +72,17 @@ class _Progress(threading.Thread):
         self.live = stream.isatty()
 
     def line(self) -> str:
-        learner = self.client.status_with_key('samples_learned')
-        test = self.client.status('evaluator: test set')
+        learner = self.client.latest_with_key('samples_learned')
+        test = self.client.latest('evaluator: test set')
         text = f'[{time.monotonic() - self.start_time:6.1f} s] {self.stage:<26}'
         if learner:
-            v = learner[2]
+            v = values_of(learner)
             text += (f' | {v.get("phase", "?")}/{v.get("mode", "?")} '
                      f'learned {v.get("samples_learned", "?"):>6}')
         if test:
-            v = test[2]
-            level = ('OK', 'WARN', 'ERROR', 'STALE')[min(test[1], 3)]
+            v = values_of(test)
             text += (f' | test set mean {_mm(v.get("mean_mm"))} q95 {_mm(v.get("q95_mm"))}'
-                     f' ({level})')
+                     f' ({level_name(test.level)})')
         return text
 
     def run(self) -> None:
@@ -101,14 +107,33 @@ def _mm(text: Optional[str]) -> str:
         return '       ? mm'
 
 
-def _work(client: GraphClient, group: ProcessGroup, robot, seconds: float, rate: float,
-          rng: np.random.Generator) -> None:
-    """Command a new random configuration every tick for `seconds` (the robot's work)."""
+def _learned(client: GraphClient) -> int:
+    status = client.latest_with_key('samples_learned')
+    return int(values_of(status)['samples_learned']) if status else 0
+
+
+def _work(client: GraphClient, group: ProcessGroup, robot, rng: np.random.Generator,
+          rate: float, seconds: float, samples: int = 0) -> None:
+    """
+    Command a new random configuration every tick (the robot's work).
+
+    For `seconds`, or, with `samples`, until the learner reports that many more samples
+    learned (its 1 Hz status) or `seconds` have passed.
+    """
     end = time.monotonic() + seconds
-    while time.monotonic() < end:
+    target = _learned(client) + samples
+    while time.monotonic() < end and not (samples and _learned(client) >= target):
         group.check()
         client.command(robot.joint_names, robot.random_configurations(1, rng)[0])
         time.sleep(1.0 / rate)
+
+
+def _set(client: GraphClient, node: str, values: dict) -> None:
+    """Set parameters on a node of the graph; raise if it refuses any."""
+    refused = [f'{name}: {r.reason}' for name, r in
+               zip(values, client.set_parameters(node, values)) if not r.successful]
+    if refused:
+        raise RuntimeError(f'{node} refused ' + '; '.join(refused))
 
 
 def _terminate(signum, frame):
@@ -141,25 +166,25 @@ def run_demo(out: Path, schedule: Schedule = FULL, domain_id: Optional[int] = No
         client = GraphClient(domain_id)
         progress = _Progress(client, stream, start)
         progress.start()
-        client.wait_for_service(Trigger, 'learner/start_offline_phase',
-                                schedule.startup_timeout)
         progress.stage = 'offline phase (Alg. 1-2)'
-        ok, message = client.trigger('learner/start_offline_phase', schedule.offline_timeout)
+        ok, message = client.trigger('learner/start_offline_phase', schedule.offline_timeout,
+                                     service_timeout=schedule.startup_timeout)
         if not ok:
             raise RuntimeError(f'offline phase failed: {message}')
         stream.write(('\n' if progress.live else '') + f'offline phase: {message}\n')
         progress.stage = 'working, intact robot'
-        _work(client, group, robot, schedule.baseline, schedule.rate_hz, rng)
+        _work(client, group, robot, rng, schedule.rate_hz, schedule.baseline)
         progress.stage = 'tool 0.4 m, N2-only'
-        client.set_parameters('sim_arm', {'tool_offset': TOOL})
-        client.set_parameters('learner', {'mode': 'n2_only'})
-        _work(client, group, robot, schedule.tool, schedule.rate_hz, rng)
+        _set(client, 'sim_arm', {'tool_offset': TOOL})
+        _set(client, 'learner', {'mode': 'n2_only'})
+        _work(client, group, robot, rng, schedule.rate_hz, schedule.stage_timeout,
+              schedule.tool)
         progress.stage = 'encoders +10 deg, concurrent'
-        client.set_parameters('sim_arm', {'tool_offset': [0.0, 0.0, 0.0],
-                                          'encoder_offset': [math.radians(ENCODER_SHIFT_DEG)]
-                                          * robot.n})
-        client.set_parameters('learner', {'mode': 'concurrent'})
-        _work(client, group, robot, schedule.encoder, schedule.rate_hz, rng)
+        _set(client, 'sim_arm', {'tool_offset': [0.0, 0.0, 0.0],
+                                 'encoder_offset': [math.radians(ENCODER_SHIFT_DEG)] * robot.n})
+        _set(client, 'learner', {'mode': 'concurrent'})
+        _work(client, group, robot, rng, schedule.rate_hz, schedule.stage_timeout,
+              schedule.encoder)
         # Let the evaluator report the final state before the graph stops.
         time.sleep(2.0 * schedule.evaluator_period)
     finally:

@@ -6,11 +6,13 @@ not installed: they shut the context down from the signal handler while the exec
 inside `take_message`, which then fails with `RuntimeError: Unable to convert call argument`
 (a race that made nodes exit 1 with a traceback on SIGINT).  Here a stop signal, whichever
 thread the kernel hands it to, is written by Python's C-level handler to a wakeup pipe; a
-watcher thread reading that pipe shuts the executor down (waking it even when no callback
-is ready, e.g. under use_sim_time without /clock, where a flag checked between callbacks
-would never be seen; running callbacks get up to `_DRAIN` s).  The main thread, back from
-`spin()`, waits for the watcher, then destroys the node and the context, in that order.
-(`spin_until_future_complete` is not used: it adds a done-callback to the future on every
+watcher thread reading that pipe sets a flag and triggers a guard condition of the node,
+which wakes the executor even when nothing else is ready (e.g. under use_sim_time without
+/clock).  Only the main thread touches the executor: it spins one callback at a time until
+the flag is set, then shuts the executor down (running callbacks get up to `_DRAIN` s) and
+destroys the node and the context, in that order.  (Shutting the executor down from the
+watcher thread raced the spinning thread's wait set: an occasional exit 1.  And
+`spin_until_future_complete` is not used: it adds a done-callback to the future on every
 callback it runs, which grows without bound in a long-running node.)
 """
 
@@ -20,8 +22,7 @@ import threading
 from typing import Callable, Optional
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.logging import get_logger
 from rclpy.signals import SignalHandlerOptions
 
@@ -33,16 +34,17 @@ STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 _DRAIN = 2.0            # s: how long running callbacks may take to finish at a stop
 
 
-def run_node(make_node: Callable[[], object], name: str, args=None, threads: int = 0,
-             errors: tuple = (), finalise: Optional[Callable[[object], None]] = None) -> int:
+def run_node(make_node: Callable[[], object], name: str, args=None, errors: tuple = (),
+             finalise: Optional[Callable[[object], None]] = None) -> int:
     """
     Run a node until SIGINT/SIGTERM; 0 on a clean stop, 1 when it could not start.
 
     Startup errors the node raises as ValueError (bad parameters, unloadable model file,
     unreadable bag, ...), OSError or one of `errors` are logged as one line and end the
-    process with status 1.  `threads` > 0 spins a MultiThreadedExecutor with that many
-    threads.  `finalise(node)` runs after spinning stopped, before the node is destroyed
-    (the recorder closes its bag there).
+    process with status 1.  The executor is single-threaded: rclpy's MultiThreadedExecutor
+    costs ~10x the CPU per message; a node that must wait inside a callback awaits in a
+    coroutine callback instead (the learner's offline phase).  `finalise(node)` runs after
+    spinning stopped, before the node is destroyed (the recorder closes its bag there).
     """
     read_fd, write_fd = os.pipe()
     os.set_blocking(write_fd, False)
@@ -58,24 +60,24 @@ def run_node(make_node: Callable[[], object], name: str, args=None, threads: int
         except (ParameterError, ValueError, OSError, *errors) as exc:
             get_logger(name).error(f'cannot start: {exc}')
             return 1
-        executor = (MultiThreadedExecutor(num_threads=threads) if threads > 0
-                    else SingleThreadedExecutor())
+        executor = SingleThreadedExecutor()
         executor.add_node(node)
-        stopped = threading.Event()
+        stop = threading.Event()
+        wake = node.create_guard_condition(lambda: None)
 
         def watch() -> None:
             os.read(read_fd, 1)
-            executor.shutdown(timeout_sec=_DRAIN)
-            stopped.set()
+            stop.set()
+            wake.trigger()
 
         threading.Thread(target=watch, name='stop_signals', daemon=True).start()
         try:
-            executor.spin()
+            while not stop.is_set():
+                executor.spin_once()
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         finally:
-            stopped.wait(_DRAIN + 1.0)
-            executor.shutdown(timeout_sec=0)
+            executor.shutdown(timeout_sec=_DRAIN)
             if finalise is not None:
                 finalise(node)
         return 0
