@@ -3,7 +3,8 @@ Throughput of the learner node: sim_arm at a high rate, learner learning in `con
 
 Starts sim_arm (paper5, default 1 kHz, the arm wandering between random targets) and a
 learner that loads a model trained offline with the core, lets it learn online for
-`--seconds`, and prints: the fraction of published samples learned, the p50/p99 latency
+`--seconds`, and prints: the fraction of published samples answered (each is predicted, then
+learned), the samples learned, the p50/p99 latency
 from a pose's stamp to the reception of its `~/predicted_pose` by a third process, and the
 learner's CPU use.  Not a test: numbers depend on the machine and its load.
 
@@ -95,13 +96,14 @@ def main() -> int:
         client.close()
         group.stop_all()
     latency = np.array(window['latency'])
-    # The learned count is read from diagnostics (1 s period), so the window edges are
-    # approximate; the fraction is of samples published during the window.
-    fraction = (end_learned - start_learned) / max(window['published'], 1)
+    # Every joint state the learner processes is answered on ~/predicted_pose before it is
+    # learned from, so answers / published (same window, same probe) is the fraction kept up
+    # with.  samples_learned comes from the 1 Hz status, so its window edges are +-1 s.
+    fraction = len(latency) / max(window['published'], 1)
     rows = [('sim_arm rate (Hz)', f'{args.rate:g}'), ('window (s)', f'{args.seconds:g}'),
             ('samples published', window['published']),
-            ('samples learned', end_learned - start_learned),
-            ('fraction learned', f'{100 * fraction:.1f} %'),
+            ('samples learned (status, +-1 s)', end_learned - start_learned),
+            ('fraction answered', f'{100 * fraction:.1f} %'),
             ('predicted_pose received', len(latency)),
             ('latency p50 (ms)', f'{np.percentile(latency, 50):.2f}' if len(latency) else '-'),
             ('latency p99 (ms)', f'{np.percentile(latency, 99):.2f}' if len(latency) else '-'),
