@@ -14,7 +14,6 @@ Helpers for tests that run ROS 2 nodes as separate OS processes on a real DDS gr
 """
 
 from dataclasses import dataclass, field
-import fcntl
 import os
 from pathlib import Path
 import signal
@@ -25,29 +24,11 @@ import time
 from typing import Dict, List, Optional, Sequence
 
 from kdecomp_ros.demo.client import GraphClient, status_text  # noqa: F401 - re-exported
+from kdecomp_ros.demo.processes import allocate_domain_id  # noqa: F401 - re-exported
 from kdecomp_ros.ros.diagnostics import values_of as status_values  # noqa: F401 - re-exported
 
 REPO = Path(__file__).resolve().parents[1]
 PYTHON = sys.executable
-_LOCK_DIR = Path(tempfile.gettempdir()) / 'kdecomp_ros_domain_ids'
-_held_locks = []
-
-
-def allocate_domain_id(first: int = 100, last: int = 199) -> int:
-    """Return a ROS_DOMAIN_ID held exclusively by this process (until it exits)."""
-    _LOCK_DIR.mkdir(exist_ok=True)
-    start = os.getpid() % (last - first + 1)
-    for k in range(last - first + 1):
-        domain = first + (start + k) % (last - first + 1)
-        f = open(_LOCK_DIR / f'{domain}.lock', 'w')
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            f.close()
-            continue
-        _held_locks.append(f)
-        return domain
-    raise RuntimeError(f'no free ROS_DOMAIN_ID in [{first}, {last}]')
 
 
 def ros_env(domain_id: int) -> Dict[str, str]:

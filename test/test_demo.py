@@ -47,9 +47,10 @@ def test_offline_phase_then_each_deformation_raised_and_adaptation_lowered_the_e
     out, _ = demo
     rows = segment_rows(read_bag(next(out.glob('bag_*'))))
     by_label = {row['segment']: row for row in rows}
-    online = next(r for label, r in by_label.items() if label.startswith('phase online'))
+    # Events less than 1 s apart share a segment, so labels are matched by containment.
+    online = next(r for label, r in by_label.items() if 'phase online' in label)
     assert online['end_mean_mm'] < 1.0
-    tool = next(r for label, r in by_label.items() if label.startswith('tool [0.4'))
+    tool = next(r for label, r in by_label.items() if 'tool [0.4' in label)
     encoder = next(r for label, r in by_label.items() if 'encoders +10 deg' in label)
     assert tool['peak_mean_mm'] > 5 * online['end_mean_mm']
     assert tool['end_mean_mm'] * 5 <= tool['peak_mean_mm']

@@ -11,6 +11,9 @@ from .plots import samples_at
 __all__ = ['format_table', 'segment_rows', 'write_report']
 
 
+_EVENT_GUARD_S = 0.5
+
+
 def segment_rows(data: BagData) -> List[dict]:
     """One row per segment between events: test-set error at its peak and at its end."""
     starts = [(0.0, 'start')] + event_groups(data)
@@ -22,7 +25,10 @@ def segment_rows(data: BagData) -> List[dict]:
         if not inside.any():
             continue
         mean = series.values['mean_mm'][inside]
-        last = np.flatnonzero(inside)[-1]
+        # The end value is the last evaluation clearly before the next event: one that
+        # lands within milliseconds of it may already see the next deformation.
+        settled = inside & (series.t < t1 - _EVENT_GUARD_S)
+        last = np.flatnonzero(settled if settled.any() else inside)[-1]
         rows.append({
             'segment': label, 'from_s': t0, 'to_s': t1,
             'samples_learned': float(samples_at(data, np.array([t1]))[0]),

@@ -16,7 +16,7 @@ def add_arguments(parser) -> None:
     parser.add_argument('--quick', action='store_true',
                         help='shortened schedule (about a minute), as used by the tests')
     parser.add_argument('--domain-id', type=int, choices=range(0, 233), metavar='[0-232]',
-                        help='ROS_DOMAIN_ID for the private graph (default: from the pid)')
+                        help='ROS_DOMAIN_ID for the private graph (default: a free one)')
 
 
 def run(args) -> int:

@@ -7,21 +7,49 @@ Stopping sends SIGINT (the nodes finalise, e.g. the recorder closes its bag), th
 after a grace period.
 """
 
+import fcntl
 import os
 from pathlib import Path
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from typing import Dict, List, Optional
 
 import yaml
 
-__all__ = ['NodeCrashed', 'NodeProcess', 'ProcessGroup', 'ros_environment']
+__all__ = ['allocate_domain_id', 'NodeCrashed', 'NodeProcess', 'ProcessGroup', 'ros_environment']
 
 
 class NodeCrashed(RuntimeError):
     """A node process exited while it was still needed."""
+
+
+_LOCK_DIR = Path(tempfile.gettempdir()) / 'kdecomp_ros_domain_ids'
+_held_locks = []
+
+
+def allocate_domain_id(first: int = 100, last: int = 199) -> int:
+    """
+    Return a ROS_DOMAIN_ID that no other kdecomp_ros process on this machine holds.
+
+    A lock file per id, held until this process exits, so that two demos (or a demo and a
+    test run) never share a domain: a learner that hears two arms learns garbage.
+    """
+    _LOCK_DIR.mkdir(exist_ok=True)
+    start = os.getpid() % (last - first + 1)
+    for k in range(last - first + 1):
+        domain = first + (start + k) % (last - first + 1)
+        f = open(_LOCK_DIR / f'{domain}.lock', 'w')
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            continue
+        _held_locks.append(f)
+        return domain
+    raise RuntimeError(f'no free ROS_DOMAIN_ID in [{first}, {last}]')
 
 
 def ros_environment(domain_id: int) -> Dict[str, str]:

@@ -12,7 +12,6 @@ progress line per second, stops every process, and turns the bag into plots and 
 from dataclasses import dataclass
 from datetime import datetime
 import math
-import os
 from pathlib import Path
 import signal
 import sys
@@ -23,7 +22,7 @@ from typing import Optional, TextIO
 import numpy as np
 
 from .client import GraphClient
-from .processes import ProcessGroup
+from .processes import allocate_domain_id, ProcessGroup
 from ..analysis.bag_data import read_bag
 from ..analysis.plots import plot_all
 from ..analysis.report import format_table, segment_rows, write_report
@@ -146,7 +145,7 @@ def run_demo(out: Path, schedule: Schedule = FULL, domain_id: Optional[int] = No
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     bag = out / datetime.now().strftime('bag_%Y%m%d_%H%M%S')
-    domain_id = domain_id if domain_id is not None else 100 + os.getpid() % 100
+    domain_id = domain_id if domain_id is not None else allocate_domain_id()
     robot = load_robot(ROBOT)
     rng = np.random.default_rng(0)
     previous = signal.signal(signal.SIGTERM, _terminate)
