@@ -19,10 +19,16 @@ def segment_rows(data: BagData) -> List[dict]:
     starts = [(0.0, 'start')] + event_groups(data)
     series = data.test_set
     rows = []
+    carried = None          # (start, label) of a segment without evaluations
     for i, (t0, label) in enumerate(starts):
         t1 = starts[i + 1][0] if i + 1 < len(starts) else data.duration
         inside = (series.t >= t0) & (series.t < t1)
+        if carried is not None:
+            # An event too short to be evaluated joins the next segment, so it stays shown.
+            t0, label = carried[0], f'{carried[1]}, {label}'
+            carried = None
         if not inside.any():
+            carried = (t0, label)
             continue
         mean = series.values['mean_mm'][inside]
         # The end value is the last evaluation clearly before the next event: one that
