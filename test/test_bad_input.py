@@ -68,6 +68,15 @@ class Publisher:
         with self.lock:
             self.predicted[stamp_ns(msg.header.stamp)] = matrix_from_pose_msg(msg.pose)
 
+    def wait_matched(self, timeout: float = 30.0) -> None:
+        """Wait until the learner (and the evaluator, for poses) subscribe to our topics."""
+        deadline = time.monotonic() + timeout
+        while (self.joints.get_subscription_count() < 1
+               or self.poses.get_subscription_count() < 2):
+            assert time.monotonic() < deadline, 'the learner never subscribed to our topics'
+            time.sleep(0.1)
+        time.sleep(0.5)
+
     def stamp(self) -> int:
         """Return a fresh stamp, later than any used before."""
         self.last = max(self.clock.now().nanoseconds, self.last + 1_000_000)
@@ -101,7 +110,7 @@ def test_bad_input_is_counted_and_never_learned(graph):
     group, client, model = graph
     pub = Publisher(client)
     client.wait_for_status('evaluator: test set', lambda s: s.level != s.STALE, timeout=40)
-    time.sleep(1.0)            # let the new publishers match the learner's subscriptions
+    pub.wait_matched()         # messages sent before discovery would be lost, not rejected
     names = ROBOT.joint_names
     rng = np.random.default_rng(11)
 
