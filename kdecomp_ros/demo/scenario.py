@@ -174,14 +174,16 @@ def run_demo(out: Path, schedule: Schedule = FULL, domain_id: Optional[int] = No
         progress.stage = 'working, intact robot'
         _work(client, group, robot, rng, schedule.rate_hz, schedule.baseline)
         progress.stage = 'tool 0.4 m, N2-only'
-        _set(client, 'sim_arm', {'tool_offset': TOOL})
+        # The learner switches first: samples of the deformed arm learned concurrently, even a
+        # few, bend N1, which N2 alone can then never undo (Appendix B).
         _set(client, 'learner', {'mode': 'n2_only'})
+        _set(client, 'sim_arm', {'tool_offset': TOOL})
         _work(client, group, robot, rng, schedule.rate_hz, schedule.stage_timeout,
               schedule.tool)
         progress.stage = 'encoders +10 deg, concurrent'
+        _set(client, 'learner', {'mode': 'concurrent'})
         _set(client, 'sim_arm', {'tool_offset': [0.0, 0.0, 0.0],
                                  'encoder_offset': [math.radians(ENCODER_SHIFT_DEG)] * robot.n})
-        _set(client, 'learner', {'mode': 'concurrent'})
         _work(client, group, robot, rng, schedule.rate_hz, schedule.stage_timeout,
               schedule.encoder)
         # Let the evaluator report the final state before the graph stops.
