@@ -14,14 +14,15 @@ import sys
 import time
 
 from kdecomp_ros.core.arm import SimulatedArm
-from kdecomp_ros.core.dh_calibration import calibrate_dh, DeformedRobot, robot_with_offsets
-from kdecomp_ros.core.experiments import (adapt_experiment, evaluate, fit_experiment,
-                                          parse_deformation)
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.ik import solve_ik
 from kdecomp_ros.core.metrics import pose_errors
+from kdecomp_ros.core.recipes import recipe_rng, train_offline
 from kdecomp_ros.core.robot import load_robot
-from kdecomp_ros.core.training import fit_offline, learn_sample
+from kdecomp_ros.core.training import learn_sample
+from kdecomp_ros.experiments.dh_calibration import calibrate_dh, DeformedRobot, robot_with_offsets
+from kdecomp_ros.experiments.fit_adapt import (adapt_experiment, evaluate, fit_experiment,
+                                               parse_deformation)
 import numpy as np
 from timing import median_seconds
 
@@ -125,7 +126,7 @@ def timings(paper5, paper8):
     query, update = {}, {}
     for learner in ('psom', 'gmm', 'trig'):
         model = make_decomposition(learner, paper8.joint_names, paper8.lower, paper8.upper, 5)
-        fit_offline(model, SimulatedArm(paper8))
+        train_offline(model, SimulatedArm(paper8), recipe_rng(0))
         query[learner] = median_seconds(lambda: model.predict(q)) / len(q)
     truth = robot_with_offsets(paper8, np.zeros(4 * paper8.n + 3))
     query['dh'] = median_seconds(lambda: truth.fk(q)) / len(q)
@@ -133,7 +134,7 @@ def timings(paper5, paper8):
     T = paper5.with_tool([0.1, 0, 0]).fk(stream)
     for learner in ('psom', 'trig'):
         model = make_decomposition(learner, paper5.joint_names, paper5.lower, paper5.upper, 5)
-        fit_offline(model, SimulatedArm(paper5))
+        train_offline(model, SimulatedArm(paper5), recipe_rng(0))
         start = time.perf_counter()
         for qi, Ti in zip(stream, T):
             learn_sample(model, qi, Ti, 'concurrent')
@@ -150,7 +151,7 @@ def ik_errors(paper8, goals: int = 200):
     for learner, grid in (('psom', 5), ('trig', 3)):
         model = make_decomposition(learner, paper8.joint_names, paper8.lower, paper8.upper,
                                    grid)
-        report = fit_offline(model, SimulatedArm(paper8))
+        report = train_offline(model, SimulatedArm(paper8), recipe_rng(0))
         start = time.perf_counter()
         results = [solve_ik(model, T, paper8.lower, paper8.upper, restarts=8,
                             rng=np.random.default_rng(i)) for i, T in enumerate(T_goal)]

@@ -16,8 +16,9 @@ import time
 
 from kdecomp_ros.core.decomposition import split_chains
 from kdecomp_ros.core.factory import make_decomposition
+from kdecomp_ros.core.recipes import recipe_rng, train_offline
 from kdecomp_ros.core.robot import load_robot
-from kdecomp_ros.core.training import fit_offline, learn_sample
+from kdecomp_ros.core.training import learn_sample
 from kdecomp_ros.reproduce.common import (BatchedArm, grid_ladder, interleaved_order,
                                           TracedPeak)
 from kdecomp_ros.reproduce.offline import offline_sweep
@@ -54,7 +55,7 @@ def _model(robot, grid, chains):
 
 def _fitted(robot, grid, chains):
     model = _model(robot, grid, chains)
-    fit_offline(model, BatchedArm(robot))
+    train_offline(model, BatchedArm(robot), recipe_rng(0))
     return model
 
 
@@ -114,8 +115,9 @@ def compute(quick: bool, repeats: int) -> dict:
                                   else None})
     for chains in (2, 1):
         fit_repeats = 3 if chains == 1 else repeats
-        seconds = median_seconds(lambda: fit_offline(_model(paper8, '5', chains),
-                                                     BatchedArm(paper8)), fit_repeats)
+        seconds = median_seconds(lambda: train_offline(_model(paper8, '5', chains),
+                                                       BatchedArm(paper8), recipe_rng(0)),
+                                 fit_repeats)
         results['fit'].append({'robot': paper8.name, 'chains': chains, 'grid': '5',
                                'samples': 1250 if chains == 2 else 390625,
                                'fit_s': seconds})

@@ -1,13 +1,13 @@
 """The accuracy the core must show (issue 2), on seeded 1000-point test sets."""
 
 from kdecomp_ros.core.arm import SimulatedArm
-from kdecomp_ros.core.experiments import fit_experiment
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.gmm import GMMLearner
 from kdecomp_ros.core.metrics import summarize
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.se3 import gram_schmidt
 from kdecomp_ros.core.training import fit_offline
+from kdecomp_ros.experiments.fit_adapt import fit_experiment
 import numpy as np
 import pytest
 

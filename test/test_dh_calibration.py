@@ -4,11 +4,11 @@ import json
 import subprocess
 import sys
 
-from kdecomp_ros.core.dh_calibration import (calibrate_dh, DeformedRobot, load_truth,
-                                             robot_with_offsets)
-from kdecomp_ros.core.experiments import fit_experiment
 from kdecomp_ros.core.metrics import summarize
 from kdecomp_ros.core.robot import load_robot, RobotFileError
+from kdecomp_ros.experiments.dh_calibration import (calibrate_dh, DeformedRobot, load_truth,
+                                                    robot_with_offsets)
+from kdecomp_ros.experiments.fit_adapt import fit_experiment
 import numpy as np
 import pytest
 import yaml

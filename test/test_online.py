@@ -1,12 +1,12 @@
 """Online learning: Algorithm 3, N2-only and N1-only adaptation (Section V-B, Appendices)."""
 
 from kdecomp_ros.core.arm import SimulatedArm
-from kdecomp_ros.core.experiments import adapt_experiment
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.se3 import invert
 from kdecomp_ros.core.training import (chain_targets, default_rates, fit_offline, learn_sample,
                                        learning_chains)
+from kdecomp_ros.experiments.fit_adapt import adapt_experiment
 import numpy as np
 import pytest
 

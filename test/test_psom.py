@@ -1,6 +1,7 @@
 """PSOM: interpolation, analytic derivative, NLMS online learning."""
 
-from kdecomp_ros.core.psom import grid_nodes, lagrange_basis, PSOM
+from kdecomp_ros.core.grid import grid_nodes
+from kdecomp_ros.core.psom import lagrange_basis, PSOM
 from kdecomp_ros.core.robot import load_robot
 import numpy as np
 import pytest

@@ -1,12 +1,12 @@
 """The exact trig learner: offline exactness, noise, RLS online updates, derivatives, files."""
 
 from kdecomp_ros.core.arm import SimulatedArm
-from kdecomp_ros.core.experiments import adapt_experiment, fit_experiment
 from kdecomp_ros.core.factory import LEARNER_TYPES, make_decomposition
 from kdecomp_ros.core.model_io import load_model, save_model
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.training import fit_offline, learn_sample
 from kdecomp_ros.core.trig import refine_jointly, TrigLearner
+from kdecomp_ros.experiments.fit_adapt import adapt_experiment, fit_experiment
 import numpy as np
 import pytest
 

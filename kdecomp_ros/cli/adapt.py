@@ -1,8 +1,8 @@
 """`kdecomp adapt`: online adaptation after a deformation (Section V-B)."""
 
 from .common import chain_split, positive_int, print_result, robot_arg
-from ..core.experiments import adapt_experiment, parse_deformation
 from ..core.training import MODES
+from ..experiments.fit_adapt import adapt_experiment, parse_deformation
 
 NAME = 'adapt'
 HELP = 'learn offline on the intact robot, deform it, then adapt online and report the curve'

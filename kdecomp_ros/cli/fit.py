@@ -3,11 +3,11 @@
 import argparse
 
 from .common import chain_split, non_negative_float, positive_int, print_result, robot_arg
-from ..core.dh_calibration import load_truth
-from ..core.experiments import fit_experiment
 from ..core.factory import LEARNER_TYPES
-from ..core.psom import SPACINGS
+from ..core.grid import SPACINGS
 from ..core.robot import RobotFileError
+from ..experiments.dh_calibration import load_truth
+from ..experiments.fit_adapt import fit_experiment
 
 NAME = 'fit'
 HELP = 'learn a robot offline with one or more chains and report the test-set error'

@@ -12,8 +12,8 @@ import warnings
 from gmr import GMM
 import numpy as np
 
+from .grid import axis_nodes, grid_points
 from .learner import flatten_poses, unflatten_poses
-from .psom import grid_nodes
 
 __all__ = ['GMMLearner', 'default_components']
 
@@ -58,10 +58,7 @@ class GMMLearner:
 
     def training_inputs(self) -> np.ndarray:
         """Return a PSOM-like grid over the joint ranges, as in the paper's Section V-C."""
-        nodes = [grid_nodes(lo, hi, g, self.spacing)
-                 for lo, hi, g in zip(self.lower, self.upper, self.grid)]
-        mesh = np.meshgrid(*nodes, indexing='ij')
-        return np.stack([m.ravel() for m in mesh], axis=-1)
+        return grid_points(axis_nodes(self.lower, self.upper, self.grid, self.spacing))
 
     def fit(self, q: np.ndarray, T: np.ndarray) -> None:
         """Fit the mixture by EM (k-means++ start, seeded)."""

@@ -13,38 +13,13 @@ from typing import Sequence
 
 import numpy as np
 
+from .grid import axis_nodes, grid_points
 from .learner import flatten_poses, unflatten_poses
 
-__all__ = ['PSOM', 'grid_nodes', 'lagrange_basis', 'lagrange_basis_derivative']
-
-SPACINGS = ('chebyshev', 'equidistant')
+__all__ = ['PSOM', 'lagrange_basis', 'lagrange_basis_derivative']
 
 # Elements allowed in one intermediate array during batch evaluation (8 bytes each).
 _BATCH_ELEMENTS = 1 << 23
-
-
-def grid_nodes(lower: float, upper: float, count: int, spacing: str) -> np.ndarray:
-    """
-    Node positions of one grid axis over [lower, upper], ascending.
-
-    'chebyshev' uses the Chebyshev points of the first kind (interior, clustered at the
-    ends: the least interpolation error for smooth functions); 'equidistant' includes both
-    ends.  A single node sits in the middle of the range.
-    """
-    if count < 1:
-        raise ValueError(f'grid needs at least 1 node per joint, got {count}')
-    if spacing not in SPACINGS:
-        raise ValueError(f'spacing must be one of {SPACINGS}, got {spacing!r}')
-    mid, half = (lower + upper) / 2.0, (upper - lower) / 2.0
-    if count == 1:
-        return np.array([mid])
-    if spacing == 'equidistant':
-        return np.linspace(lower, upper, count)
-    k = np.arange(count)
-    nodes = mid - half * np.cos((2 * k + 1) * np.pi / (2 * count))
-    if count % 2:
-        nodes[count // 2] = mid     # exactly, so a mid-range reference lies on the grid
-    return nodes
 
 
 @functools.lru_cache(maxsize=None)
@@ -102,8 +77,7 @@ class PSOM:
         if not (len(self.lower) == len(self.upper) == len(self.grid)):
             raise ValueError('lower, upper and grid need one entry per joint')
         self.spacing = spacing
-        self.nodes = [grid_nodes(lo, hi, g, spacing)
-                      for lo, hi, g in zip(self.lower, self.upper, self.grid)]
+        self.nodes = axis_nodes(self.lower, self.upper, self.grid, spacing)
         self._inv_diff = [_inverse_differences(nodes) for nodes in self.nodes]
         self.weights = np.zeros(self.grid + (12,))
         self.weights[..., [0, 5, 10]] = 1.0     # identity until trained
@@ -121,8 +95,7 @@ class PSOM:
 
     def training_inputs(self) -> np.ndarray:
         """All grid nodes, (size, k), in C order of the weight array."""
-        mesh = np.meshgrid(*self.nodes, indexing='ij')
-        return np.stack([m.ravel() for m in mesh], axis=-1)
+        return grid_points(self.nodes)
 
     def fit(self, q: np.ndarray, T: np.ndarray) -> None:
         """Assign observed poses to the neurons at their nodes; every node must be covered."""

@@ -69,8 +69,8 @@ import numpy as np
 from scipy.linalg import cho_factor, cho_solve, LinAlgError
 
 from .decomposition import compose, Decomposition
+from .grid import axis_nodes, grid_points
 from .learner import flatten_poses, unflatten_poses
-from .psom import grid_nodes
 from .se3 import gram_schmidt, invert
 
 __all__ = ['TrigLearner', 'default_forgetting', 'refine_jointly', 'trig_basis']
@@ -150,8 +150,7 @@ class TrigLearner:
         self.forgetting = float(forgetting)
         self.centres = (self.lower + self.upper) / 2.0
         self.transforms = [_orthonormaliser(lo, hi) for lo, hi in zip(self.lower, self.upper)]
-        self.nodes = [grid_nodes(lo, hi, g, spacing)
-                      for lo, hi, g in zip(self.lower, self.upper, self.grid)]
+        self.nodes = axis_nodes(self.lower, self.upper, self.grid, spacing)
         for j, nodes in enumerate(self.nodes):
             if np.linalg.matrix_rank(self._joint_basis(j, nodes), tol=1e-9) < 3:
                 raise ValueError(f'trig learner: the {len(nodes)} grid nodes of joint {j} do '
@@ -187,8 +186,7 @@ class TrigLearner:
 
     def training_inputs(self) -> np.ndarray:
         """Return the grid nodes (3 or more per joint), (prod(grid), k): a full-rank design."""
-        mesh = np.meshgrid(*self.nodes, indexing='ij')
-        return np.stack([m.ravel() for m in mesh], axis=-1)
+        return grid_points(self.nodes)
 
     # -- offline ----------------------------------------------------------------------------
     def fit(self, q: np.ndarray, T: np.ndarray) -> None:

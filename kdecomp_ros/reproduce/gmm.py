@@ -18,8 +18,8 @@ from ..core.decomposition import Decomposition, split_chains
 from ..core.factory import make_decomposition
 from ..core.gmm import default_components, GMMLearner
 from ..core.metrics import summarize
+from ..core.recipes import recipe_rng, train_offline
 from ..core.robot import load_robot
-from ..core.training import fit_offline
 
 __all__ = ['GMM_CONFIGS', 'gmm_family']
 
@@ -49,7 +49,7 @@ def _decomposition(robot, grid, sizes, seed, components=None):
     decomp = make_decomposition('gmm', robot.joint_names, robot.lower, robot.upper, grid,
                                 split=sizes, components=components, seed=seed)
     with Stopwatch() as watch:
-        report = fit_offline(decomp, BatchedArm(robot))
+        report = train_offline(decomp, BatchedArm(robot), recipe_rng(seed))
     return decomp, report.samples, watch.seconds
 
 

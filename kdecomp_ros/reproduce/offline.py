@@ -15,8 +15,8 @@ from .common import (BatchedArm, grid_label, grid_ladder, interleaved_order, pea
 from ..core.decomposition import split_chains
 from ..core.factory import make_decomposition
 from ..core.metrics import summarize
+from ..core.recipes import recipe_rng, train_offline
 from ..core.robot import load_robot, Robot
-from ..core.training import fit_offline
 
 __all__ = ['OFFLINE_CONFIGS', 'offline_sweep', 'paper8_offline', 'paper12_offline']
 
@@ -54,7 +54,7 @@ def offline_sweep(robot: Robot, model: str, sizes: Sequence[int], grids: Sequenc
         per_seed = []
         with TracedPeak() as mem:
             with Stopwatch() as fit_watch:
-                report = fit_offline(decomp, arm)
+                report = train_offline(decomp, arm, recipe_rng(seeds[0]))
             eval_seconds = []
             for seed, (q, T) in zip(seeds, tests):
                 with Stopwatch() as watch:

@@ -1,7 +1,7 @@
 """
 Online adaptation experiments (Section V-B, Figs. 7-9) on paper5.
 
-Every run is `core.experiments.adapt_experiment`: offline models of the intact robot
+Every run is `experiments.fit_adapt.adapt_experiment`: offline models of the intact robot
 (grid 5: single 5^5 = 3125 nodes, decomposition 3+2 joints, 5^3 + 5^2 = 150 nodes), the
 deformation, then Algorithm 3 (or N2-only / N1-only) on a stream of random configurations.
 Rates are core.training.default_rates: 0.5/0.5 for concurrent (the paper's), 1 for the one
@@ -13,8 +13,8 @@ from typing import Dict, List, Optional
 import numpy as np
 
 from .common import Stopwatch
-from ..core.experiments import adapt_experiment
 from ..core.robot import load_robot
+from ..experiments.fit_adapt import adapt_experiment
 
 __all__ = ['ONLINE_CONFIGS', 'ONLINE_RUNS', 'online_family', 'online_runs']
 

@@ -25,7 +25,7 @@ from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 import yaml
 
-from .robot import Robot, robot_from_dict, RobotFileError
+from ..core.robot import Robot, robot_from_dict, RobotFileError
 
 __all__ = ['DHCalibration', 'DeformedRobot', 'calibrate_dh', 'load_truth',
            'robot_with_offsets', 'PARAMETERS']
@@ -136,7 +136,7 @@ def load_truth(spec: str):
       coupling: [{joint: j3, source: j2, ratio: 0.05}]
     Without a deformation block this is `load_robot`.
     """
-    from .robot import load_robot
+    from ..core.robot import load_robot
     path = Path(spec)
     if not path.suffix:
         return load_robot(spec)

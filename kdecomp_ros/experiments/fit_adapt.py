@@ -1,27 +1,25 @@
 """
 The experiments behind `kdecomp fit` and `kdecomp adapt`, as plain functions.
 
-They return JSON-ready dicts (the keys of DESIGN.md) so the CLI, the reproduction scripts
-and the benchmarks all print the same numbers.
+They return JSON-ready dicts (the keys of docs/DESIGN.md) so the CLI, the reproduction
+scripts and the benchmarks all print the same numbers.  Every model is trained by its learner
+type's recipe (core.recipes.train_offline), the one the learner node runs too.
 """
 
-from functools import partial
 import time
 from typing import Callable, Optional, Sequence
 
 import numpy as np
 
-from .arm import SimulatedArm
-from .decomposition import split_chains
-from .factory import make_decomposition
-from .metrics import summarize
-from .robot import Robot
-from .training import fit_offline, learn_sample
-from .trig import refine_jointly
+from ..core.arm import SimulatedArm
+from ..core.decomposition import split_chains
+from ..core.factory import make_decomposition
+from ..core.metrics import summarize
+from ..core.recipes import recipe_rng, RecordingArm, train_offline
+from ..core.robot import Robot
+from ..core.training import fit_offline, learn_sample
 
-__all__ = ['adapt_experiment', 'evaluate', 'fit_experiment', 'parse_deformation']
-
-_REPORT_KEYS = ('mean_mm', 'std_mm', 'q95_mm', 'max_mm', 'mean_deg', 'q95_deg')
+__all__ = ['adapt_experiment', 'evaluate', 'evaluation_set', 'fit_experiment', 'parse_deformation']
 
 
 def parse_deformation(text: str) -> Callable[[Robot], Robot]:
@@ -45,6 +43,17 @@ def evaluate(model, q_test: np.ndarray, T_test: np.ndarray) -> dict:
     return summarize(model.predict(q_test), T_test)
 
 
+def evaluation_set(robot: Robot, truth: Robot, test_size: int, seed: int):
+    """
+    Return the experiments' test set: `test_size` configurations of `robot`, poses of `truth`.
+
+    Drawn from `seed` alone, so any model of the robot (from `kdecomp fit`, or the learner
+    node's offline phase) can be scored on the very set `kdecomp fit --seed` reports.
+    """
+    q_test = robot.random_configurations(test_size, np.random.default_rng(seed))
+    return q_test, truth.fk(q_test)
+
+
 def _chain_sizes(n: int, chains: int, split: Optional[Sequence[int]]):
     return list(split) if split is not None else split_chains(n, chains)
 
@@ -66,9 +75,7 @@ def fit_experiment(robot: Robot, learner: str = 'psom', grid='5', chains: int = 
     truth = robot if truth is None else truth
     if truth.n != robot.n:
         raise ValueError(f'truth has {truth.n} joints, the robot {robot.n}')
-    rng = np.random.default_rng(seed)
-    q_test = robot.random_configurations(test_size, rng)
-    T_test = truth.fk(q_test)
+    q_test, T_test = evaluation_set(robot, truth, test_size, seed)
     options = {}
     if learner == 'gmm':
         options = {'components': components, 'seed': seed}
@@ -81,18 +88,8 @@ def fit_experiment(robot: Robot, learner: str = 'psom', grid='5', chains: int = 
         return _fit_dh(robot, arm, grid, sizes, spacing, q_test, T_test, test_size)
     model = make_decomposition(learner, robot.joint_names, robot.lower, robot.upper, grid,
                                split=sizes, spacing=spacing, **options)
-    rest = None
-    if learner == 'trig':
-        # trig: later chains are swept with the leading joints at random configurations (the
-        # Algorithm-2 variant of fit_offline, targets through the fitted earlier chains), then
-        # all chains are refitted together to every observed pose: the poses of those sweeps
-        # carry N1's rotation through the precise positions (same samples; see trig.py).
-        rest = partial(robot.random_configurations, rng=np.random.default_rng(seed + 2))
-        arm = _RecordingArm(arm)
     start = time.perf_counter()
-    report = fit_offline(model, arm, rest_sampler=rest)
-    if learner == 'trig':
-        refine_jointly(model, np.concatenate(arm.q), np.concatenate(arm.T))
+    report = train_offline(model, arm, recipe_rng(seed))
     fit_seconds = time.perf_counter() - start
     result = {
         'robot': robot.name, 'learner': learner, 'chains': len(sizes), 'split': sizes,
@@ -105,29 +102,15 @@ def fit_experiment(robot: Robot, learner: str = 'psom', grid='5', chains: int = 
     return result
 
 
-class _RecordingArm:
-    """Passes observations through and keeps every (q, pose) seen."""
-
-    def __init__(self, arm):
-        self.arm = arm
-        self.q, self.T = [], []
-
-    def observe(self, q):
-        T = self.arm.observe(q)
-        self.q.append(np.atleast_2d(q))
-        self.T.append(T)
-        return T
-
-
 def _fit_dh(nominal: Robot, arm, grid, sizes, spacing, q_test, T_test, test_size) -> dict:
     """Calibrate the DH model `nominal` on the configurations of the offline sweeps."""
     # Imported here: the calibration pulls in scipy.optimize, which the other paths do not need.
     from .dh_calibration import calibrate_dh
     layout = make_decomposition('psom', nominal.joint_names, nominal.lower, nominal.upper,
                                 grid, split=sizes, spacing=spacing)
-    recorder = _RecordingArm(arm)
+    recorder = RecordingArm(arm)
     report = fit_offline(layout, recorder)
-    q, T = np.concatenate(recorder.q), np.concatenate(recorder.T)
+    q, T = recorder.observations()
     start = time.perf_counter()
     calibration = calibrate_dh(nominal, q, T)
     fit_seconds = time.perf_counter() - start
@@ -157,14 +140,12 @@ def adapt_experiment(robot: Robot, deformation: str, mode: str = 'concurrent',
     The curve holds [samples_seen, mean_mm] on a test set of the deformed robot, from 0.
     """
     deformed = parse_deformation(deformation)(robot)
-    rng = np.random.default_rng(seed)
-    q_test = robot.random_configurations(test_size, rng)
-    T_test = deformed.fk(q_test)
+    q_test, T_test = evaluation_set(robot, deformed, test_size, seed)
     sizes = _chain_sizes(robot.n, chains, split)
     options = {'forgetting': forgetting} if learner == 'trig' else {}
     model = make_decomposition(learner, robot.joint_names, robot.lower, robot.upper, grid,
                                split=sizes, spacing=spacing, **options)
-    offline = fit_offline(model, SimulatedArm(robot))
+    offline = train_offline(model, SimulatedArm(robot), recipe_rng(seed))
     stream = robot.random_configurations(samples, np.random.default_rng(seed + 1))
     T_stream = deformed.fk(stream)
     eval_every = eval_every or max(1, samples // 50)

@@ -1,0 +1,52 @@
+"""
+Grid nodes and training inputs: the joint-space grids every chain learner is trained on.
+
+Each chain learner (PSOM, GMM, trig) places `grid[i]` nodes along joint i of its range and is
+trained offline on the full tensor grid of those nodes (the sweep of Algorithms 1-2).  The
+node positions and the C-order enumeration of the grid live here, once, so that no learner
+has to import another learner.
+"""
+
+from typing import List, Sequence
+
+import numpy as np
+
+__all__ = ['SPACINGS', 'axis_nodes', 'grid_nodes', 'grid_points']
+
+SPACINGS = ('chebyshev', 'equidistant')
+
+
+def grid_nodes(lower: float, upper: float, count: int, spacing: str) -> np.ndarray:
+    """
+    Return the node positions of one grid axis over [lower, upper], ascending.
+
+    'chebyshev' uses the Chebyshev points of the first kind (interior, clustered at the
+    ends: the least interpolation error for smooth functions); 'equidistant' includes both
+    ends.  A single node sits in the middle of the range.
+    """
+    if count < 1:
+        raise ValueError(f'grid needs at least 1 node per joint, got {count}')
+    if spacing not in SPACINGS:
+        raise ValueError(f'spacing must be one of {SPACINGS}, got {spacing!r}')
+    mid, half = (lower + upper) / 2.0, (upper - lower) / 2.0
+    if count == 1:
+        return np.array([mid])
+    if spacing == 'equidistant':
+        return np.linspace(lower, upper, count)
+    k = np.arange(count)
+    nodes = mid - half * np.cos((2 * k + 1) * np.pi / (2 * count))
+    if count % 2:
+        nodes[count // 2] = mid     # exactly, so a mid-range reference lies on the grid
+    return nodes
+
+
+def axis_nodes(lower: Sequence[float], upper: Sequence[float], grid: Sequence[int],
+               spacing: str) -> List[np.ndarray]:
+    """Return the nodes of every joint of a chain: one `grid_nodes` array per joint."""
+    return [grid_nodes(lo, hi, g, spacing) for lo, hi, g in zip(lower, upper, grid)]
+
+
+def grid_points(nodes: Sequence[np.ndarray]) -> np.ndarray:
+    """Return every node of the tensor grid, (prod(len(nodes)), k), joint 0 slowest (C order)."""
+    mesh = np.meshgrid(*nodes, indexing='ij')
+    return np.stack([m.ravel() for m in mesh], axis=-1)

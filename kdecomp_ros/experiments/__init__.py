@@ -1,0 +1,7 @@
+"""
+The harness around the core: the fit/adapt experiments and the DH calibration baseline.
+
+Not part of the numerical library (kdecomp_ros/core/): these modules build test sets,
+simulated arms and deformations, train through core.recipes and score the result; the CLI,
+reproduce and the benchmarks call them.
+"""
