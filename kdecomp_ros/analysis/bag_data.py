@@ -17,6 +17,8 @@ import numpy as np
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import ReaderError
 
+from ..errors import BagFileError
+
 __all__ = ['BagData', 'BagDataError', 'event_groups', 'read_bag', 'Series']
 
 _ERROR_KEYS = ('mean_mm', 'std_mm', 'q95_mm', 'max_mm', 'mean_deg', 'q95_deg', 'n_test')
@@ -24,7 +26,7 @@ _EVENT_PARAMETERS = {'tool_offset', 'encoder_offset'}
 _LEVELS = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
 
 
-class BagDataError(ValueError):
+class BagDataError(BagFileError):
     """The bag cannot be analysed; the message names what is missing."""
 
 

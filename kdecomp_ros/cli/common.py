@@ -3,11 +3,14 @@
 import argparse
 import json
 import math
+from pathlib import Path
 
 from ..core.decomposition import parse_split
 from ..core.robot import load_robot, Robot, RobotFileError
+from ..errors import user_file_error, UserInputError
 
-__all__ = ['chain_split', 'non_negative_float', 'positive_int', 'print_result', 'robot_arg']
+__all__ = ['chain_split', 'non_negative_float', 'output_dir', 'positive_int', 'print_result',
+           'robot_arg']
 
 
 def robot_arg(spec: str) -> Robot:
@@ -55,7 +58,20 @@ def print_result(result: dict, as_json: bool, keys) -> None:
 def chain_split(args):
     """Return the explicit `--split` chain lengths, or None to split `--chains` by the rule."""
     if args.split:
-        return parse_split(args.split, args.robot.n)
+        try:
+            return parse_split(args.split, args.robot.n)
+        except ValueError as exc:
+            raise UserInputError(f'--split: {exc}') from None
     if args.chains > args.robot.n:
-        raise ValueError(f'--chains {args.chains}: the robot has only {args.robot.n} joints')
+        raise UserInputError(f'--chains {args.chains}: the robot has only {args.robot.n} joints')
     return None
+
+
+def output_dir(path) -> Path:
+    """Create the output directory the user named (and parents); a UserFileError if it fails."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise user_file_error(path, exc, 'create the output directory') from None
+    return path

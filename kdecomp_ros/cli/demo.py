@@ -2,6 +2,7 @@
 
 from pathlib import Path
 
+from .common import output_dir
 from ..demo.scenario import FULL, QUICK, run_demo
 
 NAME = 'demo'
@@ -22,7 +23,7 @@ def add_arguments(parser) -> None:
 def run(args) -> int:
     """Run the demo; Ctrl-C stops every node cleanly."""
     try:
-        run_demo(args.out, QUICK if args.quick else FULL, args.domain_id)
+        run_demo(output_dir(args.out), QUICK if args.quick else FULL, args.domain_id)
     except KeyboardInterrupt:
         print('\ninterrupted: all nodes stopped', flush=True)
         return 130

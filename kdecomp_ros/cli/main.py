@@ -5,6 +5,7 @@ import sys
 from typing import List, Optional
 
 from . import adapt, analyze, demo, fit, reproduce
+from ..errors import UserInputError
 
 # Each verb module provides NAME, HELP, add_arguments(parser) and run(args) -> int.
 VERBS = [fit, adapt, reproduce, demo, analyze]
@@ -33,15 +34,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Optional[List[str]] = None) -> int:
-    """Run one verb; usage and input errors print one line on stderr and return 2."""
+    """
+    Run one verb; usage and user-input errors print one line on stderr and return 2.
+
+    Only argparse errors and UserInputError (kdecomp_ros/errors.py: a bad robot file, grid,
+    bag, path, ...) are the user's; anything else raises on, with its traceback.
+    """
     try:
         args = build_parser().parse_args(argv)
         return args.run(args)
     except UsageError as exc:
         print(exc, file=sys.stderr)
         return 2
-    except (ValueError, OSError) as exc:
-        # Core errors (bad robot file, bad grid, ...) carry a message naming the problem.
+    except UserInputError as exc:
         print(f'kdecomp: error: {exc}', file=sys.stderr)
         return 2
 

@@ -2,7 +2,8 @@
 
 import sys
 
-from .common import positive_int
+from .common import output_dir, positive_int
+from ..core.grid import SPACINGS
 
 NAME = 'reproduce'
 HELP = "reproduce the paper's Table I and figures (CSV + PNG + Markdown per experiment)"
@@ -19,7 +20,7 @@ def add_arguments(parser) -> None:
                         help='small grids, few samples and seeds: a CI-sized run')
     parser.add_argument('--seeds', type=positive_int,
                         help='repetitions (test sets / streams) instead of the mode default')
-    parser.add_argument('--spacing', choices=('chebyshev', 'equidistant'), default='chebyshev',
+    parser.add_argument('--spacing', choices=SPACINGS, default='chebyshev',
                         help='PSOM node spacing of the offline experiments')
     parser.add_argument('--quiet', action='store_true', help='no progress lines on stderr')
 
@@ -36,7 +37,7 @@ def run(args) -> int:
         [args.experiment, '--out', args.out] + (['--quick'] if args.quick else [])
         + ([f'--seeds {args.seeds}'] if args.seeds else [])
         + ([f'--spacing {args.spacing}'] if args.spacing != 'chebyshev' else []))
-    summary = run_experiments(names, args.out, quick=args.quick, seeds=args.seeds,
+    summary = run_experiments(names, output_dir(args.out), quick=args.quick, seeds=args.seeds,
                               spacing=args.spacing, progress=None if args.quiet else progress,
                               command=command, label=args.experiment)
     for name, info in summary['experiments'].items():

@@ -16,6 +16,7 @@ import numpy as np
 
 from .decomposition import Decomposition
 from .factory import learner_class
+from ..errors import UserInputError
 
 __all__ = ['FORMAT_VERSION', 'MAGIC', 'ModelFileError', 'load_model', 'save_model']
 
@@ -23,7 +24,7 @@ MAGIC = 'kdecomp_ros model'
 FORMAT_VERSION = 1
 
 
-class ModelFileError(ValueError):
+class ModelFileError(UserInputError):
     """A model file that is not ours, torn, of another version, or inconsistent."""
 
 

@@ -15,10 +15,12 @@ from typing import Sequence
 import numpy as np
 import yaml
 
+from ..errors import UserInputError
+
 __all__ = ['Joint', 'Robot', 'RobotFileError', 'load_robot', 'preset_names', 'robot_from_dict']
 
 
-class RobotFileError(ValueError):
+class RobotFileError(UserInputError):
     """A robot description that cannot be used; the message names the offending field."""
 
 

@@ -18,6 +18,7 @@ from ..core.metrics import summarize
 from ..core.recipes import recipe_rng, RecordingArm, train_offline
 from ..core.robot import Robot
 from ..core.training import fit_offline, learn_sample
+from ..errors import UserInputError
 
 __all__ = ['adapt_experiment', 'evaluate', 'evaluation_set', 'fit_experiment', 'parse_deformation']
 
@@ -28,14 +29,15 @@ def parse_deformation(text: str) -> Callable[[Robot], Robot]:
     try:
         amount = float(value)
     except ValueError:
-        raise ValueError(f'deformation must be tool:X_M or encoder:DEG, got {text!r}') from None
+        raise UserInputError(
+            f'deformation must be tool:X_M or encoder:DEG, got {text!r}') from None
     if not np.isfinite(amount):
-        raise ValueError(f'deformation amount must be finite, got {text!r}')
+        raise UserInputError(f'deformation amount must be finite, got {text!r}')
     if kind == 'tool':
         return lambda robot: robot.with_tool([amount, 0.0, 0.0])
     if kind == 'encoder':
         return lambda robot: robot.with_encoder_offset(np.radians(amount))
-    raise ValueError(f'deformation must be tool:X_M or encoder:DEG, got {text!r}')
+    raise UserInputError(f'deformation must be tool:X_M or encoder:DEG, got {text!r}')
 
 
 def evaluate(model, q_test: np.ndarray, T_test: np.ndarray) -> dict:
@@ -54,8 +56,20 @@ def evaluation_set(robot: Robot, truth: Robot, test_size: int, seed: int):
     return q_test, truth.fk(q_test)
 
 
-def _chain_sizes(n: int, chains: int, split: Optional[Sequence[int]]):
-    return list(split) if split is not None else split_chains(n, chains)
+def _user_decomposition(learner: str, robot: Robot, grid, chains: int,
+                        split: Optional[Sequence[int]], spacing: Optional[str], **options):
+    """
+    Return the chain lengths and the untrained decomposition the user's settings describe.
+
+    The settings come from the command line (or a script), so one the core rejects (a grid
+    too small for trig, more chains than joints, ...) is a UserInputError.
+    """
+    try:
+        sizes = list(split) if split is not None else split_chains(robot.n, chains)
+        return sizes, make_decomposition(learner, robot.joint_names, robot.lower, robot.upper,
+                                         grid, split=sizes, spacing=spacing, **options)
+    except ValueError as exc:
+        raise UserInputError(str(exc)) from None
 
 
 def fit_experiment(robot: Robot, learner: str = 'psom', grid='5', chains: int = 2,
@@ -74,20 +88,18 @@ def fit_experiment(robot: Robot, learner: str = 'psom', grid='5', chains: int = 
     """
     truth = robot if truth is None else truth
     if truth.n != robot.n:
-        raise ValueError(f'truth has {truth.n} joints, the robot {robot.n}')
+        raise UserInputError(f'truth has {truth.n} joints, the robot {robot.n}')
     q_test, T_test = evaluation_set(robot, truth, test_size, seed)
     options = {}
     if learner == 'gmm':
         options = {'components': components, 'seed': seed}
     if learner == 'trig':
         options = {'ridge': ridge}
-    sizes = _chain_sizes(robot.n, chains, split)
     arm = SimulatedArm(truth, noise_position_mm / 1000.0, np.radians(noise_orientation_deg),
                        np.random.default_rng(seed + 1))
     if learner == 'dh':
-        return _fit_dh(robot, arm, grid, sizes, spacing, q_test, T_test, test_size)
-    model = make_decomposition(learner, robot.joint_names, robot.lower, robot.upper, grid,
-                               split=sizes, spacing=spacing, **options)
+        return _fit_dh(robot, arm, grid, chains, split, spacing, q_test, T_test, test_size)
+    sizes, model = _user_decomposition(learner, robot, grid, chains, split, spacing, **options)
     start = time.perf_counter()
     report = train_offline(model, arm, recipe_rng(seed))
     fit_seconds = time.perf_counter() - start
@@ -102,12 +114,12 @@ def fit_experiment(robot: Robot, learner: str = 'psom', grid='5', chains: int = 
     return result
 
 
-def _fit_dh(nominal: Robot, arm, grid, sizes, spacing, q_test, T_test, test_size) -> dict:
+def _fit_dh(nominal: Robot, arm, grid, chains, split, spacing, q_test, T_test,
+            test_size) -> dict:
     """Calibrate the DH model `nominal` on the configurations of the offline sweeps."""
     # Imported here: the calibration pulls in scipy.optimize, which the other paths do not need.
     from .dh_calibration import calibrate_dh
-    layout = make_decomposition('psom', nominal.joint_names, nominal.lower, nominal.upper,
-                                grid, split=sizes, spacing=spacing)
+    sizes, layout = _user_decomposition('psom', nominal, grid, chains, split, spacing)
     recorder = RecordingArm(arm)
     report = fit_offline(layout, recorder)
     q, T = recorder.observations()
@@ -141,10 +153,8 @@ def adapt_experiment(robot: Robot, deformation: str, mode: str = 'concurrent',
     """
     deformed = parse_deformation(deformation)(robot)
     q_test, T_test = evaluation_set(robot, deformed, test_size, seed)
-    sizes = _chain_sizes(robot.n, chains, split)
     options = {'forgetting': forgetting} if learner == 'trig' else {}
-    model = make_decomposition(learner, robot.joint_names, robot.lower, robot.upper, grid,
-                               split=sizes, spacing=spacing, **options)
+    sizes, model = _user_decomposition(learner, robot, grid, chains, split, spacing, **options)
     offline = train_offline(model, SimulatedArm(robot), recipe_rng(seed))
     stream = robot.random_configurations(samples, np.random.default_rng(seed + 1))
     T_stream = deformed.fk(stream)

@@ -10,16 +10,27 @@ from datetime import datetime
 import importlib
 import sys
 
-from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..recording.bag_writer import BagWriter, BagWriterError
+from ..ros.params import as_float, as_str, as_str_list, declare_parameters, ParamSpec
 from ..ros.spin import run_node
 
 DEFAULT_TOPICS = ['joint_states', 'end_effector_pose', 'joint_command',
                   'learner/predicted_pose', '/diagnostics']
+
+SPECS = [
+    ParamSpec('topics', DEFAULT_TOPICS, 'Topics to record; relative names resolve in the node '
+              'namespace.', as_str_list()),
+    ParamSpec('output', '', 'Bag directory to create (must not exist); empty: '
+              'rosbag2_<date>-<time> in the working directory.', as_str()),
+    ParamSpec('discovery_period', 0.5, 'Seconds between scans for requested topics that '
+              'appeared.', as_float(0.0, low_open=True)),
+    ParamSpec('flush_period', 1.0, 'Seconds between chunk flushes: the most a hard kill can '
+              'lose.', as_float(0.0, low_open=True)),
+]
 
 # Match whatever the publishers offer (reliable or best effort), like `ros2 bag record`.
 RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
@@ -38,27 +49,13 @@ class Recorder(Node):
 
     def __init__(self):
         super().__init__('recorder')
-        self.declare_parameter('topics', DEFAULT_TOPICS, ParameterDescriptor(
-            description='topics to record; relative names resolve in the node namespace'))
-        self.declare_parameter('output', '', ParameterDescriptor(
-            description='bag directory to create (must not exist); '
-                        'empty: rosbag2_<date>-<time> in the working directory'))
-        self.declare_parameter('discovery_period', 0.5, ParameterDescriptor(
-            description='seconds between scans for requested topics that appeared'))
-        self.declare_parameter('flush_period', 1.0, ParameterDescriptor(
-            description='seconds between chunk flushes: the most a hard kill can lose'))
-        topics = list(self.get_parameter('topics').value)
-        self.topics = {self.resolve_topic_name(t): t for t in topics}
-        output = self.get_parameter('output').value or datetime.now().strftime(
-            'rosbag2_%Y_%m_%d-%H_%M_%S')
-        discovery = float(self.get_parameter('discovery_period').value)
-        flush = float(self.get_parameter('flush_period').value)
-        if discovery <= 0 or flush <= 0:
-            raise ValueError('discovery_period and flush_period must be > 0')
+        params = declare_parameters(self, SPECS)
+        self.topics = {self.resolve_topic_name(t): t for t in params['topics']}
+        output = params['output'] or datetime.now().strftime('rosbag2_%Y_%m_%d-%H_%M_%S')
         self.bag = BagWriter(output)
         self._recorded = {}
-        self.create_timer(discovery, self._discover)
-        self.create_timer(flush, self.bag.flush)
+        self.create_timer(params['discovery_period'], self._discover)
+        self.create_timer(params['flush_period'], self.bag.flush)
         self.get_logger().info(f'recording {sorted(self.topics)} to {output}')
         self._discover()
 
@@ -96,8 +93,7 @@ class Recorder(Node):
 
 def main(args=None) -> int:
     """Run the recorder until SIGINT or SIGTERM, then finalise the bag."""
-    return run_node(Recorder, 'recorder', args, errors=(BagWriterError,),
-                    finalise=Recorder.close)
+    return run_node(Recorder, 'recorder', args, finalise=Recorder.close)
 
 
 if __name__ == '__main__':

@@ -23,10 +23,12 @@ from mcap.stream_reader import CRCValidationError, StreamReader
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
 
+from ..errors import BagFileError
+
 __all__ = ['RecoveryError', 'RecoveryReport', 'needs_recovery', 'recover']
 
 
-class RecoveryError(ValueError):
+class RecoveryError(BagFileError):
     """The directory holds no MCAP file with a readable header."""
 
 

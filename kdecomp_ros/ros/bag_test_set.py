@@ -16,13 +16,14 @@ from rosbags.typesys import get_typestore, Stores
 from .conversions import stamp_ns
 from .sync import StampSync
 from .validation import check_pose, InvalidMessage, JointMap
+from ..errors import BagFileError
 
 __all__ = ['BagError', 'read_test_set']
 
 TOPICS = ('joint_states', 'end_effector_pose')
 
 
-class BagError(ValueError):
+class BagError(BagFileError):
     """A bag that gives no usable test set; the message says why."""
 
 

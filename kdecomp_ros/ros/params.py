@@ -15,11 +15,13 @@ from typing import Any, Callable, Dict, Optional, Sequence
 
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 
+from ..errors import UserInputError
+
 __all__ = ['ParamSpec', 'ParameterError', 'as_bool', 'as_float', 'as_float_list', 'as_int',
            'as_int_or_list', 'as_str', 'as_str_list', 'declare_parameters', 'on_set_parameters']
 
 
-class ParameterError(ValueError):
+class ParameterError(UserInputError):
     """A parameter value the node cannot start with."""
 
 

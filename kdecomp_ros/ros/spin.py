@@ -26,7 +26,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.logging import get_logger
 from rclpy.signals import SignalHandlerOptions
 
-from .params import ParameterError
+from ..errors import UserInputError
 
 __all__ = ['run_node', 'STOP_SIGNALS']
 
@@ -34,16 +34,18 @@ STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 _DRAIN = 2.0            # s: how long running callbacks may take to finish at a stop
 
 
-def run_node(make_node: Callable[[], object], name: str, args=None, errors: tuple = (),
+def run_node(make_node: Callable[[], object], name: str, args=None,
              finalise: Optional[Callable[[object], None]] = None) -> int:
     """
     Run a node until SIGINT/SIGTERM; 0 on a clean stop, 1 when it could not start.
 
-    Startup errors the node raises as ValueError (bad parameters, unloadable model file,
-    unreadable bag, ...), OSError or one of `errors` are logged as one line and end the
-    process with status 1.  The executor is single-threaded: rclpy's MultiThreadedExecutor
-    costs ~10x the CPU per message; a node that must wait inside a callback awaits in a
-    coroutine callback instead (the learner's offline phase).  `finalise(node)` runs after
+    A UserInputError while building the node (a bad parameter, an unloadable model file, an
+    unreadable bag, ...: kdecomp_ros/errors.py) is logged as one line and ends the process
+    with status 1.  Any other exception propagates with its traceback (exit status 1 too):
+    it is a bug, and a one-line "cannot start" would hide where.  The executor is
+    single-threaded: rclpy's MultiThreadedExecutor costs ~10x the CPU per message; a node
+    that must wait inside a callback awaits in a coroutine callback instead (the learner's
+    offline phase).  `finalise(node)` runs after
     spinning stopped, before the node is destroyed (the recorder closes its bag there).
     """
     read_fd, write_fd = os.pipe()
@@ -57,7 +59,7 @@ def run_node(make_node: Callable[[], object], name: str, args=None, errors: tupl
     try:
         try:
             node = make_node()
-        except (ParameterError, ValueError, OSError, *errors) as exc:
+        except UserInputError as exc:
             get_logger(name).error(f'cannot start: {exc}')
             return 1
         executor = SingleThreadedExecutor()
