@@ -31,18 +31,15 @@ from geometry_msgs.msg import PoseStamped
 from kdecomp_ros.core.arm import SimulatedArm
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.model_io import load_model, save_model
+from kdecomp_ros.core.recipes import recipe_rng, train_offline
 from kdecomp_ros.core.robot import load_robot
-from kdecomp_ros.core.training import fit_offline
-from kdecomp_ros.demo.client import GraphClient
-from kdecomp_ros.demo.processes import ProcessGroup
+from kdecomp_ros.graph.client import GraphClient
+from kdecomp_ros.graph.processes import allocate_domain_id, ProcessGroup
 from kdecomp_ros.ros import qos
 from kdecomp_ros.ros.conversions import stamp_ns
 import numpy as np
 import psutil
 from sensor_msgs.msg import JointState
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
-from graph_helpers import allocate_domain_id  # noqa: E402, I100 - the tests' domain locks
 
 ROBOT = load_robot('paper5')
 ERROR = DiagnosticStatus.ERROR[0]
@@ -51,7 +48,7 @@ ERROR = DiagnosticStatus.ERROR[0]
 def trained_model(path: Path) -> Path:
     """Write a paper5 model (2 chains, grid 5) trained offline with the core."""
     decomp = make_decomposition('psom', ROBOT.joint_names, ROBOT.lower, ROBOT.upper, 5)
-    fit_offline(decomp, SimulatedArm(ROBOT))
+    train_offline(decomp, SimulatedArm(ROBOT), recipe_rng(0))
     save_model(path, decomp)
     return path
 

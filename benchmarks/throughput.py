@@ -19,20 +19,19 @@ import threading
 import time
 
 from geometry_msgs.msg import PoseStamped
+from kdecomp_ros.core.arm import SimulatedArm
+from kdecomp_ros.core.factory import make_decomposition
+from kdecomp_ros.core.model_io import save_model
+from kdecomp_ros.core.recipes import recipe_rng, train_offline
+from kdecomp_ros.core.robot import load_robot
+from kdecomp_ros.graph.client import GraphClient
+from kdecomp_ros.graph.processes import allocate_domain_id, ProcessGroup
+from kdecomp_ros.ros import qos
+from kdecomp_ros.ros.conversions import stamp_ns
+from kdecomp_ros.ros.diagnostics import values_of as status_values
 import numpy as np
 import psutil
 from sensor_msgs.msg import JointState
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
-from graph_helpers import (allocate_domain_id, GraphClient, NodeGroup,  # noqa: E402, I100
-                           status_values)
-from kdecomp_ros.core.arm import SimulatedArm  # noqa: E402
-from kdecomp_ros.core.factory import make_decomposition  # noqa: E402
-from kdecomp_ros.core.model_io import save_model  # noqa: E402
-from kdecomp_ros.core.robot import load_robot  # noqa: E402
-from kdecomp_ros.core.training import fit_offline  # noqa: E402
-from kdecomp_ros.ros import qos  # noqa: E402
-from kdecomp_ros.ros.conversions import stamp_ns  # noqa: E402
 
 
 def learned(client) -> int:
@@ -50,12 +49,12 @@ def main() -> int:
     tmp = Path(tempfile.mkdtemp(prefix='kdecomp_bench_'))
     robot = load_robot('paper5')
     decomp = make_decomposition('psom', robot.joint_names, robot.lower, robot.upper, 5)
-    fit_offline(decomp, SimulatedArm(robot))
+    train_offline(decomp, SimulatedArm(robot), recipe_rng(0))
     save_model(tmp / 'model.npz', decomp)
-    group = NodeGroup(allocate_domain_id(), tmp)
-    group.start('kdecomp_ros.nodes.sim_arm', {'rate_hz': args.rate, 'max_joint_velocity': 1.0})
-    learner = group.start('kdecomp_ros.nodes.learner', {'model_path': str(tmp / 'model.npz'),
-                                                        'mode': 'concurrent'})
+    group = ProcessGroup(allocate_domain_id(), tmp)
+    group.start('sim_arm', {'rate_hz': args.rate, 'max_joint_velocity': 1.0})
+    learner = group.start('learner', {'model_path': str(tmp / 'model.npz'),
+                                      'mode': 'concurrent'})
     client = GraphClient(group.domain_id, 'benchmark_client')
     lock = threading.Lock()
     window = {'on': False, 'published': 0, 'latency': []}
@@ -81,7 +80,7 @@ def main() -> int:
     try:
         client.wait_for_status('learner: learner', timeout=30)
         time.sleep(3.0)                              # warm-up: discovery, first samples
-        process = psutil.Process(learner.proc.pid)
+        process = psutil.Process(learner.popen.pid)
         start_learned = learned(client)
         process.cpu_percent(None)
         with lock:

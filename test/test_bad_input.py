@@ -11,15 +11,17 @@ import threading
 import time
 
 from geometry_msgs.msg import PoseStamped
-from graph_helpers import allocate_domain_id, GraphClient, NodeGroup, status_values
 from kdecomp_ros.core.arm import SimulatedArm
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.model_io import load_model, save_model
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.training import fit_offline
+from kdecomp_ros.graph.client import GraphClient
+from kdecomp_ros.graph.processes import allocate_domain_id, ProcessGroup
 from kdecomp_ros.ros import qos
 from kdecomp_ros.ros.conversions import matrix_from_pose_msg, pose_msgs_from_matrices
 from kdecomp_ros.ros.conversions import stamp_from_ns, stamp_ns
+from kdecomp_ros.ros.diagnostics import values_of as status_values
 import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
@@ -35,13 +37,13 @@ def graph(tmp_path_factory):
     decomp = make_decomposition('psom', ROBOT.joint_names, ROBOT.lower, ROBOT.upper, 5)
     fit_offline(decomp, SimulatedArm(ROBOT))
     save_model(tmp / 'model.npz', decomp)
-    group = NodeGroup(allocate_domain_id(), tmp)
-    group.start('kdecomp_ros.nodes.sim_arm', {'rate_hz': 20.0},
+    group = ProcessGroup(allocate_domain_id(), tmp)
+    group.start('sim_arm', {'rate_hz': 20.0},
                 remap={'joint_states': 'sim/joint_states',
                        'end_effector_pose': 'sim/end_effector_pose'})
-    group.start('kdecomp_ros.nodes.learner', {'model_path': str(tmp / 'model.npz'),
-                                              'diagnostics_period': 0.5})
-    group.start('kdecomp_ros.nodes.evaluator', {'period': 0.5})
+    group.start('learner', {'model_path': str(tmp / 'model.npz'),
+                            'diagnostics_period': 0.5})
+    group.start('evaluator', {'period': 0.5})
     client = GraphClient(group.domain_id)
     yield group, client, load_model(tmp / 'model.npz')
     client.close()

@@ -13,10 +13,11 @@ import shutil
 import subprocess
 import sys
 
-from graph_helpers import allocate_domain_id, GraphClient, NodeGroup, REPO
+from kdecomp_ros.graph.client import GraphClient
+from kdecomp_ros.graph.processes import allocate_domain_id, ProcessGroup
 import pytest
 
-
+REPO = Path(__file__).resolve().parents[1]
 EXECUTABLES = ('sim_arm', 'learner', 'evaluator')
 
 
@@ -47,7 +48,7 @@ def test_colcon_installs_executables_and_index(install):
 def test_installed_executables_start(install, tmp_path):
     lib = install / 'kdecomp_ros' / 'lib' / 'kdecomp_ros'
     site = next((install / 'kdecomp_ros' / 'lib').glob('python3*/site-packages'))
-    group = NodeGroup(allocate_domain_id(), tmp_path)
+    group = ProcessGroup(allocate_domain_id(), tmp_path)
     env = {'PYTHONPATH': f'{site}:{os.environ.get("PYTHONPATH", "")}'}
     params = {'sim_arm': {'rate_hz': 20.0}, 'learner': {'mode': 'frozen'},
               'evaluator': {'period': 0.5, 'test_size': 10}}
@@ -55,7 +56,7 @@ def test_installed_executables_start(install, tmp_path):
     try:
         config = install / 'kdecomp_ros' / 'share' / 'kdecomp_ros' / 'config'
         for exe in EXECUTABLES:
-            group.start(str(lib / exe), params[exe], env=env,
+            group.start(exe, params[exe], executable=str(lib / exe), env=env,
                         ros_args=['--params-file', str(config / f'{exe}.yaml')])
         for exe in EXECUTABLES:
             client.wait_for_node(f'/{exe}', timeout=30)

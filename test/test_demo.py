@@ -6,8 +6,8 @@ import subprocess
 import sys
 
 from bag_readers import read_both
-from graph_helpers import allocate_domain_id
 from kdecomp_ros.analysis.bag_data import read_bag
+from kdecomp_ros.graph.processes import allocate_domain_id
 import matplotlib.image
 import psutil
 import pytest

@@ -16,15 +16,17 @@ import threading
 import time
 
 from geometry_msgs.msg import PoseStamped
-from graph_helpers import allocate_domain_id, GraphClient, NodeGroup, status_values
 from kdecomp_ros.core.arm import SimulatedArm
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.metrics import summarize
 from kdecomp_ros.core.model_io import load_model, save_model
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.training import fit_offline
+from kdecomp_ros.graph.client import GraphClient
+from kdecomp_ros.graph.processes import allocate_domain_id, ProcessGroup
 from kdecomp_ros.recording.recover import needs_recovery, recover
 from kdecomp_ros.ros import qos
+from kdecomp_ros.ros.diagnostics import values_of as status_values
 import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
@@ -32,10 +34,10 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-SIM = 'kdecomp_ros.nodes.sim_arm'
-LEARNER = 'kdecomp_ros.nodes.learner'
-EVALUATOR = 'kdecomp_ros.nodes.evaluator'
-RECORDER = 'kdecomp_ros.nodes.recorder'
+SIM = 'sim_arm'
+LEARNER = 'learner'
+EVALUATOR = 'evaluator'
+RECORDER = 'recorder'
 ROBOT = load_robot('paper5')
 TEST_SIZE = 200
 SIM_PARAMS = {'rate_hz': 50.0, 'max_joint_velocity': 0.0}   # an offline phase of ~5 s
@@ -66,8 +68,8 @@ def model_test_set_error(model_path) -> float:
 
 def kill(group, handle) -> None:
     """SIGKILL a node of the group and forget it."""
-    handle.proc.kill()
-    handle.proc.wait(10)
+    handle.kill()
+    handle.popen.wait(10)
     group.nodes.remove(handle)
 
 
@@ -108,7 +110,7 @@ class Wander:
 def graph(tmp_path_factory):
     """Yield a group and a client; every node still running at the end must stop with 0."""
     tmp = tmp_path_factory.mktemp('faults')
-    group = NodeGroup(allocate_domain_id(), tmp)
+    group = ProcessGroup(allocate_domain_id(), tmp)
     client = GraphClient(group.domain_id)
     state = {'group': group, 'client': client, 'model_path': str(tmp / 'model.npz'),
              'tmp': tmp}
@@ -272,7 +274,7 @@ def test_model_file_survives_sigkill_during_save(tmp_path):
 
 
 def test_bag_of_a_killed_recorder_is_readable_up_to_the_last_flush(tmp_path):
-    group = NodeGroup(allocate_domain_id(), tmp_path)
+    group = ProcessGroup(allocate_domain_id(), tmp_path)
     client = GraphClient(group.domain_id)
     bag = tmp_path / 'bag'
     flush = 0.5
@@ -294,8 +296,8 @@ def test_bag_of_a_killed_recorder_is_readable_up_to_the_last_flush(tmp_path):
         send(0, 300)
         time.sleep(3 * flush)                      # flushed: must all survive
         send(300, 300)                             # killed right after: may be lost
-        recorder.proc.kill()
-        recorder.proc.wait(10)
+        recorder.kill()
+        recorder.popen.wait(10)
         group.nodes.remove(recorder)
     finally:
         client.close()
@@ -316,7 +318,7 @@ def sim_time_graph(tmp_path):
     decomp = make_decomposition('psom', ROBOT.joint_names, ROBOT.lower, ROBOT.upper, 5)
     fit_offline(decomp, SimulatedArm(ROBOT))
     save_model(tmp_path / 'model.npz', decomp)
-    group = NodeGroup(allocate_domain_id(), tmp_path)
+    group = ProcessGroup(allocate_domain_id(), tmp_path)
     client = GraphClient(group.domain_id)
     clock = {'ns': 1000 * 10 ** 9}
     pub = client.node.create_publisher(Clock, '/clock', 10)

@@ -17,7 +17,6 @@ import time
 import zipfile
 
 from geometry_msgs.msg import PoseStamped
-from graph_helpers import allocate_domain_id, GraphClient, NodeGroup, status_values
 from hypothesis import given, HealthCheck, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
@@ -26,8 +25,11 @@ from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.model_io import load_model, ModelFileError, save_model
 from kdecomp_ros.core.robot import load_robot, robot_from_dict, RobotFileError
 from kdecomp_ros.core.training import fit_offline, learn_sample
+from kdecomp_ros.graph.client import GraphClient
+from kdecomp_ros.graph.processes import allocate_domain_id, ProcessGroup
 from kdecomp_ros.ros import qos
 from kdecomp_ros.ros.conversions import stamp_from_ns
+from kdecomp_ros.ros.diagnostics import values_of as status_values
 from kdecomp_ros.ros.fk_query import parse_query
 from kdecomp_ros.ros.params import (as_float, as_float_list, as_int, as_int_or_list, as_str,
                                     as_str_list)
@@ -353,15 +355,15 @@ def test_model_file_with_a_pickle_payload_is_refused(tmp_path, model_bytes):
 def test_random_flood_through_the_live_learner(tmp_path):
     """Random JointState/PoseStamped/JointTrajectory at the learner: finite model, same error."""
     save_model(tmp_path / 'model.npz', TRAINED)
-    group = NodeGroup(allocate_domain_id(), tmp_path)
+    group = ProcessGroup(allocate_domain_id(), tmp_path)
     client = None
     try:
-        group.start('kdecomp_ros.nodes.sim_arm', {'rate_hz': 20.0},
+        group.start('sim_arm', {'rate_hz': 20.0},
                     remap={'joint_states': 'sim/joint_states',
                            'end_effector_pose': 'sim/end_effector_pose'})
-        group.start('kdecomp_ros.nodes.learner', {'model_path': str(tmp_path / 'model.npz'),
-                                                  'diagnostics_period': 0.5})
-        group.start('kdecomp_ros.nodes.evaluator', {'period': 0.5, 'test_size': 200})
+        group.start('learner', {'model_path': str(tmp_path / 'model.npz'),
+                                'diagnostics_period': 0.5})
+        group.start('evaluator', {'period': 0.5, 'test_size': 200})
         client = GraphClient(group.domain_id)
         node = client.node
         joints = node.create_publisher(JointState, 'joint_states', qos.SAMPLES)

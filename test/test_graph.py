@@ -14,24 +14,26 @@ test set read from a recorded MCAP bag.
 import time
 
 from geometry_msgs.msg import PoseStamped
-from graph_helpers import allocate_domain_id, GraphClient, NodeGroup, status_values
 from kdecomp_ros.core.arm import SimulatedArm
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.metrics import summarize
 from kdecomp_ros.core.model_io import save_model
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.training import fit_offline
+from kdecomp_ros.graph.client import GraphClient
+from kdecomp_ros.graph.processes import allocate_domain_id, ProcessGroup
 from kdecomp_ros.ros import qos
 from kdecomp_ros.ros.conversions import pose_msgs_from_matrices, stamp_from_ns, stamp_ns
+from kdecomp_ros.ros.diagnostics import values_of as status_values
 import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 
-SIM = 'kdecomp_ros.nodes.sim_arm'
-LEARNER = 'kdecomp_ros.nodes.learner'
-EVALUATOR = 'kdecomp_ros.nodes.evaluator'
+SIM = 'sim_arm'
+LEARNER = 'learner'
+EVALUATOR = 'evaluator'
 FAST_ARM = {'rate_hz': 100.0, 'max_joint_velocity': 0.0}
 
 
@@ -50,7 +52,7 @@ def learned(client) -> int:
 def graph(tmp_path_factory):
     """Start the three nodes and a client; a clean SIGINT stop (exit 0) of each is checked."""
     tmp = tmp_path_factory.mktemp('graph')
-    group = NodeGroup(allocate_domain_id(), tmp)
+    group = ProcessGroup(allocate_domain_id(), tmp)
     model_path = str(tmp / 'model.npz')
     group.start(SIM, FAST_ARM)
     learner = group.start(LEARNER, {'model_path': model_path})
@@ -103,8 +105,8 @@ def test_restarted_learner_with_saved_model_has_the_same_error(graph):
     before = mean_mm(client.wait_for_status('evaluator: test set',
                                             lambda s: s.level != s.STALE, timeout=10))
     # Kill the learner (SIGKILL: nothing is written at exit), restart from the model file.
-    graph['learner'].proc.kill()
-    graph['learner'].proc.wait(10)
+    graph['learner'].kill()
+    graph['learner'].popen.wait(10)
     group.nodes.remove(graph['learner'])
     stale = client.wait_for_status('evaluator: test set', lambda s: s.level == s.STALE,
                                    timeout=10)
@@ -210,7 +212,7 @@ def _trained_model(path, **kwargs):
 
 def test_startup_failures_exit_non_zero(tmp_path):
     """A bad parameter or an unloadable model file: logged, exit status 1, never a start."""
-    group = NodeGroup(allocate_domain_id(), tmp_path)
+    group = ProcessGroup(allocate_domain_id(), tmp_path)
     torn = tmp_path / 'torn.npz'
     _trained_model(torn)
     torn.write_bytes(torn.read_bytes()[:200])
@@ -231,7 +233,7 @@ def test_startup_failures_exit_non_zero(tmp_path):
     handles = [(group.start(exe, params), why) for exe, params, why in cases]
     try:
         for handle, why in handles:
-            assert handle.proc.wait(60) == 1, handle.log()
+            assert handle.popen.wait(60) == 1, handle.log()
             assert 'cannot start' in handle.log() and why in handle.log(), handle.log()
     finally:
         group.stop_all()
@@ -247,7 +249,7 @@ def test_test_set_from_a_recorded_bag(tmp_path):
     bag = tmp_path / 'bag'
     write_pose_bag(bag, robot.joint_names, q, T, 'base')
     expected = summarize(decomp.predict(q), T)['mean_mm']
-    group = NodeGroup(allocate_domain_id(), tmp_path)
+    group = ProcessGroup(allocate_domain_id(), tmp_path)
     client = None
     try:
         group.start(LEARNER, {'model_path': str(tmp_path / 'model.npz'), 'mode': 'frozen'})

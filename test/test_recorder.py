@@ -6,9 +6,8 @@ import time
 from bag_readers import read_both
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
-from graph_helpers import allocate_domain_id
-from kdecomp_ros.demo.client import GraphClient
-from kdecomp_ros.demo.processes import ProcessGroup
+from kdecomp_ros.graph.client import GraphClient
+from kdecomp_ros.graph.processes import allocate_domain_id, ProcessGroup
 import pytest
 from sensor_msgs.msg import JointState
 

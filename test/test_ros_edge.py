@@ -1,11 +1,11 @@
 """Unit tests of the ROS-edge modules that need no running node."""
 
 import math
+from pathlib import Path
 import threading
 import time
 
 from geometry_msgs.msg import PoseStamped
-from graph_helpers import REPO
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.nodes import evaluator, learner, sim_arm
 from kdecomp_ros.ros.conversions import (matrices_from_poses, pose_msgs_from_matrices,
@@ -21,7 +21,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 import yaml
 
-
+REPO = Path(__file__).resolve().parents[1]
 ROBOT = load_robot('paper5')
 
 

@@ -1,1 +1,1 @@
-"""The live recalibration demo: node processes, a client node, and the scenario."""
+"""The live recalibration demo scenario (its graph toolkit is kdecomp_ros.graph)."""

@@ -21,12 +21,12 @@ from typing import Optional, TextIO
 
 import numpy as np
 
-from .client import GraphClient
-from .processes import allocate_domain_id, ProcessGroup
 from ..analysis.bag_data import read_bag
 from ..analysis.plots import plot_all
 from ..analysis.report import format_table, segment_rows, write_report
 from ..core.robot import load_robot
+from ..graph.client import GraphClient
+from ..graph.processes import allocate_domain_id, ProcessGroup
 from ..ros.diagnostics import level_name, values_of
 
 __all__ = ['FULL', 'QUICK', 'Schedule', 'run_demo']

@@ -1,10 +1,11 @@
 """
 Start and stop the graph's nodes as separate OS processes, leaving no orphans.
 
-Each node runs as `python -m kdecomp_ros.nodes.<node>` in its own session with a private
-ROS_DOMAIN_ID, its parameters in a generated `--params-file`, and its output in a log file.
-Stopping sends SIGINT (the nodes finalise, e.g. the recorder closes its bag), then SIGKILL
-after a grace period.
+The one process helper of the demo, the tests, the soak run and the benchmarks.  Each node
+runs as `python -m kdecomp_ros.nodes.<node>` (or another module, or an installed executable)
+in its own session with a private ROS_DOMAIN_ID, its parameters in a generated
+`--params-file`, and its output in a log file.  Stopping sends SIGINT (the nodes finalise,
+e.g. the recorder closes its bag), then SIGKILL to the session after a grace period.
 """
 
 import fcntl
@@ -15,7 +16,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from typing import Dict, List, Optional
+from typing import Dict, List, Optional, Sequence
 
 import yaml
 
@@ -58,14 +59,16 @@ def ros_environment(domain_id: int) -> Dict[str, str]:
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     env['PYTHONUNBUFFERED'] = '1'
+    env['RCUTILS_COLORIZED_OUTPUT'] = '0'       # plain text logs
     return env
 
 
 class NodeProcess:
-    """One running node and where its log goes."""
+    """One running node, its command line and where its log goes."""
 
-    def __init__(self, name: str, popen: subprocess.Popen, log_path: Path):
+    def __init__(self, name: str, cmd: List[str], popen: subprocess.Popen, log_path: Path):
         self.name = name
+        self.cmd = cmd
         self.popen = popen
         self.log_path = log_path
 
@@ -73,12 +76,16 @@ class NodeProcess:
         """Tell whether the process is still running."""
         return self.popen.poll() is None
 
-    def log_tail(self, lines: int = 15) -> str:
-        """Return the last lines of the node's log."""
+    def log(self) -> str:
+        """Return everything the node wrote so far."""
         try:
-            return '\n'.join(self.log_path.read_text(errors='replace').splitlines()[-lines:])
+            return self.log_path.read_text(errors='replace')
         except OSError:
             return ''
+
+    def log_tail(self, lines: int = 15) -> str:
+        """Return the last lines of the node's log."""
+        return '\n'.join(self.log().splitlines()[-lines:])
 
     def stop(self, grace: float = 10.0) -> Optional[int]:
         """SIGINT, wait up to `grace` seconds, then SIGKILL; return the exit status."""
@@ -87,49 +94,72 @@ class NodeProcess:
             try:
                 self.popen.wait(grace)
             except subprocess.TimeoutExpired:
-                self.popen.kill()
-                self.popen.wait()
+                self.kill()
         return self.popen.returncode
 
     def kill(self) -> None:
-        """SIGKILL now (fault injection)."""
+        """SIGKILL the node's session now (fault injection, or a node that will not stop)."""
         if self.alive():
-            self.popen.kill()
+            try:
+                os.killpg(self.popen.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass                # exited between the check and the signal
             self.popen.wait()
 
 
 class ProcessGroup:
-    """The nodes of one run; a context manager that always stops them all."""
+    """The nodes of one run (or one test); a context manager that always stops them all."""
 
     def __init__(self, domain_id: int, log_dir: Path):
+        self.domain_id = domain_id
         self.env = ros_environment(domain_id)
         self.log_dir = Path(log_dir)
         self.log_dir.mkdir(parents=True, exist_ok=True)
         self.nodes: List[NodeProcess] = []
 
     def start(self, node: str, params: Optional[dict] = None, name: Optional[str] = None,
-              module: Optional[str] = None, namespace: Optional[str] = None) -> NodeProcess:
-        """Start `kdecomp_ros.nodes.<node>` (or `module`) with the given parameters."""
+              module: Optional[str] = None, namespace: Optional[str] = None,
+              executable: Optional[str] = None, remap: Optional[Dict[str, str]] = None,
+              ros_args: Sequence[str] = (), env: Optional[Dict[str, str]] = None
+              ) -> NodeProcess:
+        """
+        Start `kdecomp_ros.nodes.<node>` (or `module`, or the program `executable`).
+
+        `remap` maps topic names to others; `ros_args` go right after `--ros-args` (e.g. a
+        `--params-file` of defaults, which `params` then override); `env` adds variables.
+        """
         name = name or node
-        label = f'{namespace.strip("/").replace("/", "_")}_{name}' if namespace else name
-        cmd = [sys.executable, '-m', module or f'kdecomp_ros.nodes.{node}', '--ros-args',
-               '-r', f'__node:={name}']
+        label = self._label(f'{namespace.strip("/").replace("/", "_")}_{name}'
+                            if namespace else name)
+        program = [executable] if executable else [
+            sys.executable, '-m', module or f'kdecomp_ros.nodes.{node}']
+        cmd = program + ['--ros-args', *ros_args, '-r', f'__node:={name}']
         if namespace:
             cmd += ['-r', f'__ns:={namespace}']
+        for source, target in (remap or {}).items():
+            cmd += ['-r', f'{source}:={target}']
         if params:
             params_file = self.log_dir / f'{label}.params.yaml'
-            # '/**' matches the node in any namespace.
-            params_file.write_text(yaml.safe_dump({'/**': {'ros__parameters': params}}
-                                                  if namespace else
-                                                  {name: {'ros__parameters': params}}))
+            # '/**' matches the node whatever its name and namespace.
+            params_file.write_text(yaml.safe_dump({'/**': {'ros__parameters': params}}))
             cmd += ['--params-file', str(params_file)]
         log_path = self.log_dir / f'{label}.log'
         with open(log_path, 'wb') as log:
-            popen = subprocess.Popen(cmd, env=self.env, stdout=log, stderr=subprocess.STDOUT,
-                                     stdin=subprocess.DEVNULL, start_new_session=True)
-        process = NodeProcess(label, popen, log_path)
+            popen = subprocess.Popen(cmd, env={**self.env, **(env or {})}, stdout=log,
+                                     stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                     start_new_session=True)
+        process = NodeProcess(label, cmd, popen, log_path)
         self.nodes.append(process)
         return process
+
+    def _label(self, base: str) -> str:
+        """Return `base`, or `base-2`, ... for a node restarted in this group (its own log)."""
+        taken = {p.log_path.stem for p in self.nodes}
+        label, k = base, 1
+        while label in taken:
+            k += 1
+            label = f'{base}-{k}'
+        return label
 
     def check(self) -> None:
         """Raise NodeCrashed if any node has exited."""
@@ -153,6 +183,10 @@ class ProcessGroup:
                 except subprocess.TimeoutExpired:
                     node.kill()
         return {node.name: node.popen.returncode for node in self.nodes}
+
+    def logs(self) -> str:
+        """Return all logs, one section per node with its command line."""
+        return '\n'.join(f'===== {n.name}: {" ".join(n.cmd)}\n{n.log()}' for n in self.nodes)
 
     def __enter__(self) -> 'ProcessGroup':
         return self

@@ -3,7 +3,7 @@ A client node that drives a running graph: services, remote parameters, diagnost
 
 It has its own rclpy context and domain and spins in a background thread, so that the
 caller (the demo scenario, a benchmark, a test) can block on answers with timeouts while
-subscriptions keep flowing.  The tests use it too (test/graph_helpers.py).
+subscriptions keep flowing.  The tests, the soak run and the benchmarks use it too.
 """
 
 import os
