@@ -1,5 +1,5 @@
 # Parameters of the learner node with their defaults (the same as in
-# kdecomp_ros/nodes/learner.py; test/test_ros_params.py checks they agree).
+# kdecomp_ros/nodes/learner.py; test/test_ros_edge.py checks they agree).
 # Use: --ros-args --params-file config/learner.yaml
 learner:
   ros__parameters:

@@ -1,5 +1,5 @@
 # Parameters of the sim_arm node with their defaults (the same as in
-# kdecomp_ros/nodes/sim_arm.py; test/test_ros_params.py checks they agree).
+# kdecomp_ros/nodes/sim_arm.py; test/test_ros_edge.py checks they agree).
 # Use: --ros-args --params-file config/sim_arm.yaml
 sim_arm:
   ros__parameters:

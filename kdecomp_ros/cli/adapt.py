@@ -22,7 +22,7 @@ def _deformation(text: str) -> str:
 
 
 def add_arguments(parser) -> None:
-    """Options of DESIGN.md's `kdecomp adapt`."""
+    """Options of docs/DESIGN.md's `kdecomp adapt`."""
     parser.add_argument('--robot', required=True, type=robot_arg)
     parser.add_argument('--deformation', required=True, type=_deformation,
                         help='tool:X_M (extend the last link by X m) or encoder:DEG')

@@ -13,7 +13,7 @@ HELP = 'turn a recorded bag (recorder / kdecomp demo) into plots and report.md'
 
 
 def add_arguments(parser) -> None:
-    """Options of DESIGN.md's `kdecomp analyze`."""
+    """Options of docs/DESIGN.md's `kdecomp analyze`."""
     parser.add_argument('bag', metavar='BAG_DIR', type=Path, help='rosbag2 MCAP directory')
     parser.add_argument('--out', required=True, type=Path, help='directory for plots + report')
 

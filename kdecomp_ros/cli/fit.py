@@ -25,7 +25,7 @@ def truth_arg(spec: str):
 
 
 def add_arguments(parser) -> None:
-    """Options of DESIGN.md's `kdecomp fit`."""
+    """Options of docs/DESIGN.md's `kdecomp fit`."""
     parser.add_argument('--robot', required=True, type=robot_arg,
                         help='preset name (paper5, paper8, ...) or robot YAML path')
     parser.add_argument('--learner', choices=LEARNER_TYPES + ('dh',), default='psom',

@@ -12,7 +12,7 @@ CHOICES = ('table1', 'fig2', 'fig5', 'fig6', 'fig7', 'fig8', 'fig9', 'fig10', 'a
 
 
 def add_arguments(parser) -> None:
-    """Options of DESIGN.md's `kdecomp reproduce`."""
+    """Options of docs/DESIGN.md's `kdecomp reproduce`."""
     parser.add_argument('experiment', choices=CHOICES,
                         help='what to reproduce (fig2 also writes figs. 3 and 4)')
     parser.add_argument('--out', required=True, help='output directory (created if needed)')

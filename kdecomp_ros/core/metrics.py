@@ -1,4 +1,4 @@
-"""Error metrics of DESIGN.md: position error in mm, orientation error in degrees."""
+"""Error metrics of docs/DESIGN.md: position error in mm, orientation error in degrees."""
 
 import numpy as np
 
