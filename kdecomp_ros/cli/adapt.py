@@ -1,6 +1,6 @@
 """`kdecomp adapt`: online adaptation after a deformation (Section V-B)."""
 
-from .common import chain_split, positive_int, print_result, robot_arg
+from .common import add_experiment_options, chain_split, positive_int, print_result, robot_arg
 from ..core.training import MODES
 from ..experiments.fit_adapt import adapt_experiment, parse_deformation
 
@@ -34,9 +34,7 @@ def add_arguments(parser) -> None:
     parser.add_argument('--learner', choices=('psom', 'trig'), default='psom')
     parser.add_argument('--eval-every', type=positive_int,
                         help='test-set evaluation interval in samples (default samples/50)')
-    parser.add_argument('--test-size', type=positive_int, default=1000)
-    parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--json', action='store_true', help='print one JSON object')
+    add_experiment_options(parser)
 
 
 def run(args) -> int:

@@ -9,8 +9,8 @@ from ..core.decomposition import parse_split
 from ..core.robot import load_robot, Robot, RobotFileError
 from ..errors import user_file_error, UserInputError
 
-__all__ = ['chain_split', 'non_negative_float', 'output_dir', 'positive_int', 'print_result',
-           'robot_arg']
+__all__ = ['add_experiment_options', 'chain_split', 'non_negative_float', 'output_dir',
+           'positive_int', 'print_result', 'robot_arg']
 
 
 def robot_arg(spec: str) -> Robot:
@@ -41,6 +41,13 @@ def non_negative_float(text: str) -> float:
     if not math.isfinite(value) or value < 0:
         raise argparse.ArgumentTypeError(f'expected a number >= 0, got {text!r}')
     return value
+
+
+def add_experiment_options(parser) -> None:
+    """Add the options every experiment verb shares: test-set size, seed, JSON output."""
+    parser.add_argument('--test-size', type=positive_int, default=1000)
+    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--json', action='store_true', help='print one JSON object')
 
 
 def print_result(result: dict, as_json: bool, keys) -> None:

@@ -2,7 +2,8 @@
 
 import argparse
 
-from .common import chain_split, non_negative_float, positive_int, print_result, robot_arg
+from .common import (add_experiment_options, chain_split, non_negative_float, positive_int,
+                     print_result, robot_arg)
 from ..core.factory import LEARNER_TYPES
 from ..core.grid import SPACINGS
 from ..core.robot import RobotFileError
@@ -46,9 +47,7 @@ def add_arguments(parser) -> None:
                         help='GMM components (default: samples / 16, at most 128)')
     parser.add_argument('--noise-position-mm', type=non_negative_float, default=0.0)
     parser.add_argument('--noise-orientation-deg', type=non_negative_float, default=0.0)
-    parser.add_argument('--test-size', type=positive_int, default=1000)
-    parser.add_argument('--seed', type=int, default=0)
-    parser.add_argument('--json', action='store_true', help='print one JSON object')
+    add_experiment_options(parser)
 
 
 def run(args) -> int:
