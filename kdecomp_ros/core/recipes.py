@@ -1,8 +1,9 @@
 """
 One offline training recipe per learner type.
 
-`train_offline` is what `kdecomp fit` and `kdecomp adapt`, the learner node's offline phase,
-reproduce and the benchmarks all run, so a learner trains the same way everywhere.
+`train_offline` is what `kdecomp fit` and `kdecomp adapt`, reproduce and the benchmarks run,
+and what the learner node's offline phase is to run (through the calibration session, with
+`recipe_rng` of its `seed` parameter), so a learner trains the same way everywhere.
 
 * psom, gmm: Algorithms 1-2 (`training.fit_offline`), every chain swept at the reference.
 * trig: the chains after the first are swept with their leading joints at random
