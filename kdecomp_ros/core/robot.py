@@ -1,6 +1,9 @@
 """
 Serial revolute chains in standard Denavit-Hartenberg form, read from the robot YAML.
 
+`load_robot` also reads URDF robots (urdf_chain.py); both kinds share the `SerialChain`
+interface (chain.py).
+
 Only the simulator (and the tests) look inside a `Robot`: the learners see joint names and
 joint ranges, nothing else.  Deformations (`with_tool`, `with_encoder_offset`,
 `with_link_change`) return new robots, so the undeformed model stays available for
@@ -10,10 +13,12 @@ comparisons.
 from dataclasses import dataclass, field, replace
 import math
 from pathlib import Path
-from typing import Sequence
+from typing import Optional
 
 import numpy as np
 import yaml
+
+from .chain import SerialChain
 
 __all__ = ['Joint', 'Robot', 'RobotFileError', 'load_robot', 'preset_names', 'robot_from_dict']
 
@@ -36,47 +41,12 @@ class Joint:
 
 
 @dataclass(frozen=True)
-class Robot:
-    """A serial chain of revolute joints, base to tip, plus a tool translation."""
+class Robot(SerialChain):
+    """A serial chain of revolute joints in standard DH form, base to tip, plus a tool."""
 
     name: str
     joints: tuple
     tool: np.ndarray = field(default_factory=lambda: np.zeros(3))
-
-    @property
-    def n(self) -> int:
-        """Return the number of joints."""
-        return len(self.joints)
-
-    @property
-    def joint_names(self) -> list:
-        """Return the joint names, base to tip."""
-        return [j.name for j in self.joints]
-
-    @property
-    def lower(self) -> np.ndarray:
-        """Return the lower joint limits (rad)."""
-        return np.array([j.lower for j in self.joints])
-
-    @property
-    def upper(self) -> np.ndarray:
-        """Return the upper joint limits (rad)."""
-        return np.array([j.upper for j in self.joints])
-
-    def fk(self, q) -> np.ndarray:
-        """Forward kinematics: q of shape (N, n) or (n,) -> poses (N, 4, 4) or (4, 4)."""
-        q = np.asarray(q, dtype=float)
-        single = q.ndim == 1
-        q = np.atleast_2d(q)
-        if q.shape[1] != self.n:
-            raise ValueError(f'expected {self.n} joint values, got {q.shape[1]}')
-        T = self.link_transforms(q)
-        out = T[:, 0]
-        for i in range(1, self.n):
-            out = out @ T[:, i]
-        out = out.copy()
-        out[:, :3, 3] += out[:, :3, :3] @ self.tool
-        return out[0] if single else out
 
     def link_transforms(self, q: np.ndarray) -> np.ndarray:
         """Per-joint DH transforms Rz(theta+q) Tz(d) Tx(a) Rx(alpha), shape (N, n, 4, 4)."""
@@ -100,14 +70,6 @@ class Robot:
         T[..., 2, 3] = d
         T[..., 3, 3] = 1.0
         return T
-
-    def random_configurations(self, count: int, rng: np.random.Generator) -> np.ndarray:
-        """Uniform random configurations inside the joint ranges, shape (count, n)."""
-        return rng.uniform(self.lower, self.upper, size=(count, self.n))
-
-    def with_tool(self, xyz: Sequence[float]) -> 'Robot':
-        """Add a translation of the end effector in the last frame (tool use)."""
-        return replace(self, tool=self.tool + np.asarray(xyz, dtype=float))
 
     def with_encoder_offset(self, offsets) -> 'Robot':
         """Shift the encoders: the pose seen at reported joints q becomes K(q + offsets)."""
@@ -184,7 +146,7 @@ def robot_from_dict(data, source: str = 'robot') -> Robot:
 
 
 def _preset_dirs() -> list:
-    """Where the preset YAMLs live: the source tree, or an installed share/ directory."""
+    """Where the preset robot files live: the source tree, or an installed share/ directory."""
     here = Path(__file__).resolve()
     dirs = [here.parents[2] / 'config' / 'robots']
     # pip and colcon installs put data files under <prefix>/share/kdecomp_ros.
@@ -193,22 +155,36 @@ def _preset_dirs() -> list:
     return [d for d in dirs if d.is_dir()]
 
 
+_PRESET_SUFFIXES = ('.yaml', '.urdf')
+
+
 def preset_names() -> list:
-    """Names of the robot presets that can be passed instead of a file path."""
-    return sorted({p.stem for d in _preset_dirs() for p in d.glob('*.yaml')})
+    """Names of the robot presets (DH YAMLs and URDFs) that can be passed instead of a path."""
+    return sorted({p.stem for d in _preset_dirs() for suffix in _PRESET_SUFFIXES
+                   for p in d.glob(f'*{suffix}')})
 
 
-def load_robot(spec: str) -> Robot:
-    """Load a robot from a preset name (e.g. 'paper8') or a YAML file path."""
+def _robot_path(spec: str) -> Path:
+    """Return the file of a preset name or a path."""
     path = Path(spec)
-    if not path.suffix:
-        for d in _preset_dirs():
-            if (d / f'{spec}.yaml').is_file():
-                path = d / f'{spec}.yaml'
-                break
-        else:
-            raise RobotFileError(
-                f'unknown robot {spec!r}: not a file, and presets are {", ".join(preset_names())}')
+    if path.suffix:
+        return path
+    for d in _preset_dirs():
+        for suffix in _PRESET_SUFFIXES:
+            if (d / f'{spec}{suffix}').is_file():
+                return d / f'{spec}{suffix}'
+    raise RobotFileError(
+        f'unknown robot {spec!r}: not a file, and presets are {", ".join(preset_names())}')
+
+
+def load_robot(spec: str, base_link: Optional[str] = None, tip_link: Optional[str] = None):
+    """
+    Load a robot from a preset name (e.g. 'paper8'), a DH YAML or a URDF file path.
+
+    A URDF gives the chain `base_link` -> `tip_link` (defaults: see
+    `urdf_chain.chain_from_urdf`); the two links mean nothing for a DH YAML.
+    """
+    path = _robot_path(spec)
     try:
         text = path.read_text()
     except OSError as exc:
@@ -216,6 +192,12 @@ def load_robot(spec: str) -> Robot:
     except UnicodeDecodeError as exc:
         raise RobotFileError(f'{spec}: not a text file ({exc.reason} at byte {exc.start})') \
             from None
+    if path.suffix in ('.urdf', '.xacro') or text.lstrip().startswith('<'):
+        # Imported here: urdf_chain imports RobotFileError from this module.
+        from .urdf_chain import chain_from_urdf
+        return chain_from_urdf(text, base_link, tip_link, source=str(spec))
+    if base_link or tip_link:
+        raise RobotFileError(f'{spec}: base_link and tip_link apply to URDF robots only')
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:

@@ -1,0 +1,237 @@
+"""URDF chains: FK against Pinocchio (an independent URDF FK), presets, deformations, errors."""
+
+from importlib import metadata
+from pathlib import Path
+
+from kdecomp_ros.core.robot import load_robot, preset_names, RobotFileError
+from kdecomp_ros.core.urdf_chain import chain_from_urdf
+import numpy as np
+import pinocchio
+import pytest
+
+# A chain with a fixed base offset, a non-unit tilted axis, a prismatic and a continuous joint,
+# a fixed joint mid-chain, a camera on link_a, two fingers and a fixed TCP on the hand.
+ARM = """<?xml version="1.0" encoding="utf-8"?>
+<robot name="arm_with_fingers">
+  <link name="world"/><link name="base"/><link name="link_a"/><link name="link_b"/>
+  <link name="link_b2"/><link name="link_c"/><link name="link_d"/><link name="hand"/>
+  <link name="tcp"/><link name="camera"/><link name="finger_l"/><link name="finger_r"/>
+  <joint name="mount" type="fixed"><parent link="world"/><child link="base"/>
+    <origin xyz="0.1 -0.2 0.05" rpy="0.1 0.2 0.3"/></joint>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="link_a"/>
+    <origin xyz="0 0 0.3"/><axis xyz="0 0 1"/>
+    <limit lower="-2.5" upper="2.5" effort="1" velocity="1"/></joint>
+  <joint name="camera_mount" type="fixed"><parent link="link_a"/><child link="camera"/>
+    <origin xyz="0.05 0 0.1" rpy="0 1.2 0"/></joint>
+  <joint name="j2" type="revolute"><parent link="link_a"/><child link="link_b"/>
+    <origin xyz="0.02 0.1 0" rpy="1.5707963267948966 0 0.4"/><axis xyz="1 2 2"/>
+    <limit lower="-1.5" upper="1.5" effort="1" velocity="1"/></joint>
+  <joint name="spacer" type="fixed"><parent link="link_b"/><child link="link_b2"/>
+    <origin xyz="0.35 0 0.01" rpy="0 0 -0.2"/></joint>
+  <joint name="j3" type="prismatic"><parent link="link_b2"/><child link="link_c"/>
+    <origin xyz="0 0 0.05" rpy="0 -0.3 0"/><axis xyz="0 1 0"/>
+    <limit lower="0.0" upper="0.2" effort="1" velocity="1"/></joint>
+  <joint name="j4" type="continuous"><parent link="link_c"/><child link="link_d"/>
+    <origin xyz="0.25 0 0" rpy="-1.0 0.5 2.0"/><axis xyz="0 -1 0"/></joint>
+  <joint name="j5" type="revolute"><parent link="link_d"/><child link="hand"/>
+    <origin xyz="0 0.08 0.02"/>
+    <limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <joint name="tcp_joint" type="fixed"><parent link="hand"/><child link="tcp"/>
+    <origin xyz="0 0 0.12" rpy="0 0 0.7853981633974483"/></joint>
+  <joint name="finger_l_joint" type="prismatic"><parent link="hand"/><child link="finger_l"/>
+    <origin xyz="0 0 0.06"/><axis xyz="0 1 0"/>
+    <limit lower="0" upper="0.04" effort="1" velocity="1"/></joint>
+  <joint name="finger_r_joint" type="prismatic"><parent link="hand"/><child link="finger_r"/>
+    <origin xyz="0 0 0.06"/><axis xyz="0 -1 0"/>
+    <limit lower="0" upper="0.04" effort="1" velocity="1"/></joint>
+</robot>
+"""
+WORKSPACE = ([-2.0, -1.0, 0.02, -3.0, -2.5], [2.0, 1.2, 0.18, 3.0, 2.5])
+
+
+def _example_robot_data(relative: str) -> str:
+    """Return the text of a URDF shipped by the example-robot-data wheel."""
+    root = metadata.distribution('example-robot-data').locate_file(
+        'cmeel.prefix/share/example-robot-data/robots')
+    return (Path(root) / relative).read_text()
+
+
+def pinocchio_fk(text: str, base: str, tip: str, names, q, rng) -> np.ndarray:
+    """FK of base -> tip by Pinocchio; joints outside `names` (fingers) get random values."""
+    model = pinocchio.buildModelFromXML(text)
+    data = model.createData()
+    base_id, tip_id = model.getFrameId(base), model.getFrameId(tip)
+    out = []
+    for qi in q:
+        config = pinocchio.neutral(model)
+        for j in range(1, model.njoints):
+            name, joint = model.names[j], model.joints[j]
+            value = qi[names.index(name)] if name in names else rng.uniform(0.0, 0.04)
+            if joint.nq == 2:  # a continuous joint: (cos, sin)
+                config[joint.idx_q:joint.idx_q + 2] = np.cos(value), np.sin(value)
+            else:
+                config[joint.idx_q] = value
+        pinocchio.framesForwardKinematics(model, data, config)
+        out.append((data.oMf[base_id].inverse() * data.oMf[tip_id]).homogeneous)
+    return np.array(out)
+
+
+def _assert_matches_pinocchio(text, chain, count=200, seed=0):
+    rng = np.random.default_rng(seed)
+    q = chain.random_configurations(count, rng)
+    expected = pinocchio_fk(text, chain.base_link, chain.tip_link, chain.joint_names, q, rng)
+    assert np.abs(chain.fk(q) - expected).max() < 1e-9
+
+
+@pytest.mark.parametrize('base, tip, joints', [
+    (None, 'tcp', ['j1', 'j2', 'j3', 'j4', 'j5']),
+    ('base', 'hand', ['j1', 'j2', 'j3', 'j4', 'j5']),
+    ('link_b', 'finger_r', ['j3', 'j4', 'j5', 'finger_r_joint']),
+    (None, 'camera', ['j1']),
+])
+def test_chain_with_fingers_and_fixed_joints_matches_pinocchio(base, tip, joints):
+    chain = chain_from_urdf(ARM, base, tip)
+    assert chain.joint_names == joints
+    assert chain.base_link == (base or 'world') and chain.tip_link == tip
+    bounded = [-3.0 if j == 'j4' else lo for j, lo in zip(joints, chain.lower)]
+    chain = chain.with_workspace(bounded, [3.0 if j == 'j4' else hi
+                                           for j, hi in zip(joints, chain.upper)])
+    _assert_matches_pinocchio(ARM, chain)
+
+
+@pytest.mark.parametrize('relative, tip, n', [
+    ('ur_description/urdf/ur5_robot.urdf', 'tool0', 6),
+    ('panda_description/urdf/panda.urdf', 'panda_hand', 7),
+    ('panda_description/urdf/panda.urdf', 'panda_leftfinger', 8),
+])
+def test_real_urdfs_match_pinocchio(relative, tip, n):
+    text = _example_robot_data(relative)
+    chain = chain_from_urdf(text, tip_link=tip, source=relative)
+    assert chain.n == n
+    _assert_matches_pinocchio(text, chain)
+
+
+@pytest.mark.parametrize('name', ['ur5_urdf', 'iiwa14_urdf', 'panda'])
+def test_presets_match_pinocchio(name):
+    chain = load_robot(name)
+    assert name in preset_names()
+    _assert_matches_pinocchio(chain.description, chain)
+
+
+def _rz(angle):
+    T = np.eye(4)
+    T[:2, :2] = [[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]]
+    return T
+
+
+@pytest.mark.parametrize('urdf_name, dh_name, base', [
+    ('ur5_urdf', 'ur5', _rz(np.pi)),         # base_link is turned by pi against DH frame 0
+    ('iiwa14_urdf', 'iiwa14', np.eye(4)),    # same frames, as the preset states
+])
+def test_urdf_presets_agree_with_their_dh_presets(urdf_name, dh_name, base):
+    urdf, dh = load_robot(urdf_name), load_robot(dh_name)
+    assert urdf.joint_names == dh.joint_names
+    # Offsets 0 and signs +1 on every joint, tool transform identity (stated in the presets).
+    q = dh.random_configurations(500, np.random.default_rng(3))
+    assert np.abs(urdf.fk(q) - base @ dh.fk(q)).max() < 1e-9
+
+
+def test_panda_preset_is_example_robot_data_panda_up_to_the_hand():
+    ours = load_robot('panda')
+    reference = chain_from_urdf(_example_robot_data('panda_description/urdf/panda.urdf'),
+                                tip_link='panda_hand')
+    mine = chain_from_urdf(ours.description, tip_link='panda_hand')
+    assert mine.joint_names == reference.joint_names == ours.joint_names
+    assert np.allclose(mine.lower, reference.lower) and np.allclose(mine.upper, reference.upper)
+    q = mine.random_configurations(200, np.random.default_rng(4))
+    assert np.abs(mine.fk(q) - reference.fk(q)).max() < 1e-12
+
+
+def test_default_tip_and_ambiguous_tips():
+    ur5 = load_robot('ur5_urdf')
+    assert (ur5.base_link, ur5.tip_link) == ('base_link', 'tool0')
+    # The fingers are both tips below the hand; the TCP and the camera only hang off links
+    # of the fingers' chains, so they are no candidates.
+    with pytest.raises(RobotFileError, match='several tip links below world: finger_l, finger_r'):
+        chain_from_urdf(ARM)
+    assert chain_from_urdf(ARM, base_link='link_d', tip_link='tcp').joint_names == ['j5']
+
+
+def test_deformations():
+    chain = load_robot('iiwa14_urdf')
+    q = chain.random_configurations(30, np.random.default_rng(5))
+    T = chain.fk(q)
+    tool = chain.with_tool([0.0, 0.0, 0.2]).fk(q)
+    assert np.allclose(tool[:, :3, 3], T[:, :3, 3] + 0.2 * T[:, :3, 2])
+    offset = np.radians(np.arange(1, 8))
+    assert np.allclose(chain.with_encoder_offset(offset).fk(q), chain.fk(q + offset))
+    # Lengthening the last link (joint 7 to the flange, 0.126 m) moves the tip along z_7.
+    longer = chain.with_link_change(np.r_[np.zeros(6), 0.01]).fk(q)
+    assert np.allclose(longer[:, :3, 3], T[:, :3, 3] + 0.01 * T[:, :3, 2])
+    assert np.allclose(chain.fk(q), T)  # the original is untouched
+
+
+def test_workspace_must_lie_inside_the_limits():
+    chain = load_robot('panda')
+    middle, half = (chain.lower + chain.upper) / 2, (chain.upper - chain.lower) / 4
+    narrow = chain.with_workspace(middle - half, middle + half)
+    assert np.allclose(narrow.lower, middle - half) and np.allclose(narrow.upper, middle + half)
+    assert np.all(narrow.random_configurations(100, np.random.default_rng(0)) >= narrow.lower)
+    too_wide = chain.upper.copy()
+    too_wide[3] = 0.5  # panda_joint4 stops at -0.0698
+    with pytest.raises(RobotFileError, match='panda_joint4.*outside the URDF limits'):
+        chain.with_workspace(chain.lower, too_wide)
+    with pytest.raises(RobotFileError, match='expected 7 finite values'):
+        chain.with_workspace(chain.lower[:3], chain.upper[:3])
+
+
+def _replace(old, new, text=ARM):
+    assert old in text
+    return text.replace(old, new)
+
+
+@pytest.mark.parametrize('text, tip, match', [
+    (ARM[:-20], 'tcp', 'not a valid URDF'),
+    ('<robot name="r" xmlns:xacro="http://www.ros.org/wiki/xacro"><xacro:arm/></robot>', None,
+     'a xacro file, not a URDF: expand it first'),
+    (_replace('name="j2" type="revolute"', 'name="j2" type="floating"'), 'tcp',
+     'joint j2 is floating: only revolute, continuous, prismatic and fixed'),
+    (_replace('name="j3" type="prismatic"', 'name="j3" type="planar"'), 'tcp',
+     'joint j3 is planar'),
+    (ARM, 'thumb', "tip_link 'thumb' is not a link"),
+    (_replace('<limit lower="-1.5" upper="1.5" effort="1" velocity="1"/>', ''), 'tcp',
+     r'joint j2 \(revolute\) has no <limit>'),
+    (_replace('lower="-1.5" upper="1.5"', 'lower="1.5" upper="-1.5"'), 'tcp',
+     'joint j2: limit lower 1.5 must be below upper -1.5'),
+    (_replace('<axis xyz="1 2 2"/>', '<axis xyz="0 0 0"/>'), 'tcp', 'axis must not be zero'),
+    (_replace('<child link="link_a"/>', '<child link="link_x"/>'), 'tcp',
+     "child link 'link_x' is not defined"),
+    (_replace('<axis xyz="0 -1 0"/>', '<axis xyz="0 -1 0"/><mimic joint="j1"/>'), 'tcp',
+     'joint j4 mimics j1'),
+])
+def test_bad_descriptions_give_one_clear_line(text, tip, match):
+    with pytest.raises(RobotFileError, match=match) as error:
+        chain_from_urdf(text, tip_link=tip, source='arm.urdf')
+    assert '\n' not in str(error.value) and str(error.value).startswith('arm.urdf: ')
+
+
+def test_tip_must_be_below_base():
+    with pytest.raises(RobotFileError, match='tip_link link_a is not below base_link link_c'):
+        chain_from_urdf(ARM, 'link_c', 'link_a')
+    with pytest.raises(RobotFileError, match='no movable joint between hand and tcp'):
+        chain_from_urdf(ARM, 'hand', 'tcp')
+
+
+def test_load_robot_reads_urdf_files(tmp_path):
+    path = tmp_path / 'arm.urdf'
+    path.write_text(ARM)
+    chain = load_robot(str(path), tip_link='tcp')
+    assert chain.n == 5 and chain.unbounded_joints == ['j4']
+    with pytest.raises(ValueError, match='j4 have no finite range'):
+        chain.random_configurations(1, np.random.default_rng(0))
+    xacro = tmp_path / 'arm.urdf.xacro'
+    xacro.write_text('<robot name="a"><link name="${prefix}base"/></robot>')
+    with pytest.raises(RobotFileError, match='expand it first'):
+        load_robot(str(xacro))
+    with pytest.raises(RobotFileError, match='apply to URDF robots only'):
+        load_robot('paper5', tip_link='tool0')
