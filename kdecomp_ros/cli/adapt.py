@@ -1,6 +1,6 @@
 """`kdecomp adapt`: online adaptation after a deformation (Section V-B)."""
 
-from .common import chain_split, positive_int, print_result, robot_arg
+from .common import add_robot_arguments, chain_split, load_cli_robot, positive_int, print_result
 from ..core.experiments import adapt_experiment, parse_deformation
 from ..core.training import MODES
 
@@ -23,7 +23,7 @@ def _deformation(text: str) -> str:
 
 def add_arguments(parser) -> None:
     """Options of DESIGN.md's `kdecomp adapt`."""
-    parser.add_argument('--robot', required=True, type=robot_arg)
+    add_robot_arguments(parser)
     parser.add_argument('--deformation', required=True, type=_deformation,
                         help='tool:X_M (extend the last link by X m) or encoder:DEG')
     parser.add_argument('--mode', required=True, choices=[m for m in MODES if m != 'frozen'])
@@ -41,6 +41,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     """Adapt and print the result (with the learning curve)."""
+    args.robot = load_cli_robot(args, args.learner)
     split = chain_split(args)
     result = adapt_experiment(
         args.robot, args.deformation, mode=args.mode, samples=args.samples,

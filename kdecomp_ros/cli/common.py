@@ -4,18 +4,56 @@ import argparse
 import json
 import math
 
+from ..calibration.description import check_learner, require_ranges
 from ..core.decomposition import parse_split
-from ..core.robot import load_robot, Robot, RobotFileError
+from ..core.robot import load_robot, RobotFileError
+from ..core.urdf_chain import UrdfChain
 
-__all__ = ['chain_split', 'non_negative_float', 'positive_int', 'print_result', 'robot_arg']
+__all__ = ['add_robot_arguments', 'chain_split', 'load_cli_robot', 'non_negative_float',
+           'positive_int', 'print_result']
 
 
-def robot_arg(spec: str) -> Robot:
-    """Load a robot from a preset name or a YAML path (an argparse type)."""
+def float_list(text: str) -> list:
+    """Parse a comma list of finite floats (an argparse type)."""
     try:
-        return load_robot(spec)
-    except RobotFileError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
+        values = [float(v) for v in text.split(',')]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected a comma list of numbers, got {text!r}') \
+            from None
+    if not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f'expected finite numbers, got {text!r}')
+    return values
+
+
+def add_robot_arguments(parser) -> None:
+    """Add --robot and the URDF chain options (--base-link, --tip-link, the workspace)."""
+    parser.add_argument('--robot', required=True,
+                        help='preset name (paper5, ur5, ur5_urdf, ...), robot YAML or URDF path')
+    parser.add_argument('--base-link', help='URDF only: first link of the chain (default: root)')
+    parser.add_argument('--tip-link',
+                        help='URDF only: last link of the chain (default: the only tip)')
+    parser.add_argument('--joint-lower', type=float_list,
+                        help='URDF only: calibration workspace, one value per chain joint '
+                             '(default: the URDF limits; needed for continuous joints)')
+    parser.add_argument('--joint-upper', type=float_list, help='URDF only: see --joint-lower')
+
+
+def load_cli_robot(args, learner: str):
+    """Load `args.robot` with the chain options, checked for `learner`; raise a clear error."""
+    robot = load_robot(args.robot, args.base_link, args.tip_link)
+    workspace = args.joint_lower is not None or args.joint_upper is not None
+    if not isinstance(robot, UrdfChain):
+        if workspace:
+            raise RobotFileError(f'{args.robot}: --joint-lower/--joint-upper apply to URDF '
+                                 'robots only')
+        return robot
+    if workspace:
+        if args.joint_lower is None or args.joint_upper is None:
+            raise RobotFileError('give both --joint-lower and --joint-upper')
+        robot = robot.with_workspace(args.joint_lower, args.joint_upper)
+    require_ranges(robot)
+    check_learner(robot, learner)
+    return robot
 
 
 def positive_int(text: str) -> int:

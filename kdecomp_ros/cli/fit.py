@@ -2,7 +2,8 @@
 
 import argparse
 
-from .common import chain_split, non_negative_float, positive_int, print_result, robot_arg
+from .common import (add_robot_arguments, chain_split, load_cli_robot, non_negative_float,
+                     positive_int, print_result)
 from ..core.dh_calibration import load_truth
 from ..core.experiments import fit_experiment
 from ..core.factory import LEARNER_TYPES
@@ -26,8 +27,7 @@ def truth_arg(spec: str):
 
 def add_arguments(parser) -> None:
     """Options of DESIGN.md's `kdecomp fit`."""
-    parser.add_argument('--robot', required=True, type=robot_arg,
-                        help='preset name (paper5, paper8, ...) or robot YAML path')
+    add_robot_arguments(parser)
     parser.add_argument('--learner', choices=LEARNER_TYPES + ('dh',), default='psom',
                         help='dh: calibrate the DH parameters of --robot (the nominal model)')
     parser.add_argument('--truth', type=truth_arg,
@@ -53,6 +53,7 @@ def add_arguments(parser) -> None:
 
 def run(args) -> int:
     """Fit and print the result."""
+    args.robot = load_cli_robot(args, args.learner)
     split = chain_split(args)
     result = fit_experiment(
         args.robot, learner=args.learner, grid=args.grid, chains=args.chains, split=split,

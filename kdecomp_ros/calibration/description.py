@@ -1,0 +1,88 @@
+"""
+From a robot description (URDF text) to the joints a learner or evaluator calibrates.
+
+The nodes get the URDF from `robot_description` (or a parameter) together with base_link,
+tip_link and optional joint_names / joint_lower / joint_upper; this module turns them into the
+chain's joint names and ranges, or one clear error.  joint_lower/joint_upper are a calibration
+workspace: the offline phase and the test set stay inside it, so it must lie inside the URDF
+limits, and a continuous joint (no limits) needs one.
+"""
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from ..core.robot import RobotFileError
+from ..core.urdf_chain import chain_from_urdf, UrdfChain
+
+__all__ = ['CalibrationChain', 'calibration_chain', 'check_learner', 'require_ranges']
+
+# Learners whose basis has no term for a prismatic joint (trig: 1, cos q, sin q per joint).
+_REVOLUTE_ONLY = ('trig',)
+
+
+@dataclass(frozen=True)
+class CalibrationChain:
+    """The chain to calibrate: the URDF chain narrowed to the workspace, its names and ranges."""
+
+    chain: UrdfChain
+
+    @property
+    def joint_names(self) -> list:
+        """Return the chain's joint names, base to tip (the learner's joint order)."""
+        return self.chain.joint_names
+
+    @property
+    def lower(self) -> np.ndarray:
+        """Return the lower ends of the calibration workspace."""
+        return self.chain.lower
+
+    @property
+    def upper(self) -> np.ndarray:
+        """Return the upper ends of the calibration workspace."""
+        return self.chain.upper
+
+
+def check_learner(chain, learner: str) -> None:
+    """Raise RobotFileError if learner type `learner` cannot learn a URDF chain `chain`."""
+    if learner == 'dh':
+        raise RobotFileError(f'{chain.name}: learner dh calibrates DH parameters, and a URDF '
+                             'robot has none: use psom, gmm or trig')
+    prismatic = chain.prismatic_joints
+    if learner in _REVOLUTE_ONLY and prismatic:
+        raise RobotFileError(f'{chain.name}: learner {learner} learns revolute joints only, and '
+                             f'{", ".join(prismatic)} is prismatic: use psom or gmm')
+
+
+def require_ranges(chain: UrdfChain) -> None:
+    """Raise RobotFileError if a joint has no finite range (continuous, no workspace)."""
+    if chain.unbounded_joints:
+        raise RobotFileError(
+            f'{chain.name}: continuous joint(s) {", ".join(chain.unbounded_joints)} have no '
+            'limits: give a calibration workspace (joint_lower/joint_upper)')
+
+
+def calibration_chain(description: str, base_link: str = '', tip_link: str = '',
+                      joint_names: Sequence[str] = (), lower: Sequence[float] = (),
+                      upper: Sequence[float] = (), learner: str = 'psom',
+                      source: str = 'robot_description') -> CalibrationChain:
+    """
+    Return the chain to calibrate from a URDF and the node's parameters, or raise.
+
+    Empty base_link / tip_link take the URDF defaults (root; the only tip), empty joint_names
+    the chain's joints, empty lower/upper the URDF limits.  Given joint_names must be the
+    chain's joints base to tip; given lower and upper must both be given.
+    """
+    chain = chain_from_urdf(description, base_link or None, tip_link or None, source=source)
+    if list(joint_names) and list(joint_names) != chain.joint_names:
+        raise RobotFileError(
+            f'{source}: joint_names {list(joint_names)} are not the joints of the chain '
+            f'{chain.base_link} -> {chain.tip_link}, base to tip: {chain.joint_names}')
+    if len(lower) or len(upper):
+        if not (len(lower) and len(upper)):
+            raise RobotFileError('give both joint_lower and joint_upper (or neither)')
+        chain = chain.with_workspace(lower, upper)
+    require_ranges(chain)
+    check_learner(chain, learner)
+    return CalibrationChain(chain)
