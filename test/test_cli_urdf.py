@@ -39,13 +39,13 @@ def test_urdf_file_with_fingers_base_and_tip_links(capsys, tmp_path):
     path = tmp_path / 'arm.urdf'
     path.write_text(ARM)
     code, out, err = _run(capsys, 'fit', '--robot', str(path), '--base-link', 'base',
-                          '--tip-link', 'tcp', *_workspace(*WORKSPACE), '--grid', '3',
-                          '--split', '2,3',
-                          '--test-size', '100', '--json')
+                          '--tip-link', 'tcp', *_workspace(*WORKSPACE), '--grid', '5',
+                          '--split', '2,3', '--test-size', '200', '--json')
     assert code == 0, err
     result = json.loads(out)
-    assert result['split'] == [2, 3] and result['samples'] == 9 + 27
-    assert result['mean_mm'] > 0
+    assert result['split'] == [2, 3] and result['samples'] == 5 ** 2 + 5 ** 3
+    # PSOM learns the prismatic and continuous joints too (measured 7.8 mm; grid 3: 120 mm).
+    assert result['mean_mm'] < 20
 
 
 def test_adapt_on_a_urdf_preset(capsys):

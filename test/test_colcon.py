@@ -40,8 +40,11 @@ def test_colcon_installs_executables_and_index(install):
         assert os.access(lib / exe, os.X_OK), sorted(p.name for p in lib.iterdir())
     marker = install / 'kdecomp_ros' / 'share' / 'ament_index' / 'resource_index' / 'packages'
     assert (marker / 'kdecomp_ros').is_file()
-    assert (install / 'kdecomp_ros' / 'share' / 'kdecomp_ros' / 'config' / 'learner.yaml'
-            ).is_file()
+    config = install / 'kdecomp_ros' / 'share' / 'kdecomp_ros' / 'config'
+    assert (config / 'learner.yaml').is_file()
+    # Robot presets of both kinds: DH YAMLs and URDFs.
+    assert (config / 'robots' / 'ur5.yaml').is_file()
+    assert (config / 'robots' / 'ur5_urdf.urdf').is_file()
 
 
 def test_installed_executables_start(install, tmp_path):
