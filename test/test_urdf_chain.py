@@ -150,6 +150,10 @@ def test_bad_descriptions_give_one_clear_line(text, tip, match):
 def test_tip_must_be_below_base():
     with pytest.raises(RobotFileError, match='tip_link link_a is not below base_link link_c'):
         chain_from_urdf(ARM, 'link_c', 'link_a')
+    loop = _replace('<joint name="mount" type="fixed"><parent link="world"/>',
+                    '<joint name="mount" type="fixed"><parent link="link_a"/>')
+    with pytest.raises(RobotFileError, match='tip_link tcp is not below base_link world'):
+        chain_from_urdf(loop, 'world', 'tcp')
     with pytest.raises(RobotFileError, match='no movable joint between hand and tcp'):
         chain_from_urdf(ARM, 'hand', 'tcp')
 

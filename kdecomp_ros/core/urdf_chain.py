@@ -200,7 +200,8 @@ def _path(parents: dict, base: str, tip: str, source: str) -> list:
     """Return the joints from base down to tip, base first."""
     path, link = [], tip
     while link != base:
-        if link not in parents:
+        # More steps than joints: the walk went round a loop of joints.
+        if link not in parents or len(path) > len(parents):
             raise RobotFileError(f'{source}: tip_link {tip} is not below base_link {base}')
         path.append(parents[link])
         link = parents[link].parent
