@@ -51,21 +51,21 @@
     <child link="panda_link5"/>
     <origin xyz="-0.0825 0.384 0" rpy="-1.5707963267948966 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.8973" upper="2.8973" effort="87" velocity="2.175"/>
+    <limit lower="-2.8973" upper="2.8973" effort="12" velocity="2.61"/>
   </joint>
   <joint name="panda_joint6" type="revolute">
     <parent link="panda_link5"/>
     <child link="panda_link6"/>
     <origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-0.0175" upper="3.7525" effort="87" velocity="2.175"/>
+    <limit lower="-0.0175" upper="3.7525" effort="12" velocity="2.61"/>
   </joint>
   <joint name="panda_joint7" type="revolute">
     <parent link="panda_link6"/>
     <child link="panda_link7"/>
     <origin xyz="0.088 0 0" rpy="1.5707963267948966 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.8973" upper="2.8973" effort="87" velocity="2.175"/>
+    <limit lower="-2.8973" upper="2.8973" effort="12" velocity="2.61"/>
   </joint>
   <joint name="panda_joint8" type="fixed">
     <parent link="panda_link7"/>
