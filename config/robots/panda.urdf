@@ -1,10 +1,11 @@
 <?xml version="1.0"?>
 <!--
-  Franka Emika Panda (FR3's predecessor), the kinematic chain of franka_description
-  (robots/panda/panda.urdf.xacro with hand:=true, as in franka_ros): link origins, unit z axes
-  and joint limits of panda_joint1..7, the flange panda_link8, the hand (turned by -45 deg)
-  and its TCP panda_hand_tcp; the two finger joints are left out (a gripper is not part of the
-  calibrated chain) as are meshes and inertias.  No DH preset of this arm exists here.
+  Franka Emika Panda, the kinematic chain of franka_description (the panda arm with its hand, as
+  in franka_ros): link origins, unit z axes and joint limits of panda_joint1..7, the flange
+  panda_link8, the hand (turned by -45 deg) and its TCP panda_hand_tcp; the two finger joints
+  are left out (a gripper is not part of the calibrated chain), as are meshes and inertias.
+  Up to panda_hand it equals example-robot-data's panda.urdf (test/test_urdf_chain.py).
+  No DH preset of this arm exists here.
 -->
 <robot name="panda">
   <link name="panda_link0"/>
