@@ -36,7 +36,7 @@ evaluator:
     # Stamps further ahead of the node clock are refused, s.
     max_future_stamp: 1.0
     # A stamp this much before the last one of its stream is a clock restart (new epoch, no
-    # pair across it), s; 0: refuse every backward stamp.
+    # pair across it), not an out-of-order message, s; 0: refuse every backward stamp.
     clock_jump_threshold: 1.0
     # Expected frame_id of end_effector_pose and of the bag poses.
     base_frame: base

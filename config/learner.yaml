@@ -43,6 +43,8 @@ learner:
     settle_tolerance: 0.0001
     # Offline phase: longest wait for a settled observation of one target, s.
     settle_timeout: 5.0
+    # Offline phase: seed of the random configurations a training recipe visits.
+    seed: 0
     # IK on ~/ik_goal: damped-least-squares restarts (the first from the newest joint state).
     ik_restarts: 8
     # IK: weight of the orientation error, m/rad (0: position only).

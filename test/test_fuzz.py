@@ -21,6 +21,8 @@ from graph_helpers import allocate_domain_id, GraphClient, NodeGroup, status_val
 from hypothesis import given, HealthCheck, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
+from kdecomp_ros.calibration.stamp_sync import StampSync
+from kdecomp_ros.calibration.validation import check_pose, check_range, InvalidMessage, JointMap
 from kdecomp_ros.core.arm import SimulatedArm
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.model_io import load_model, ModelFileError, save_model
@@ -31,8 +33,6 @@ from kdecomp_ros.ros.conversions import stamp_from_ns
 from kdecomp_ros.ros.fk_query import parse_query
 from kdecomp_ros.ros.params import (as_float, as_float_list, as_int, as_int_or_list, as_str,
                                     as_str_list)
-from kdecomp_ros.ros.sync import StampSync
-from kdecomp_ros.ros.validation import check_pose, check_range, InvalidMessage, JointMap
 import numpy as np
 import pytest
 from sensor_msgs.msg import JointState

@@ -1,4 +1,4 @@
-"""Unit tests of the ROS-edge modules that need no running node."""
+"""Unit tests of the ROS-edge and calibration modules that need no running node."""
 
 import math
 import threading
@@ -6,15 +6,15 @@ import time
 
 from geometry_msgs.msg import PoseStamped
 from graph_helpers import REPO
+from kdecomp_ros.calibration.offline_phase import ArmTimeout, CommandedArm
+from kdecomp_ros.calibration.stamp_sync import StampSync
+from kdecomp_ros.calibration.validation import check_pose, InvalidMessage, JointMap
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.nodes import evaluator, learner, sim_arm
 from kdecomp_ros.ros.conversions import (matrices_from_poses, pose_msgs_from_matrices,
                                          stamp_from_ns, stamp_ns)
 from kdecomp_ros.ros.fk_query import answer_msg, answer_topic, parse_query, query_msg
 from kdecomp_ros.ros.params import as_float, as_float_list, as_int_or_list, as_str_list
-from kdecomp_ros.ros.ros_arm import ArmTimeout, RosArm
-from kdecomp_ros.ros.sync import StampSync
-from kdecomp_ros.ros.validation import check_pose, InvalidMessage, JointMap
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
@@ -122,9 +122,9 @@ def test_yaml_defaults_match_code(module):
         Parameter(spec.name, value=spec.default)      # a value rclpy can declare
 
 
-def test_ros_arm_waits_for_a_settled_observation():
+def test_commanded_arm_waits_for_a_settled_observation():
     commands = []
-    arm = RosArm(commands.append, settle_tolerance=1e-3, settle_timeout=5.0)
+    arm = CommandedArm(commands.append, settle_tolerance=1e-3, settle_timeout=5.0)
     targets = np.array([[0.1, 0.2], [0.3, 0.4]])
 
     def robot():
@@ -144,10 +144,10 @@ def test_ros_arm_waits_for_a_settled_observation():
     np.testing.assert_array_equal(commands[0], targets[0])
 
 
-def test_ros_arm_timeouts_say_why():
-    arm = RosArm(lambda q: None, settle_tolerance=1e-3, settle_timeout=0.2)
+def test_commanded_arm_timeouts_say_why():
+    arm = CommandedArm(lambda q: None, settle_tolerance=1e-3, settle_timeout=0.2)
     with pytest.raises(ArmTimeout, match='no synchronised'):
         arm.observe(np.zeros((1, 2)))
-    arm = RosArm(lambda q: arm.offer(q + 1.0, np.eye(4)), 1e-3, 0.2, resend_period=0.05)
+    arm = CommandedArm(lambda q: arm.offer(q + 1.0, np.eye(4)), 1e-3, 0.2, resend_period=0.05)
     with pytest.raises(ArmTimeout, match='did not settle'):
         arm.observe(np.zeros((1, 2)))

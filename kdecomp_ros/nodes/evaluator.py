@@ -20,22 +20,20 @@ import numpy as np
 from rclpy.node import Node
 from trajectory_msgs.msg import JointTrajectory
 
-from .learner import PAPER5_JOINTS
+from .. import contract
+from ..calibration.bag_test_set import read_test_set
+from ..calibration.stamp_sync import StampSync
+from ..calibration.validation import check_pose, InvalidMessage, Rejections
 from ..core.metrics import summarize
 from ..ros import qos
-from ..ros.bag_test_set import read_test_set
 from ..ros.conversions import matrices_from_poses, stamp_from_ns, stamp_ns
 from ..ros.diagnostics import error_level, level_name, make_status, STALE
 from ..ros.fk_query import answer_topic, query_msg
-from ..ros.params import (as_float, as_float_list, as_int, as_str, as_str_list,
-                          declare_parameters, ParameterError, ParamSpec)
+from ..ros.params import as_float, as_int, as_str, declare_parameters, ParameterError, ParamSpec
 from ..ros.spin import run_node
-from ..ros.sync import StampSync
-from ..ros.validation import check_pose, InvalidMessage
+from ..ros.stream_params import joint_specs, stream_specs
 
 __all__ = ['Evaluator', 'SPECS', 'main']
-
-_QUARTER = float(np.pi / 4)
 
 SPECS = [
     ParamSpec('test_size', 1000, 'Number of uniform random test configurations.', as_int(1)),
@@ -46,11 +44,7 @@ SPECS = [
               'answers are read from its sibling fk_answer.', as_str()),
     ParamSpec('period', 1.0, 'Seconds between test-set evaluations.',
               as_float(0.0, low_open=True)),
-    ParamSpec('joint_names', PAPER5_JOINTS, 'Joint names, base to tip.', as_str_list()),
-    ParamSpec('joint_lower', [-_QUARTER] * 5, 'Lower joint limits of the test set, rad.',
-              as_float_list()),
-    ParamSpec('joint_upper', [_QUARTER] * 5, 'Upper joint limits of the test set, rad.',
-              as_float_list()),
+    *joint_specs(' of the test set'),
     ParamSpec('test_set_bag', '', 'rosbag2 directory whose joint_states/end_effector_pose '
               'pairs are the test set and ground truth; empty: random test set and '
               'ground_truth_query.', as_str()),
@@ -64,18 +58,12 @@ SPECS = [
               as_float(0.0)),
     ParamSpec('error_deg', 5.0, 'Mean orientation error from which the level is ERROR, deg.',
               as_float(0.0)),
-    ParamSpec('sync_tolerance', 0.0001, 'Largest stamp difference of a predicted/observed '
-              'pose pair (and of bag pairs), s.', as_float(0.0)),
-    ParamSpec('max_future_stamp', 1.0, 'Stamps further ahead of the node clock are refused, s.',
-              as_float(0.0)),
-    ParamSpec('clock_jump_threshold', 1.0, 'A stamp this much before the last one of its '
-              'stream is a clock restart (new epoch, no pair across it), s; 0: refuse every '
-              'backward stamp.', as_float(0.0)),
-    ParamSpec('base_frame', 'base', 'Expected frame_id of end_effector_pose and of the bag '
-              'poses.', as_str()),
-    ParamSpec('quaternion_tolerance', 0.001, 'Largest | |quaternion| - 1 | accepted.',
-              as_float(0.0)),
+    *stream_specs('predicted/observed pose pair (and of bag pairs)',
+                  'Expected frame_id of end_effector_pose and of the bag poses.'),
 ]
+
+# The prequential pairs: the learner's prediction (stream 0) and the observation (stream 1).
+_ONLINE_STREAMS = (contract.LEARNER_PREDICTED_POSE, contract.END_EFFECTOR_POSE)
 
 
 class Evaluator(Node):
@@ -105,11 +93,13 @@ class Evaluator(Node):
         self.answers = {}
         self.round_stamp = None
         self.last_stamp = 0
-        self.rejected = {}
+        log = self.get_logger()
+        self.rejections = Rejections(lambda text: log.warning(text, throttle_duration_sec=1.0))
         self.online = deque(maxlen=p['online_window'])
         self.sync = StampSync(int(p['sync_tolerance'] * 1e9), int(p['max_future_stamp'] * 1e9),
                               jump_ns=int(p['clock_jump_threshold'] * 1e9))
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', qos.DIAGNOSTICS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
+                                              qos.DIAGNOSTICS)
         self.sources = {'model': p['model_query']}
         if self.truth is None:
             self.sources['truth'] = p['ground_truth_query']
@@ -118,14 +108,13 @@ class Evaluator(Node):
             self.query_pubs[key] = self.create_publisher(JointTrajectory, topic, qos.QUERY)
             self.create_subscription(PoseArray, answer_topic(topic),
                                      lambda msg, key=key: self._on_answer(key, msg), qos.QUERY)
-        self.create_subscription(PoseStamped, 'learner/predicted_pose',
-                                 lambda msg: self._on_online(0, msg), qos.SAMPLES)
-        self.create_subscription(PoseStamped, 'end_effector_pose',
-                                 lambda msg: self._on_online(1, msg), qos.SAMPLES)
+        for stream, topic in enumerate(_ONLINE_STREAMS):
+            self.create_subscription(PoseStamped, topic,
+                                     lambda msg, s=stream: self._on_online(s, msg), qos.SAMPLES)
         self.create_timer(p['period'], self._tick)
 
     def _status_name(self, what: str) -> str:
-        return f'{self.get_name()}: {what}'
+        return contract.status_name(self.get_name(), what)
 
     def _thresholds(self):
         p = self.params
@@ -139,9 +128,9 @@ class Evaluator(Node):
     def _tick(self) -> None:
         if self.round_stamp is not None:
             missing = [self.sources[k] for k in self.sources if k not in self.answers]
-            self._publish(make_status(self._status_name('test set'), STALE,
+            self._publish(make_status(self._status_name(contract.STATUS_TEST_SET), STALE,
                                       f'no answer from {", ".join(missing)} within '
-                                      f'{self.params["period"]:g} s', {'n_test': 0}))
+                                      f'{self.params["period"]:g} s', {contract.N_TEST: 0}))
         self._publish_online()
         # A stamp unique per request, so late answers to an old round are recognised.
         self.round_stamp = max(self.get_clock().now().nanoseconds, self.last_stamp + 1)
@@ -156,7 +145,7 @@ class Evaluator(Node):
         if self.round_stamp is None or stamp_ns(msg.header.stamp) != self.round_stamp:
             return                     # an answer to an old round or to someone else
         if len(msg.poses) != len(self.q_test):
-            self._reject('fk_answer', InvalidMessage(
+            self.rejections(contract.FK_ANSWER, InvalidMessage(
                 'answer_length', f'{self.sources[key]}: {len(msg.poses)} poses for '
                 f'{len(self.q_test)} queries'))
             return
@@ -164,43 +153,38 @@ class Evaluator(Node):
         if 'model' in self.answers and (self.truth is not None or 'truth' in self.answers):
             truth = self.truth if self.truth is not None else self.answers['truth']
             self.round_stamp = None
-            self._publish(self._summary_status('test set', self.answers['model'], truth))
+            self._publish(self._summary_status(contract.STATUS_TEST_SET, self.answers['model'],
+                                               truth))
 
     def _summary_status(self, what: str, T_pred: np.ndarray, T_true: np.ndarray):
         with np.errstate(invalid='ignore'):
             summary = summarize(T_pred, T_true)
         level = error_level(summary, *self._thresholds())
-        values = {k: summary[k] for k in ('mean_mm', 'std_mm', 'q95_mm', 'max_mm', 'mean_deg',
-                                          'q95_deg')}
-        values['n_test'] = len(T_pred)
-        values['rejected'] = sum(self.rejected.values())
+        values = {k: summary[k] for k in contract.ERROR_KEYS}
+        values[contract.N_TEST] = len(T_pred)
+        values[contract.KEY_REJECTED] = self.rejections.total
         message = (f'{level_name(level)}: mean {summary["mean_mm"]:.3f} mm, '
                    f'{summary["mean_deg"]:.3f} deg')
         return make_status(self._status_name(what), level, message, values)
 
     def _publish_online(self) -> None:
         if not self.online:
-            self._publish(make_status(self._status_name('online'), STALE,
+            self._publish(make_status(self._status_name(contract.STATUS_ONLINE), STALE,
                                       'no learner/predicted_pose + end_effector_pose pairs yet',
-                                      {'n_test': 0, 'rejected': sum(self.rejected.values())}))
+                                      {contract.N_TEST: 0,
+                                       contract.KEY_REJECTED: self.rejections.total}))
             return
         pred, true = (np.stack(x) for x in zip(*self.online))
-        self._publish(self._summary_status('online', pred, true))
-
-    def _reject(self, what: str, exc: InvalidMessage) -> None:
-        self.rejected[exc.reason] = self.rejected.get(exc.reason, 0) + 1
-        self.get_logger().warning(f'ignored {what} ({exc.detail}); {exc.reason}: '
-                                  f'{self.rejected[exc.reason]} so far',
-                                  throttle_duration_sec=1.0)
+        self._publish(self._summary_status(contract.STATUS_ONLINE, pred, true))
 
     def _on_online(self, stream: int, msg: PoseStamped) -> None:
-        what = ('learner/predicted_pose', 'end_effector_pose')[stream]
+        what = _ONLINE_STREAMS[stream]
         try:
             T = check_pose(msg, self.params['base_frame'], self.params['quaternion_tolerance'])
             result = self.sync.add(stream, stamp_ns(msg.header.stamp), T,
                                    self.get_clock().now().nanoseconds)
         except InvalidMessage as exc:
-            self._reject(what, exc)
+            self.rejections(what, exc)
             return
         if result.pair is not None:
             self.online.append((result.pair.first, result.pair.second))

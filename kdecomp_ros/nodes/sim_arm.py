@@ -16,6 +16,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
+from ..calibration.validation import InvalidMessage, JointMap
 from ..core.arm import add_pose_noise
 from ..core.robot import load_robot
 from ..ros import qos
@@ -24,7 +25,6 @@ from ..ros.fk_query import answer_msg, parse_query
 from ..ros.params import (as_float, as_float_list, as_int, as_str, declare_parameters,
                           on_set_parameters, ParameterError, ParamSpec)
 from ..ros.spin import run_node
-from ..ros.validation import InvalidMessage, JointMap
 
 __all__ = ['SPECS', 'SimArm', 'main']
 

@@ -1,4 +1,9 @@
-"""Messages <-> NumPy: stamps as integer nanoseconds, poses as 4x4 transforms (core.se3)."""
+"""
+Messages <-> NumPy: stamps as integer nanoseconds, poses as 4x4 transforms (core.se3).
+
+The readers (`stamp_ns`, `pose_arrays`) are ROS-free and live in calibration.fields; they
+are re-exported here beside the builders that need the message classes.
+"""
 
 from typing import Sequence
 
@@ -6,15 +11,11 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Pose
 import numpy as np
 
+from ..calibration.fields import pose_arrays, stamp_ns
 from ..core.se3 import matrix_from_pose, pose_from_matrix
 
 __all__ = ['matrices_from_poses', 'matrix_from_pose_msg', 'pose_arrays',
            'pose_msgs_from_matrices', 'stamp_from_ns', 'stamp_ns']
-
-
-def stamp_ns(stamp: Time) -> int:
-    """Return a header stamp as integer nanoseconds (exact: equal stamps compare equal)."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 def stamp_from_ns(ns: int) -> Time:
@@ -33,15 +34,6 @@ def pose_msgs_from_matrices(T: np.ndarray) -> list:
         pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = q
         out.append(pose)
     return out
-
-
-def pose_arrays(poses: Sequence[Pose]):
-    """Return positions (N, 3) and quaternions (N, 4) of a sequence of geometry_msgs/Pose."""
-    positions = np.array([[p.position.x, p.position.y, p.position.z] for p in poses],
-                         dtype=float).reshape(-1, 3)
-    quats = np.array([[p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w]
-                      for p in poses], dtype=float).reshape(-1, 4)
-    return positions, quats
 
 
 def matrices_from_poses(poses: Sequence[Pose]) -> np.ndarray:

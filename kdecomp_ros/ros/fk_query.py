@@ -8,17 +8,19 @@ segment of the query topic is replaced by `fk_answer`, poses in query order, hea
 copied from the query, frame_id the answerer's base frame.
 """
 
+from typing import Callable
+
 from geometry_msgs.msg import PoseArray
 import numpy as np
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from . import qos
 from .conversions import pose_msgs_from_matrices
-from .validation import InvalidMessage, JointMap
+from ..calibration.validation import InvalidMessage, JointMap
+from ..contract import FK_ANSWER as ANSWER, FK_QUERY as QUERY
 
-__all__ = ['ANSWER', 'QUERY', 'answer_msg', 'answer_topic', 'parse_query', 'query_msg']
-
-QUERY = 'fk_query'
-ANSWER = 'fk_answer'
+__all__ = ['ANSWER', 'QUERY', 'answer_msg', 'answer_topic', 'parse_query', 'query_msg',
+           'serve_fk_queries']
 
 
 def answer_topic(query_topic: str) -> str:
@@ -48,3 +50,23 @@ def answer_msg(query: JointTrajectory, T: np.ndarray, frame_id: str) -> PoseArra
     msg.header.stamp = query.header.stamp
     msg.header.frame_id = frame_id
     return msg
+
+
+def serve_fk_queries(node, joints: JointMap, fk: Callable[[np.ndarray], np.ndarray],
+                     frame_id: str, reject: Callable[[str, InvalidMessage], None]) -> None:
+    """
+    Answer `~/fk_query` on `~/fk_answer` with the poses fk(q) (N, 4, 4) in `frame_id`.
+
+    A query that cannot be parsed goes to `reject` (the node's rejection counter) unanswered.
+    """
+    answers = node.create_publisher(PoseArray, f'~/{ANSWER}', qos.QUERY)
+
+    def on_query(msg: JointTrajectory) -> None:
+        try:
+            q = parse_query(msg, joints)
+        except InvalidMessage as exc:
+            reject(QUERY, exc)
+            return
+        answers.publish(answer_msg(msg, fk(q), frame_id))
+
+    node.create_subscription(JointTrajectory, f'~/{QUERY}', on_query, qos.QUERY)

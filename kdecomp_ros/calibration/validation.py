@@ -1,21 +1,23 @@
 """
-Checks of incoming JointState and PoseStamped messages before anything learns from them.
+Checks of incoming joint states and poses before anything learns from them (ROS-free).
 
 Every check raises `InvalidMessage` with a short `reason` key (what the nodes count in their
-diagnostics) and a human-readable `detail` (what they log).  Joint states are mapped by
-name, never by position, so a publisher may order its joints as it likes.
+diagnostics, see `Rejections`) and a human-readable `detail` (what they log).  Joint states
+are mapped by name, never by position, so a publisher may order its joints as it likes.
+Messages are read by field name only (calibration.fields), so live rclpy messages and
+messages deserialised from a bag are checked alike.
 """
 
-from typing import Dict, Sequence
+from typing import Callable, Dict, Sequence
 
-from geometry_msgs.msg import PoseStamped
 import numpy as np
-from sensor_msgs.msg import JointState
 
-from .conversions import pose_arrays
+from .fields import pose_arrays
+from ..contract import rejected_key
 from ..core.se3 import matrix_from_pose
 
-__all__ = ['InvalidMessage', 'JointMap', 'MAX_POSITION', 'check_pose', 'check_range']
+__all__ = ['InvalidMessage', 'JointMap', 'MAX_POSITION', 'Rejections', 'check_pose',
+           'check_range']
 
 # m: a pose further from the base than this is a broken tracker, not a robot; the bound also
 # keeps every online update finite.
@@ -62,8 +64,8 @@ class JointMap:
             raise InvalidMessage('non_finite', f'non-finite joint positions {q.tolist()}')
         return q
 
-    def joint_state(self, msg: JointState) -> np.ndarray:
-        """Return the positions of a JointState message in the node's joint order."""
+    def joint_state(self, msg) -> np.ndarray:
+        """Return the positions of a sensor_msgs/JointState in the node's joint order."""
         return self.positions(msg.name, msg.position)
 
 
@@ -80,9 +82,9 @@ def check_range(q: np.ndarray, lower: np.ndarray, upper: np.ndarray, margin: flo
                              f'{margin:g} rad outside the joint ranges')
 
 
-def check_pose(msg: PoseStamped, frame_id: str, quaternion_tolerance: float) -> np.ndarray:
+def check_pose(msg, frame_id: str, quaternion_tolerance: float) -> np.ndarray:
     """
-    Return the (4, 4) transform of a PoseStamped, or raise InvalidMessage.
+    Return the (4, 4) transform of a geometry_msgs/PoseStamped, or raise InvalidMessage.
 
     The frame must be `frame_id`; position and quaternion must be finite and the quaternion
     of unit norm within `quaternion_tolerance` (it is then normalised exactly).
@@ -100,3 +102,31 @@ def check_pose(msg: PoseStamped, frame_id: str, quaternion_tolerance: float) -> 
     if abs(norm - 1.0) > quaternion_tolerance:
         raise InvalidMessage('non_unit_quaternion', f'quaternion norm {norm:.6g}')
     return matrix_from_pose(positions[0], quats[0] / norm)
+
+
+class Rejections:
+    """
+    Counts of refused messages by reason, each refusal reported through `warn`.
+
+    One counter per node, so the status reports the same keys whatever refused the message
+    (a check, the pairing, a query); `warn` is the node's (throttled) logger.
+    """
+
+    def __init__(self, warn: Callable[[str], None] = lambda text: None):
+        self.by_reason: Dict[str, int] = {}
+        self._warn = warn
+
+    def __call__(self, what: str, exc: InvalidMessage) -> None:
+        """Count `exc` (a refused `what`) and report it."""
+        count = self.by_reason.get(exc.reason, 0) + 1
+        self.by_reason[exc.reason] = count
+        self._warn(f'ignored {what} ({exc.detail}); {exc.reason}: {count} so far')
+
+    @property
+    def total(self) -> int:
+        """All refused messages."""
+        return sum(self.by_reason.values())
+
+    def values(self) -> Dict[str, int]:
+        """Status values: one `rejected_<reason>` key per reason seen, sorted."""
+        return {rejected_key(k): v for k, v in sorted(self.by_reason.items())}

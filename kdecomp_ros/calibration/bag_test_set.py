@@ -13,8 +13,8 @@ import numpy as np
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
 
-from .conversions import stamp_ns
-from .sync import StampSync
+from .fields import stamp_ns
+from .stamp_sync import StampSync
 from .validation import check_pose, InvalidMessage, JointMap
 
 __all__ = ['BagError', 'read_test_set']

@@ -1,11 +1,13 @@
 """
-The core's Arm over ROS: command a configuration, wait for a settled observation.
+The offline phase over streams: command a configuration, wait for a settled observation.
 
-`RosArm.observe` publishes each target on `joint_command` (through the callable it is given)
-and waits until a synchronised (joints, pose) pair arrives whose reported joints are within
-`settle_tolerance` of the target; the pose of that pair is the observation.  The learner
-feeds every pair it receives to `offer`.  A missing arm or one that never settles raises
-`ArmTimeout` with the reason, so the offline phase can fail cleanly.
+`CommandedArm` is a core `Arm` for a real (or simulated) robot seen only through its
+streams.  `observe` sends each target through the command callable it is given (the learner
+node publishes it on `joint_command`) and waits until a paired (joints, pose) sample arrives
+whose reported joints are within `settle_tolerance` of the target; the pose of that pair is
+the observation.  The calibration session feeds every pair it receives to `offer`.  A
+missing arm or one that never settles raises `ArmTimeout` with the reason, so the offline
+phase can fail cleanly.  ROS-free: the node supplies the publisher and the worker thread.
 """
 
 import threading
@@ -14,15 +16,15 @@ from typing import Callable, Optional
 
 import numpy as np
 
-__all__ = ['ArmTimeout', 'RosArm']
+__all__ = ['ArmTimeout', 'CommandedArm']
 
 
 class ArmTimeout(RuntimeError):
     """The arm sent no usable observation in time; the message says which case."""
 
 
-class RosArm:
-    """An `Arm` (core.arm) whose moves are joint commands and observations are ROS pairs."""
+class CommandedArm:
+    """An `Arm` (core.arm) whose moves are joint commands and observations are stream pairs."""
 
     def __init__(self, command: Callable[[np.ndarray], None], settle_tolerance: float,
                  settle_timeout: float, resend_period: float = 0.5):

@@ -1,0 +1,85 @@
+"""
+The configuration of a calibration session, checked as a whole before anything is built.
+
+Field names are the learner node's parameter names (docs/ROS.md), so the node builds it
+with `SessionConfig.from_params`; a clash between values raises `ConfigError` naming the
+parameters, which the node reports as a parameter it cannot start with.
+"""
+
+from dataclasses import dataclass, fields
+from typing import Any, Mapping, Optional, Sequence, Tuple
+
+import numpy as np
+
+from ..core.decomposition import Decomposition
+from ..core.factory import make_decomposition
+
+__all__ = ['ConfigError', 'SessionConfig']
+
+
+class ConfigError(ValueError):
+    """Session settings that do not fit together; the message names the parameters."""
+
+
+@dataclass(frozen=True)
+class SessionConfig:
+    """Everything a session is built from; `mode` and `learning_rate` change at run time."""
+
+    joint_names: Tuple[str, ...]
+    joint_lower: Tuple[float, ...]
+    joint_upper: Tuple[float, ...]
+    learner_type: str = 'psom'
+    chains: int = 2
+    grid: Tuple[int, ...] = (5,)
+    node_spacing: str = 'chebyshev'
+    reference: Tuple[float, ...] = ()        # empty: the middle of every joint range
+    mode: str = 'concurrent'
+    learning_rate: Tuple[float, ...] = ()    # empty: core.training.default_rates
+    joint_range_margin: float = 0.1
+    model_path: str = ''
+    sync_tolerance: float = 1e-4
+    max_future_stamp: float = 1.0
+    clock_jump_threshold: float = 1.0
+    settle_tolerance: float = 1e-4
+    settle_timeout: float = 5.0
+    seed: int = 0                            # random configurations of an offline recipe
+    ik_restarts: int = 8
+    ik_orientation_weight: float = 0.5
+    ik_tolerance: float = 1e-4
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any]) -> 'SessionConfig':
+        """Build from (converted) node parameters; lists become tuples, extras are ignored."""
+        values = {}
+        for f in fields(cls):
+            if f.name in params:
+                value = params[f.name]
+                values[f.name] = tuple(value) if isinstance(value, list) else value
+        return cls(**values)
+
+    def new_decomposition(self) -> Decomposition:
+        """Build an untrained decomposition; ConfigError if the values clash."""
+        n = len(self.joint_names)
+        for key in ('joint_lower', 'joint_upper'):
+            if len(getattr(self, key)) != n:
+                raise ConfigError(f'parameter {key}: needs {n} values (one per joint), '
+                                  f'got {len(getattr(self, key))}')
+        lower, upper = np.array(self.joint_lower), np.array(self.joint_upper)
+        if np.any(lower >= upper):
+            raise ConfigError('parameters joint_lower/joint_upper: every lower limit must '
+                              'be below its upper limit')
+        reference = np.array(self.reference) if self.reference else None
+        if reference is not None and (len(reference) != n or np.any(reference < lower)
+                                      or np.any(reference > upper)):
+            raise ConfigError(f'parameter reference: needs {n} values inside the joint '
+                              'ranges')
+        try:
+            return make_decomposition(self.learner_type, list(self.joint_names), lower, upper,
+                                      list(self.grid), chains=self.chains,
+                                      spacing=self.node_spacing, reference=reference)
+        except ValueError as exc:
+            raise ConfigError(f'parameters chains/grid: {exc}') from None
+
+    def rates(self) -> Optional[Sequence[float]]:
+        """Return the online rates per chain, or None for the core defaults."""
+        return list(self.learning_rate) or None

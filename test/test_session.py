@@ -1,0 +1,261 @@
+"""The calibration session without rclpy: pairing, learning, offline phase, model files."""
+
+import threading
+
+from kdecomp_ros import contract
+from kdecomp_ros.calibration.config import ConfigError, SessionConfig
+from kdecomp_ros.calibration.offline_phase import ArmTimeout
+from kdecomp_ros.calibration.session import CalibrationSession
+from kdecomp_ros.calibration.validation import Rejections
+from kdecomp_ros.core.arm import SimulatedArm
+from kdecomp_ros.core.model_io import ModelFileError
+from kdecomp_ros.core.robot import load_robot
+from kdecomp_ros.core.se3 import identity
+from kdecomp_ros.core.training import fit_offline, learn_sample
+import numpy as np
+import pytest
+
+ROBOT = load_robot('paper5')
+MS = 1_000_000                      # ns
+TOOL = np.eye(4)
+TOOL[:3, 3] = [0.0, 0.0, 0.05]      # a deformation: 5 cm more tool
+
+
+def make_config(**changes) -> SessionConfig:
+    values = {'joint_names': tuple(ROBOT.joint_names), 'joint_lower': tuple(ROBOT.lower),
+              'joint_upper': tuple(ROBOT.upper)}
+    values.update(changes)
+    return SessionConfig(**values)
+
+
+class Feeder:
+    """Feeds a session with paired samples of a robot, stamps 1 ms apart."""
+
+    def __init__(self, session: CalibrationSession, tool: np.ndarray = TOOL):
+        self.session, self.tool, self.stamp = session, tool, 0
+        self.published = []
+
+    def joint_state(self, q: np.ndarray, stamp=None) -> int:
+        self.stamp = self.stamp + MS if stamp is None else stamp
+        self.session.on_joint_state(self.stamp, np.asarray(q, float), self.stamp,
+                                    self.published.append)
+        return self.stamp
+
+    def pose(self, q: np.ndarray, stamp: int) -> None:
+        self.session.on_pose(stamp, ROBOT.fk(np.asarray(q)[None])[0] @ self.tool, stamp)
+
+    def pair(self, q: np.ndarray) -> None:
+        self.pose(q, self.joint_state(q))
+
+
+def train(session: CalibrationSession) -> str:
+    """Run the offline phase on the intact robot, the arm answering every command at once."""
+    feeder = Feeder(session, np.eye(4))
+    phase = session.begin_offline_phase(feeder.pair)
+    assert session.phase == contract.PHASE_OFFLINE
+    ok, message = session.end_offline_phase(phase.run())
+    assert ok, message
+    return message
+
+
+@pytest.fixture(scope='module')
+def model_file(tmp_path_factory):
+    session = CalibrationSession(make_config())
+    train(session)
+    path = tmp_path_factory.mktemp('model') / 'model.npz'
+    session.config = make_config(model_path=str(path))
+    assert session.save_model() == (True, f'saved {path}')
+    return path
+
+
+def trained(model_file, **changes) -> CalibrationSession:
+    return CalibrationSession(make_config(model_path=str(model_file), **changes))
+
+
+def test_offline_phase_gives_the_model_fit_offline_gives():
+    session = CalibrationSession(make_config())
+    assert session.phase == contract.PHASE_IDLE and not session.trained
+    message = train(session)
+    assert 'samples per chain [125, 25], reference samples 0, total 150' in message
+    assert session.phase == contract.PHASE_ONLINE and session.trained
+    direct = make_config().new_decomposition()
+    fit_offline(direct, SimulatedArm(ROBOT))
+    q = ROBOT.random_configurations(50, np.random.default_rng(0))
+    np.testing.assert_allclose(session.fk(q), direct.predict(q), atol=1e-12)
+    assert session.learned == 0          # observations of the phase are not learned online
+
+
+def test_a_failing_offline_phase_keeps_the_old_state():
+    session = CalibrationSession(make_config(settle_timeout=0.2))
+    phase = session.begin_offline_phase(lambda target: None)      # an arm that never answers
+    assert session.begin_offline_phase(lambda target: None) is None   # one at a time
+    with pytest.raises(ArmTimeout) as info:
+        phase.run()
+    ok, message = session.end_offline_phase(None, info.value)
+    assert not ok and 'no synchronised' in message and '0 observations' in message
+    assert session.phase == contract.PHASE_IDLE and not session.trained
+    assert session.begin_offline_phase(lambda target: None) is not None
+
+
+def test_offline_phase_in_a_worker_thread_with_samples_from_another():
+    """The node's plumbing: the phase runs in a thread, samples arrive on the caller's."""
+    session = CalibrationSession(make_config())
+    targets = []
+    phase = session.begin_offline_phase(targets.append)
+    result = {}
+    worker = threading.Thread(target=lambda: result.update(report=phase.run()))
+    worker.start()
+    feeder = Feeder(session, np.eye(4))
+    while worker.is_alive():
+        if targets:
+            feeder.pair(targets[-1])          # the robot reports the newest command
+        worker.join(0.001)
+    ok, _ = session.end_offline_phase(result['report'])
+    assert ok and session.trained and result['report'].samples == 150
+
+
+@pytest.mark.parametrize('mode, learning', [('concurrent', [0, 1]), ('n2_only', [1]),
+                                            ('n1_only', [0]), ('frozen', [])])
+def test_each_mode_learns_its_chains(model_file, mode, learning):
+    session = trained(model_file, mode=mode)
+    q = ROBOT.random_configurations(1, np.random.default_rng(1))[0]
+    before = session.decomp.chain_outputs(q[None])
+    Feeder(session).pair(q)
+    after = session.decomp.chain_outputs(q[None])
+    changed = [j for j in range(2) if not np.allclose(before[j], after[j], atol=1e-12)]
+    assert changed == learning
+    assert session.learned == (0 if mode == 'frozen' else 1)
+    assert session.predictions == 1
+
+
+def test_nothing_is_learned_before_training():
+    session = CalibrationSession(make_config())
+    Feeder(session).pair(np.zeros(5))
+    assert session.learned == 0 and session.predictions == 1
+
+
+def test_prediction_comes_before_learning_and_its_outputs_are_reused(model_file):
+    session = trained(model_file)
+    reference = trained(model_file).decomp
+    q = ROBOT.random_configurations(1, np.random.default_rng(2))[0]
+    calls = []
+    chain_outputs = session.decomp.chain_outputs
+    session.decomp.chain_outputs = lambda x: calls.append(len(x)) or chain_outputs(x)
+    feeder = Feeder(session)
+    feeder.pair(q)
+    assert calls == [1]                  # the prediction's outputs served the learning step
+    np.testing.assert_allclose(feeder.published[0], reference.predict(q[None]), atol=1e-12)
+    learn_sample(reference, q, ROBOT.fk(q[None])[0] @ TOOL, 'concurrent')
+    np.testing.assert_allclose(session.fk(q[None]), reference.predict(q[None]), atol=1e-12)
+
+
+def test_a_cached_prediction_is_not_reused_for_another_stamp(model_file):
+    session = trained(model_file)
+    q1, q2 = ROBOT.random_configurations(2, np.random.default_rng(3))
+    feeder = Feeder(session)
+    first = feeder.joint_state(q1)
+    feeder.joint_state(q2)               # the cache now holds q2's outputs
+    reference = trained(model_file).decomp
+    feeder.pose(q1, first)
+    learn_sample(reference, q1, ROBOT.fk(q1[None])[0] @ TOOL, 'concurrent')
+    np.testing.assert_allclose(session.fk(q1[None]), reference.predict(q1[None]), atol=1e-12)
+
+
+def test_mode_rules():
+    with pytest.raises(ConfigError, match='learns offline only'):
+        CalibrationSession(make_config(learner_type='gmm'))
+    session = CalibrationSession(make_config(learner_type='gmm', mode='frozen'))
+    np.testing.assert_array_equal(session.fk(np.zeros((3, 5))), identity(3))   # untrained
+    with pytest.raises(ConfigError, match='learns offline only'):
+        session.set_learning('concurrent', ())
+    assert session.config.mode == 'frozen'
+    psom = CalibrationSession(make_config())
+    with pytest.raises(ConfigError, match='needs 2 values'):
+        psom.set_learning('n2_only', (0.5,))
+    assert psom.config.mode == 'concurrent'
+    psom.set_learning('n2_only', [0.0, 0.7])
+    assert psom.config.mode == 'n2_only' and psom.config.rates() == [0.0, 0.7]
+
+
+@pytest.mark.parametrize('changes, match', [
+    ({'joint_lower': (0.0,) * 4}, 'joint_lower: needs 5 values'),
+    ({'joint_upper': tuple(ROBOT.lower)}, 'every lower limit'),
+    ({'reference': (9.0,) * 5}, 'reference: needs 5 values inside'),
+    ({'chains': 9}, 'chains/grid')])
+def test_clashing_config_is_refused(changes, match):
+    with pytest.raises(ConfigError, match=match):
+        CalibrationSession(make_config(**changes))
+
+
+def test_config_from_node_parameters():
+    params = {'joint_names': list(ROBOT.joint_names), 'joint_lower': list(ROBOT.lower),
+              'joint_upper': list(ROBOT.upper), 'learning_rate': [], 'seed': 7,
+              'diagnostics_period': 1.0}
+    config = SessionConfig.from_params(params)
+    assert config.seed == 7 and config.learning_rate == () and config.rates() is None
+
+
+@pytest.mark.parametrize('changes, match', [
+    ({'chains': 1}, '2 chains, not 1'), ({'learner_type': 'trig'}, 'learner type psom'),
+    ({'joint_names': ('a', 'b', 'c', 'd', 'e')}, 'joints'),
+    ({'joint_upper': (0.5,) * 5}, 'other joint ranges')])
+def test_a_model_that_does_not_match_is_refused(model_file, changes, match):
+    with pytest.raises(ModelFileError, match=match):
+        trained(model_file, **changes)
+
+
+def test_a_missing_model_file_starts_untrained(tmp_path):
+    said = []
+    session = CalibrationSession(make_config(model_path=str(tmp_path / 'none.npz')),
+                                 info=said.append)
+    assert not session.trained and 'starting untrained' in said[0]
+    assert session.save_model()[0] and (tmp_path / 'none.npz').exists()
+    assert CalibrationSession(make_config()).save_model() == (False, 'model_path is empty')
+
+
+def test_rejections_and_status_counters(model_file):
+    warned = []
+    session = CalibrationSession(make_config(model_path=str(model_file)),
+                                 Rejections(warned.append))
+    feeder = Feeder(session)
+    feeder.pair(np.zeros(5))
+    feeder.joint_state(np.zeros(5), stamp=feeder.stamp)  # the stamp of the last one again
+    feeder.joint_state(np.full(5, 2.0))                  # out of range: neither predicted
+    feeder.joint_state(np.zeros(5))                      # never gets its pose
+    feeder.pair(np.zeros(5))                             # ... dropped when this pairs
+    status = session.status()
+    assert status.trained and status.message == 'online, mode concurrent'
+    values = status.values
+    assert values[contract.KEY_SAMPLES_LEARNED] == 2
+    assert values[contract.KEY_PREDICTIONS] == 3
+    assert values[contract.KEY_SAMPLES_REJECTED] == 3
+    assert values[contract.rejected_key('out_of_range')] == 1
+    assert values[contract.rejected_key('duplicate_stamp')] == 1
+    assert values[contract.rejected_key('joint_state_without_pose')] == 1
+    assert values[contract.KEY_PHASE] == contract.PHASE_ONLINE
+    assert values[contract.KEY_CLOCK_JUMPS] == 0
+    assert len(warned) == 3 and 'duplicate_stamp: 1 so far' in warned[0]
+
+
+def test_a_clock_jump_is_counted_and_no_pair_straddles_it(model_file):
+    warned = []
+    session = CalibrationSession(make_config(model_path=str(model_file)), warn=warned.append)
+    feeder = Feeder(session)
+    feeder.stamp = 10_000 * MS
+    q = np.zeros(5)
+    feeder.pair(q)
+    feeder.joint_state(q, stamp=feeder.stamp - 5_000 * MS)     # the clock restarted
+    assert session.status().values[contract.KEY_CLOCK_JUMPS] == 1
+    assert 'clock jumped back on joint_states' in warned[0]
+    feeder.pose(q, 10_000 * MS + MS)                           # a pose of the old epoch
+    assert session.learned == 1
+
+
+def test_ik_on_the_model(model_file):
+    session = trained(model_file)
+    q = ROBOT.random_configurations(1, np.random.default_rng(4))[0]
+    result, unreachable = session.solve_ik(session.fk(q[None])[0])
+    assert unreachable is None and result.position_residual_m <= 1e-4
+    far = np.eye(4)
+    far[:3, 3] = [10.0, 0.0, 0.0]
+    assert 'mm' in session.solve_ik(far)[1]
