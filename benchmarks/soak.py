@@ -28,6 +28,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
+from kdecomp_ros import contract
 from kdecomp_ros.core.arm import SimulatedArm
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.model_io import load_model, save_model
@@ -66,7 +67,7 @@ class Probe:
         self.joint_states = 0
         self.predicted = 0
         self.latencies = []
-        self.learned = None          # newest samples_learned of 'learner: learner'
+        self.learned = None          # newest samples_learned of the learner status
         self.rejected = None
         self.errors = []              # (status name, message) at level ERROR
         node.create_subscription(JointState, f'{prefix}joint_states', self._on_joints,
@@ -75,7 +76,7 @@ class Probe:
                                  self._on_predicted, qos.SAMPLES)
         if not namespace:
             # Status names carry the node name, not its namespace: one learner only.
-            node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
+            node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self._on_diagnostics,
                                      qos.DIAGNOSTICS)
 
     def _on_joints(self, msg) -> None:
@@ -93,9 +94,10 @@ class Probe:
             for status in msg.status:
                 level = status.level[0] if isinstance(status.level, bytes) else status.level
                 values = {kv.key: kv.value for kv in status.values}
-                if status.name == 'learner: learner' and 'samples_learned' in values:
-                    self.learned = int(values['samples_learned'])
-                    self.rejected = int(values['samples_rejected'])
+                if (status.name == contract.LEARNER_STATUS
+                        and contract.KEY_SAMPLES_LEARNED in values):
+                    self.learned = int(values[contract.KEY_SAMPLES_LEARNED])
+                    self.rejected = int(values[contract.KEY_SAMPLES_REJECTED])
                 if int(level) == ERROR:
                     self.errors.append((status.name, status.message))
 

@@ -26,6 +26,7 @@ from sensor_msgs.msg import JointState
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
 from graph_helpers import (allocate_domain_id, GraphClient, NodeGroup,  # noqa: E402, I100
                            status_values)
+from kdecomp_ros import contract  # noqa: E402
 from kdecomp_ros.core.arm import SimulatedArm  # noqa: E402
 from kdecomp_ros.core.factory import make_decomposition  # noqa: E402
 from kdecomp_ros.core.model_io import save_model  # noqa: E402
@@ -37,8 +38,8 @@ from kdecomp_ros.ros.conversions import stamp_ns  # noqa: E402
 
 def learned(client) -> int:
     """Return samples_learned from a fresh learner status."""
-    return int(status_values(client.wait_for_status('learner: learner', timeout=10))
-               ['samples_learned'])
+    return int(status_values(client.wait_for_status(contract.LEARNER_STATUS, timeout=10))
+               [contract.KEY_SAMPLES_LEARNED])
 
 
 def main() -> int:
@@ -79,7 +80,7 @@ def main() -> int:
     node.create_timer(0.5, lambda: command.publish(JointState(
         name=robot.joint_names, position=robot.random_configurations(1, rng)[0].tolist())))
     try:
-        client.wait_for_status('learner: learner', timeout=30)
+        client.wait_for_status(contract.LEARNER_STATUS, timeout=30)
         time.sleep(3.0)                              # warm-up: discovery, first samples
         process = psutil.Process(learner.proc.pid)
         start_learned = learned(client)

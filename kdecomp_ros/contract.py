@@ -9,14 +9,15 @@ description; a name changed here changes the public contract.
 from typing import Tuple
 
 __all__ = [
-    'DIAGNOSTICS', 'END_EFFECTOR_POSE', 'ERROR_KEYS', 'FK_ANSWER', 'FK_QUERY', 'IK_GOAL',
-    'IK_SOLUTION', 'JOINT_COMMAND', 'JOINT_STATES', 'KEY_CHAINS', 'KEY_CLOCK_JUMPS',
-    'KEY_LEARNER_TYPE', 'KEY_MODE', 'KEY_PHASE', 'KEY_PREDICTIONS', 'KEY_RATE_HZ',
-    'KEY_REJECTED', 'KEY_SAMPLES_LEARNED', 'KEY_SAMPLES_REJECTED', 'LEVEL_NAMES',
-    'LEARNER_PREDICTED_POSE', 'METRIC_KEYS', 'N_TEST', 'PHASES', 'PHASE_IDLE',
-    'PHASE_OFFLINE', 'PHASE_ONLINE', 'PREDICTED_POSE', 'SAVE_MODEL', 'START_OFFLINE_PHASE',
-    'STATUS_LEARNER', 'STATUS_ONLINE', 'STATUS_TEST_SET', 'rejected_key', 'status_name',
-    'status_what',
+    'DIAGNOSTICS', 'END_EFFECTOR_POSE', 'ERROR_KEYS', 'EVALUATOR_NODE', 'FK_ANSWER',
+    'FK_QUERY', 'IK_GOAL', 'IK_SOLUTION', 'JOINT_COMMAND', 'JOINT_STATES', 'KEY_CHAINS',
+    'KEY_CLOCK_JUMPS', 'KEY_LEARNER_TYPE', 'KEY_MODE', 'KEY_PHASE', 'KEY_PREDICTIONS',
+    'KEY_RATE_HZ', 'KEY_REJECTED', 'KEY_SAMPLES_LEARNED', 'KEY_SAMPLES_REJECTED',
+    'LEARNER_NODE', 'LEARNER_PREDICTED_POSE', 'LEARNER_STATUS', 'LEVEL_NAMES', 'METRIC_KEYS',
+    'N_TEST', 'ONLINE_STATUS', 'PHASES', 'PHASE_IDLE', 'PHASE_OFFLINE', 'PHASE_ONLINE',
+    'PREDICTED_POSE', 'RECORDER_NODE', 'SAVE_MODEL', 'SIM_ARM_NODE', 'START_OFFLINE_PHASE',
+    'STATUS_LEARNER', 'STATUS_ONLINE', 'STATUS_TEST_SET', 'TEST_SET_STATUS', 'rejected_key',
+    'status_name', 'status_what',
 ]
 
 # -- topics and services (relative names resolve in the node's namespace) -----------------
@@ -32,6 +33,12 @@ IK_GOAL = '~/ik_goal'
 IK_SOLUTION = '~/ik_solution'
 START_OFFLINE_PHASE = '~/start_offline_phase'
 SAVE_MODEL = '~/save_model'
+
+# -- default node names (a launch file may rename them; statuses follow the name) --------
+SIM_ARM_NODE = 'sim_arm'
+LEARNER_NODE = 'learner'
+EVALUATOR_NODE = 'evaluator'
+RECORDER_NODE = 'recorder'
 
 # -- diagnostics statuses: `<node name>: <what>` ----------------------------------------
 STATUS_LEARNER = 'learner'
@@ -75,6 +82,12 @@ def status_name(node_name: str, what: str) -> str:
 def status_what(name: str) -> str:
     """Return the `<what>` part of a status name (the whole name when it has none)."""
     return name.rpartition(': ')[2]
+
+
+# The statuses under the default node names.
+LEARNER_STATUS = status_name(LEARNER_NODE, STATUS_LEARNER)
+TEST_SET_STATUS = status_name(EVALUATOR_NODE, STATUS_TEST_SET)
+ONLINE_STATUS = status_name(EVALUATOR_NODE, STATUS_ONLINE)
 
 
 def rejected_key(reason: str) -> str:

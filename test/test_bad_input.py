@@ -12,6 +12,7 @@ import time
 
 from geometry_msgs.msg import PoseStamped
 from graph_helpers import allocate_domain_id, GraphClient, NodeGroup, status_values
+from kdecomp_ros import contract
 from kdecomp_ros.core.arm import SimulatedArm
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.model_io import load_model, save_model
@@ -109,7 +110,7 @@ def wait_values(client, name, predicate, timeout=15.0):
 def test_bad_input_is_counted_and_never_learned(graph):
     group, client, model = graph
     pub = Publisher(client)
-    client.wait_for_status('evaluator: test set', lambda s: s.level != s.STALE, timeout=40)
+    client.wait_for_status(contract.TEST_SET_STATUS, lambda s: s.level != s.STALE, timeout=40)
     pub.wait_matched()         # messages sent before discovery would be lost, not rejected
     names = ROBOT.joint_names
     rng = np.random.default_rng(11)
@@ -119,7 +120,8 @@ def test_bad_input_is_counted_and_never_learned(graph):
     stamp = pub.stamp()
     pub.joint_state(stamp, names[::-1], q[::-1])
     pub.pose(stamp, ROBOT.fk(q))
-    learner = wait_values(client, 'learner: learner', lambda v: v['samples_learned'] == '1')
+    learner = wait_values(client, contract.LEARNER_STATUS,
+                          lambda v: v[contract.KEY_SAMPLES_LEARNED] == '1')
     deadline = time.monotonic() + 5
     while stamp not in pub.predicted and time.monotonic() < deadline:
         time.sleep(0.05)
@@ -129,7 +131,7 @@ def test_bad_input_is_counted_and_never_learned(graph):
     pub.joint_state(stamp, names, q)                     # duplicated stamps
     pub.pose(stamp, wrong)
     time.sleep(1.0)
-    before = wait_values(client, 'evaluator: test set', lambda v: True)
+    before = wait_values(client, contract.TEST_SET_STATUS, lambda v: True)
 
     # The flood.  Every bad joint state comes with a pose that would be harmful to learn.
     bad_joints = [
@@ -176,13 +178,13 @@ def test_bad_input_is_counted_and_never_learned(graph):
                 'joint_state_without_pose': 12 + 1}
 
     def counted(values):
-        return all(int(values.get(f'rejected_{k}', 0)) == n for k, n in expected.items())
+        return all(int(values.get(contract.rejected_key(k), 0)) == n for k, n in expected.items())
 
-    learner = wait_values(client, 'learner: learner', counted)
-    assert learner['samples_learned'] == '1', learner
-    after = wait_values(client, 'evaluator: test set', lambda v: True)
+    learner = wait_values(client, contract.LEARNER_STATUS, counted)
+    assert learner[contract.KEY_SAMPLES_LEARNED] == '1', learner
+    after = wait_values(client, contract.TEST_SET_STATUS, lambda v: True)
     assert (after['mean_mm'], after['max_mm']) == (before['mean_mm'], before['max_mm'])
-    evaluator_online = wait_values(client, 'evaluator: online', lambda v: True)
+    evaluator_online = wait_values(client, contract.ONLINE_STATUS, lambda v: True)
     assert int(evaluator_online['rejected']) >= 9     # the bad poses, seen by it too
     assert all(h.alive() for h in group.nodes), group.logs()
     assert 'ignored' in next(h for h in group.nodes if h.name == 'learner').log()

@@ -17,6 +17,7 @@ import time
 
 from geometry_msgs.msg import PoseStamped
 from graph_helpers import allocate_domain_id, GraphClient, NodeGroup, status_values
+from kdecomp_ros import contract
 from kdecomp_ros.core.arm import SimulatedArm
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.metrics import summarize
@@ -55,7 +56,7 @@ def mean_mm(status) -> float:
 def learner_values(client, predicate=lambda v: True, timeout=15.0) -> dict:
     """Return the values of the first fresh learner status satisfying predicate."""
     return status_values(client.wait_for_status(
-        'learner: learner', lambda s: predicate(status_values(s)), timeout=timeout))
+        contract.LEARNER_STATUS, lambda s: predicate(status_values(s)), timeout=timeout))
 
 
 def model_test_set_error(model_path) -> float:
@@ -131,17 +132,17 @@ def start_learner(graph, **params):
 def test_evaluator_started_first_reports_stale_for_each_silent_oracle(graph):
     group, client = graph['group'], graph['client']
     evaluator = group.start(EVALUATOR, {'period': 0.5, 'test_size': TEST_SIZE})
-    both = client.wait_for_status('evaluator: test set', timeout=40)
+    both = client.wait_for_status(contract.TEST_SET_STATUS, timeout=40)
     assert both.level == both.STALE
     assert 'sim_arm/fk_query' in both.message and 'learner/fk_query' in both.message
     assert 'mean_mm' not in status_values(both)           # no fake number
     start_learner(graph)
     client.wait_for_node('/learner')
     only_sim = client.wait_for_status(
-        'evaluator: test set', lambda s: 'learner' not in s.message, timeout=30)
+        contract.TEST_SET_STATUS, lambda s: 'learner' not in s.message, timeout=30)
     assert only_sim.level == only_sim.STALE and 'sim_arm/fk_query' in only_sim.message
     graph['sim'] = group.start(SIM, SIM_PARAMS)
-    measured = client.wait_for_status('evaluator: test set', not_stale, timeout=40)
+    measured = client.wait_for_status(contract.TEST_SET_STATUS, not_stale, timeout=40)
     assert measured.level == measured.ERROR and mean_mm(measured) > 100.0   # untrained
     assert evaluator.alive()
 
@@ -150,7 +151,7 @@ def test_sim_arm_killed_mid_offline_phase_fails_cleanly_then_recovers(graph):
     group, client = graph['group'], graph['client']
     wait_for_arm(client)
     future = client.call_async(Trigger, '/learner/start_offline_phase')
-    learner_values(client, lambda v: v['phase'] == 'offline', timeout=10)
+    learner_values(client, lambda v: v[contract.KEY_PHASE] == contract.PHASE_OFFLINE, timeout=10)
     time.sleep(1.0)
     assert not future.done(), 'the offline phase ended before the fault'
     kill(group, graph['sim'])
@@ -164,9 +165,9 @@ def test_sim_arm_killed_mid_offline_phase_fails_cleanly_then_recovers(graph):
     # Killed between targets or mid-move: either way the reason names the silent streams.
     assert 'no synchronised joint_states/end_effector_pose pair' in answer.message
     assert 'after 0 observations' not in answer.message           # it was mid-phase
-    values = learner_values(client, lambda v: v['phase'] != 'offline')
-    assert values['phase'] == 'idle'                      # the untrained model is kept
-    stale = client.wait_for_status('evaluator: test set',
+    values = learner_values(client, lambda v: v[contract.KEY_PHASE] != contract.PHASE_OFFLINE)
+    assert values[contract.KEY_PHASE] == contract.PHASE_IDLE      # the untrained model is kept
+    stale = client.wait_for_status(contract.TEST_SET_STATUS,
                                    lambda s: s.level == s.STALE, timeout=10)
     assert 'sim_arm/fk_query' in stale.message
     graph['sim'] = group.start(SIM, SIM_PARAMS)
@@ -175,7 +176,7 @@ def test_sim_arm_killed_mid_offline_phase_fails_cleanly_then_recovers(graph):
     assert answer.success, answer.message
     assert 'total 150' in answer.message
     # The round in flight at the swap may still carry the old model's answer.
-    status = client.wait_for_status('evaluator: test set',
+    status = client.wait_for_status(contract.TEST_SET_STATUS,
                                     lambda s: not_stale(s) and mean_mm(s) < 0.5, timeout=20)
     assert status.level == status.OK
 
@@ -189,7 +190,7 @@ def test_learner_killed_while_learning_and_saving_leaves_a_complete_model(graph)
     rng = np.random.default_rng(1)
     try:
         for round_ in range(3):
-            learner_values(client, lambda v: int(v['samples_learned']) > 0, timeout=20)
+            learner_values(client, lambda v: int(v[contract.KEY_SAMPLES_LEARNED]) > 0, timeout=20)
             # A burst of saves while online learning runs; the kill lands inside it.
             stop = threading.Event()
 
@@ -212,7 +213,7 @@ def test_learner_killed_while_learning_and_saving_leaves_a_complete_model(graph)
             expected = model_test_set_error(path)
             start_learner(graph, mode='frozen')
             status = client.wait_for_status(
-                'evaluator: test set', lambda s: not_stale(s)
+                contract.TEST_SET_STATUS, lambda s: not_stale(s)
                 and 'learner' not in s.message, timeout=40)
             print(f'round {round_}: file error {expected:.4f} mm, restarted learner '
                   f'{mean_mm(status):.4f} mm')
@@ -346,15 +347,16 @@ def test_sim_time_and_a_clock_jump_back(sim_time_graph):
     seen = []
     client.node.create_subscription(PoseStamped, 'end_effector_pose',
                                     lambda m: seen.append(m.header.stamp.sec), qos.SAMPLES)
-    first = learner_values(client, lambda v: int(v['samples_learned']) >= 100, timeout=40)
+    first = learner_values(client, lambda v: int(v[contract.KEY_SAMPLES_LEARNED]) >= 100,
+                           timeout=40)
     assert all(980 <= s <= clock['ns'] // 10 ** 9 + 1 for s in seen)     # sim, not wall time
     clock['ns'] -= 500 * 10 ** 9                     # the simulator restarts its clock
-    jumped = learner_values(client, lambda v: int(v['clock_jumps']) >= 1, timeout=20)
-    after = learner_values(client, lambda v: int(v['samples_learned'])
-                           >= int(jumped['samples_learned']) + 100, timeout=40)
+    jumped = learner_values(client, lambda v: int(v[contract.KEY_CLOCK_JUMPS]) >= 1, timeout=20)
+    after = learner_values(client, lambda v: int(v[contract.KEY_SAMPLES_LEARNED])
+                           >= int(jumped[contract.KEY_SAMPLES_LEARNED]) + 100, timeout=40)
     print('before the jump', first, '\nafter it', after)
     # Only the pairs in flight at the jump can be lost (as unpaired or out of order).
-    lost = int(after['samples_rejected']) - int(first['samples_rejected'])
+    lost = int(after[contract.KEY_SAMPLES_REJECTED]) - int(first[contract.KEY_SAMPLES_REJECTED])
     assert lost <= 10, after
     saved = client.call(Trigger, '/learner/save_model')
     assert saved.success, saved.message

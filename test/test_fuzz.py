@@ -21,6 +21,7 @@ from graph_helpers import allocate_domain_id, GraphClient, NodeGroup, status_val
 from hypothesis import given, HealthCheck, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
+from kdecomp_ros import contract
 from kdecomp_ros.calibration.stamp_sync import StampSync
 from kdecomp_ros.calibration.validation import check_pose, check_range, InvalidMessage, JointMap
 from kdecomp_ros.core.arm import SimulatedArm
@@ -368,7 +369,7 @@ def test_random_flood_through_the_live_learner(tmp_path):
         poses = node.create_publisher(PoseStamped, 'end_effector_pose', qos.SAMPLES)
         queries = node.create_publisher(JointTrajectory, 'learner/fk_query', qos.QUERY)
         before = status_values(client.wait_for_status(
-            'evaluator: test set', lambda s: s.level != s.STALE, timeout=40))
+            contract.TEST_SET_STATUS, lambda s: s.level != s.STALE, timeout=40))
         time.sleep(1.0)
         rng = np.random.default_rng(7)
         pool = [0.0, -0.0, 1e-300, 1e300, np.nan, np.inf, -np.inf, 1e60, 3.0, 0.5]
@@ -392,15 +393,15 @@ def test_random_flood_through_the_live_learner(tmp_path):
                                                 points=[JointTrajectoryPoint(
                                                     positions=[float(rng.choice(pool))] * 3)]))
         time.sleep(2.0)
-        learner = status_values(client.wait_for_status('learner: learner', timeout=10))
-        assert int(learner['samples_rejected']) > 0
-        assert learner['samples_learned'] == '0', learner      # nothing valid got through
+        learner = status_values(client.wait_for_status(contract.LEARNER_STATUS, timeout=10))
+        assert int(learner[contract.KEY_SAMPLES_REJECTED]) > 0
+        assert learner[contract.KEY_SAMPLES_LEARNED] == '0', learner   # nothing valid got through
         saved = client.call(Trigger, '/learner/save_model')
         assert saved.success, saved.message
         model = load_model(tmp_path / 'model.npz')
         assert all(np.all(np.isfinite(c.weights)) for c in model.chains)
         after = status_values(client.wait_for_status(
-            'evaluator: test set', lambda s: s.level != s.STALE, timeout=10))
+            contract.TEST_SET_STATUS, lambda s: s.level != s.STALE, timeout=10))
         print('flood:', learner, 'before', before['mean_mm'], 'after', after['mean_mm'])
         assert after['mean_mm'] == before['mean_mm'], (before, after, learner)
         assert all(h.alive() for h in group.nodes), group.logs()

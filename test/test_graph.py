@@ -15,6 +15,7 @@ import time
 
 from geometry_msgs.msg import PoseStamped
 from graph_helpers import allocate_domain_id, GraphClient, NodeGroup, status_values
+from kdecomp_ros import contract
 from kdecomp_ros.core.arm import SimulatedArm
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.metrics import summarize
@@ -42,8 +43,8 @@ def mean_mm(status) -> float:
 
 def learned(client) -> int:
     """Return samples_learned of a fresh learner status."""
-    status = client.wait_for_status('learner: learner', timeout=10)
-    return int(status_values(status)['samples_learned'])
+    status = client.wait_for_status(contract.LEARNER_STATUS, timeout=10)
+    return int(status_values(status)[contract.KEY_SAMPLES_LEARNED])
 
 
 @pytest.fixture(scope='module')
@@ -66,12 +67,12 @@ def graph(tmp_path_factory):
 
 def test_untrained_learner_answers_with_large_error(graph):
     client = graph['client']
-    status = client.wait_for_status('evaluator: test set', lambda s: s.level != s.STALE,
+    status = client.wait_for_status(contract.TEST_SET_STATUS, lambda s: s.level != s.STALE,
                                     timeout=40)
     assert status.level == status.ERROR
     assert mean_mm(status) > 100.0
-    learner = status_values(client.wait_for_status('learner: learner', timeout=10))
-    assert learner['phase'] == 'idle'
+    learner = status_values(client.wait_for_status(contract.LEARNER_STATUS, timeout=10))
+    assert learner[contract.KEY_PHASE] == contract.PHASE_IDLE
 
 
 def test_offline_phase_reaches_half_a_millimetre(graph):
@@ -84,7 +85,7 @@ def test_offline_phase_reaches_half_a_millimetre(graph):
     assert answer.success, answer.message
     # paper5 in 3 + 2 joints, grid 5: 125 + 25 poses; the reference is a grid node.
     assert 'samples per chain [125, 25]' in answer.message and 'total 150' in answer.message
-    status = client.wait_for_status('evaluator: test set',
+    status = client.wait_for_status(contract.TEST_SET_STATUS,
                                     lambda s: s.level != s.STALE, timeout=10)
     print('after offline phase:', status_values(status), answer.message)
     assert mean_mm(status) < 0.5
@@ -100,23 +101,24 @@ def test_restarted_learner_with_saved_model_has_the_same_error(graph):
     assert results[0].successful, results[0].reason
     saved = client.call(Trigger, '/learner/save_model')
     assert saved.success, saved.message
-    before = mean_mm(client.wait_for_status('evaluator: test set',
+    before = mean_mm(client.wait_for_status(contract.TEST_SET_STATUS,
                                             lambda s: s.level != s.STALE, timeout=10))
     # Kill the learner (SIGKILL: nothing is written at exit), restart from the model file.
     graph['learner'].proc.kill()
     graph['learner'].proc.wait(10)
     group.nodes.remove(graph['learner'])
-    stale = client.wait_for_status('evaluator: test set', lambda s: s.level == s.STALE,
+    stale = client.wait_for_status(contract.TEST_SET_STATUS, lambda s: s.level == s.STALE,
                                    timeout=10)
     assert 'learner/fk_query' in stale.message
     graph['learner'] = group.start(LEARNER, {'model_path': graph['model_path'],
                                              'mode': 'frozen'})
-    status = client.wait_for_status('evaluator: test set', lambda s: s.level != s.STALE,
+    status = client.wait_for_status(contract.TEST_SET_STATUS, lambda s: s.level != s.STALE,
                                     timeout=40)
     print('before restart', before, 'after', mean_mm(status))
     assert abs(mean_mm(status) - before) < 1e-6
-    learner = status_values(client.wait_for_status('learner: learner', timeout=10))
-    assert learner['phase'] == 'online' and learner['mode'] == 'frozen'
+    learner = status_values(client.wait_for_status(contract.LEARNER_STATUS, timeout=10))
+    assert learner[contract.KEY_PHASE] == contract.PHASE_ONLINE
+    assert learner[contract.KEY_MODE] == 'frozen'
 
 
 def test_ik_goals_are_answered_from_the_learned_model(graph):
@@ -164,17 +166,17 @@ def test_tool_offset_is_learned_by_n2_only_within_1000_samples(graph):
 
     timer = client.node.create_timer(0.01, wander)     # new random target every 10 ms
     try:
-        before = mean_mm(client.wait_for_status('evaluator: test set',
+        before = mean_mm(client.wait_for_status(contract.TEST_SET_STATUS,
                                                 lambda s: s.level != s.STALE, timeout=10))
         results = client.set_parameters('/sim_arm', {'tool_offset': [0.4, 0.0, 0.0]})
         assert results[0].successful, results[0].reason
-        jumped = client.wait_for_status('evaluator: test set', lambda s: mean_mm(s) > 100.0,
+        jumped = client.wait_for_status(contract.TEST_SET_STATUS, lambda s: mean_mm(s) > 100.0,
                                         timeout=10)
         assert jumped.level == jumped.ERROR
         start = learned(client)        # frozen: nothing learned since the restart
         results = client.set_parameters('/learner', {'mode': 'n2_only'})
         assert results[0].successful, results[0].reason
-        settled = client.wait_for_status('evaluator: test set', lambda s: s.level != s.STALE
+        settled = client.wait_for_status(contract.TEST_SET_STATUS, lambda s: s.level != s.STALE
                                          and mean_mm(s) < 10.0, timeout=60)
         used = learned(client) - start   # counted after the fact: an upper bound
         print(f'tool 0.4 m: {before:.3f} mm -> {mean_mm(jumped):.1f} mm -> '
@@ -253,7 +255,7 @@ def test_test_set_from_a_recorded_bag(tmp_path):
         group.start(LEARNER, {'model_path': str(tmp_path / 'model.npz'), 'mode': 'frozen'})
         group.start(EVALUATOR, {'period': 0.5, 'test_set_bag': str(bag)})
         client = GraphClient(group.domain_id)
-        status = client.wait_for_status('evaluator: test set', lambda s: s.level != s.STALE,
+        status = client.wait_for_status(contract.TEST_SET_STATUS, lambda s: s.level != s.STALE,
                                         timeout=40)
         assert int(status_values(status)['n_test']) == 50
         assert abs(mean_mm(status) - expected) < 1e-3

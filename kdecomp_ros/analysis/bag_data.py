@@ -17,11 +17,11 @@ import numpy as np
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import ReaderError
 
+from .. import contract
+
 __all__ = ['BagData', 'BagDataError', 'event_groups', 'read_bag', 'Series']
 
-_ERROR_KEYS = ('mean_mm', 'std_mm', 'q95_mm', 'max_mm', 'mean_deg', 'q95_deg', 'n_test')
 _EVENT_PARAMETERS = {'tool_offset', 'encoder_offset'}
-_LEVELS = {0: 'OK', 1: 'WARN', 2: 'ERROR', 3: 'STALE'}
 
 
 class BagDataError(ValueError):
@@ -63,10 +63,16 @@ def _number(text: str) -> float:
         return float('nan')
 
 
+def _level_name(level: int) -> str:
+    """Return OK, WARN, ERROR or STALE for a DiagnosticStatus level."""
+    names = contract.LEVEL_NAMES
+    return names[level] if 0 <= level < len(names) else str(level)
+
+
 def _series(rows: List[Tuple[float, Dict[str, str], int]], keys) -> Series:
     t = np.array([r[0] for r in rows], dtype=float)
     values = {k: np.array([_number(r[1].get(k, 'nan')) for r in rows]) for k in keys}
-    return Series(t, values, [_LEVELS.get(r[2], str(r[2])) for r in rows])
+    return Series(t, values, [_level_name(r[2]) for r in rows])
 
 
 def _event_text(name: str, value) -> str:
@@ -116,23 +122,24 @@ def read_bag(path) -> BagData:
             topic = connection.topic
             counts[topic] = counts.get(topic, 0) + 1
             t = (stamp - start) * 1e-9
-            if topic == '/diagnostics':
+            if topic == contract.DIAGNOSTICS:
                 msg = reader.deserialize(raw, connection.msgtype)
                 for status in msg.status:
                     values = {kv.key: kv.value for kv in status.values}
                     level = int(status.level[0] if isinstance(status.level, bytes)
                                 else status.level)
-                    if status.name.endswith(': test set'):
+                    what = contract.status_what(status.name)
+                    if what == contract.STATUS_TEST_SET:
                         test_rows.append((t, values, level))
-                    elif status.name.endswith(': online'):
+                    elif what == contract.STATUS_ONLINE:
                         online_rows.append((t, values, level))
-                    elif 'samples_learned' in values:
+                    elif contract.KEY_SAMPLES_LEARNED in values:
                         learner_rows.append((t, values, level))
-                        for key in ('phase', 'mode'):
+                        for key in (contract.KEY_PHASE, contract.KEY_MODE):
                             if key in values and learner_state.get(key) != values[key]:
                                 learner_state[key] = values[key]
                                 events.append((t, f'{key} {values[key]}'))
-            elif topic.endswith('joint_states'):
+            elif topic.endswith(contract.JOINT_STATES):
                 msg = reader.deserialize(raw, connection.msgtype)
                 if not names:
                     names = list(msg.name)
@@ -155,7 +162,9 @@ def read_bag(path) -> BagData:
                            f'(topics present: {", ".join(sorted(counts)) or "none"})')
     return BagData(
         path=path, duration=(end - start) * 1e-9, topic_counts=counts,
-        test_set=_series(test_rows, _ERROR_KEYS), online=_series(online_rows, _ERROR_KEYS),
-        learner=_series(learner_rows, ('samples_learned', 'samples_rejected')),
+        test_set=_series(test_rows, contract.METRIC_KEYS),
+        online=_series(online_rows, contract.METRIC_KEYS),
+        learner=_series(learner_rows, (contract.KEY_SAMPLES_LEARNED,
+                                       contract.KEY_SAMPLES_REJECTED)),
         events=sorted(events), joint_names=names,
         joint_positions=np.array(joints))

@@ -9,6 +9,7 @@ import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first
 import numpy as np  # noqa: E402
 
 from .bag_data import BagData, event_groups  # noqa: E402
+from .. import contract  # noqa: E402
 
 __all__ = ['plot_all']
 
@@ -45,7 +46,7 @@ def samples_at(data: BagData, t: np.ndarray) -> np.ndarray:
     if not len(data.learner):
         return np.full(len(t), np.nan)
     idx = np.searchsorted(data.learner.t, t, side='right') - 1
-    learned = data.learner.values['samples_learned']
+    learned = data.learner.values[contract.KEY_SAMPLES_LEARNED]
     return np.where(idx >= 0, learned[np.clip(idx, 0, None)], 0.0)
 
 

@@ -1,6 +1,7 @@
 """`kdecomp adapt`: online adaptation after a deformation (Section V-B)."""
 
 from .common import chain_split, positive_int, print_result, robot_arg
+from ..contract import ERROR_KEYS
 from ..core.experiments import adapt_experiment, parse_deformation
 from ..core.training import MODES
 
@@ -8,8 +9,7 @@ NAME = 'adapt'
 HELP = 'learn offline on the intact robot, deform it, then adapt online and report the curve'
 
 TABLE_KEYS = ('robot', 'learner', 'chains', 'split', 'grid', 'deformation', 'mode',
-              'offline_samples', 'samples', 'test_size', 'mean_mm', 'std_mm', 'q95_mm',
-              'max_mm', 'mean_deg', 'q95_deg', 'fit_seconds')
+              'offline_samples', 'samples', 'test_size', *ERROR_KEYS, 'fit_seconds')
 
 
 def _deformation(text: str) -> str:

@@ -3,6 +3,7 @@
 import argparse
 
 from .common import chain_split, non_negative_float, positive_int, print_result, robot_arg
+from ..contract import ERROR_KEYS
 from ..core.dh_calibration import load_truth
 from ..core.experiments import fit_experiment
 from ..core.factory import LEARNER_TYPES
@@ -13,7 +14,7 @@ NAME = 'fit'
 HELP = 'learn a robot offline with one or more chains and report the test-set error'
 
 TABLE_KEYS = ('robot', 'learner', 'chains', 'split', 'grid', 'samples', 'test_size',
-              'mean_mm', 'std_mm', 'q95_mm', 'max_mm', 'mean_deg', 'q95_deg', 'fit_seconds')
+              *ERROR_KEYS, 'fit_seconds')
 
 
 def truth_arg(spec: str):

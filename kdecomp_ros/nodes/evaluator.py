@@ -70,7 +70,7 @@ class Evaluator(Node):
     """The evaluator node."""
 
     def __init__(self, **kwargs):
-        super().__init__('evaluator', **kwargs)
+        super().__init__(contract.EVALUATOR_NODE, **kwargs)
         self.params = p = declare_parameters(self, SPECS)
         n = len(p['joint_names'])
         lower, upper = np.array(p['joint_lower']), np.array(p['joint_upper'])
@@ -192,7 +192,7 @@ class Evaluator(Node):
 
 def main(args=None) -> int:
     """Run the evaluator; exit status 1 when it cannot start."""
-    return run_node(Evaluator, 'evaluator', args)
+    return run_node(Evaluator, contract.EVALUATOR_NODE, args)
 
 
 if __name__ == '__main__':

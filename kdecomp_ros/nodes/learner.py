@@ -92,7 +92,7 @@ class Learner(Node):
     """The learner node: messages in and out of one CalibrationSession."""
 
     def __init__(self, **kwargs):
-        super().__init__('learner', **kwargs)
+        super().__init__(contract.LEARNER_NODE, **kwargs)
         self.params = p = declare_parameters(self, SPECS)
         self.joints = JointMap(p['joint_names'])
         log = self.get_logger()
@@ -225,7 +225,7 @@ class Learner(Node):
 
 def main(args=None) -> int:
     """Run the learner; exit status 1 when it cannot start (bad parameter or model file)."""
-    return run_node(Learner, 'learner', args)
+    return run_node(Learner, contract.LEARNER_NODE, args)
 
 
 if __name__ == '__main__':

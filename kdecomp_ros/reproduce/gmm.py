@@ -14,6 +14,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from .common import BatchedArm, grid_label, grid_ladder, interleaved_order, Stopwatch, test_sets
+from ..contract import ERROR_KEYS
 from ..core.decomposition import Decomposition, split_chains
 from ..core.factory import make_decomposition
 from ..core.gmm import default_components, GMMLearner
@@ -30,13 +31,11 @@ GMM_CONFIGS = {
               'sweep': False},
 }
 
-_KEYS = ('mean_mm', 'std_mm', 'q95_mm', 'mean_deg')
-
 
 def _aggregate(model, label, samples, components, per_seed, seconds, test_size):
     row = {'model': model, 'grid': label, 'samples': int(samples), 'components': components,
            'seeds': len(per_seed), 'test_size': test_size}
-    for key in _KEYS:
+    for key in ERROR_KEYS:
         values = np.array([s[key] for s in per_seed])
         row[key] = float(values.mean())
         if key in ('mean_mm', 'q95_mm'):

@@ -12,6 +12,7 @@ import numpy as np
 
 from .common import (BatchedArm, grid_label, grid_ladder, interleaved_order, peak_rss_mb,
                      Stopwatch, test_sets, TracedPeak)
+from ..contract import ERROR_KEYS
 from ..core.decomposition import split_chains
 from ..core.factory import make_decomposition
 from ..core.metrics import summarize
@@ -31,8 +32,6 @@ OFFLINE_CONFIGS = {
     ('paper12', 'quick'): {'single': (1, 2, 3, 4096), 'decomposition': (1, 3, 3, None),
                            'chains': 3, 'seeds': 2, 'test_size': 300},
 }
-
-_STAT_KEYS = ('mean_mm', 'std_mm', 'q95_mm', 'max_mm', 'mean_deg', 'q95_deg')
 
 
 def offline_sweep(robot: Robot, model: str, sizes: Sequence[int], grids: Sequence[Sequence[int]],
@@ -69,7 +68,7 @@ def offline_sweep(robot: Robot, model: str, sizes: Sequence[int], grids: Sequenc
             'grid': grid_label(grid, sizes), 'nodes': int(sum(c.size for c in decomp.chains)),
             'samples': report.samples, 'seeds': len(seeds), 'test_size': test_size,
         }
-        for key in _STAT_KEYS:
+        for key in ERROR_KEYS:
             values = np.array([s[key] for s in per_seed])
             row[key] = float(values.mean())
             if key in ('mean_mm', 'q95_mm'):

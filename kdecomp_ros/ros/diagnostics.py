@@ -4,16 +4,15 @@ from typing import Dict, Mapping, Optional
 
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 
-__all__ = ['ERROR', 'METRIC_KEYS', 'OK', 'STALE', 'WARN', 'error_level', 'level_name',
-           'make_status', 'values_of']
+from ..contract import LEVEL_NAMES
+
+__all__ = ['ERROR', 'OK', 'STALE', 'WARN', 'error_level', 'level_name', 'make_status',
+           'values_of']
 
 OK = DiagnosticStatus.OK
 WARN = DiagnosticStatus.WARN
 ERROR = DiagnosticStatus.ERROR
 STALE = DiagnosticStatus.STALE
-
-# The keys of an error summary, in mm and degrees (DESIGN.md), and of the count.
-METRIC_KEYS = ('mean_mm', 'std_mm', 'q95_mm', 'max_mm', 'mean_deg', 'q95_deg', 'n_test')
 
 
 def _text(value) -> str:
@@ -49,4 +48,4 @@ def error_level(summary: Optional[Mapping[str, float]], warn_mm: float, error_mm
 
 def level_name(level: bytes) -> str:
     """Return OK, WARN, ERROR or STALE."""
-    return {OK: 'OK', WARN: 'WARN', ERROR: 'ERROR', STALE: 'STALE'}.get(level, str(level))
+    return dict(zip((OK, WARN, ERROR, STALE), LEVEL_NAMES)).get(level, str(level))
