@@ -15,11 +15,12 @@ import rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from .. import contract
 from ..recording.bag_writer import BagWriter, BagWriterError
 from ..ros.spin import run_node
 
-DEFAULT_TOPICS = ['joint_states', 'end_effector_pose', 'joint_command',
-                  'learner/predicted_pose', '/diagnostics']
+DEFAULT_TOPICS = [contract.JOINT_STATES, contract.END_EFFECTOR_POSE, contract.JOINT_COMMAND,
+                  contract.LEARNER_PREDICTED_POSE, contract.DIAGNOSTICS]
 
 # Match whatever the publishers offer (reliable or best effort), like `ros2 bag record`.
 RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,

@@ -1,7 +1,7 @@
 """
-The ROS edge of kdecomp_ros: message conversion, validation, synchronisation, QoS, params.
+The ROS edge of kdecomp_ros: message conversion, QoS, params, spinning, diagnostics.
 
-Everything here is thin glue between rclpy messages and the ROS-free core; the modules that
-do not need a running node (conversions, validation, sync, params checks, ros_arm) are
-tested without one.
+Only rclpy glue between messages and the ROS-free layers (kdecomp_ros.calibration for the
+session, its checks and pairing; kdecomp_ros.contract for names).  The modules that do not
+need a running node (conversions, params checks, fk_query messages) are tested without one.
 """
