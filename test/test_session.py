@@ -60,10 +60,9 @@ def train(session: CalibrationSession) -> str:
 
 @pytest.fixture(scope='module')
 def model_file(tmp_path_factory):
-    session = CalibrationSession(make_config())
-    train(session)
     path = tmp_path_factory.mktemp('model') / 'model.npz'
-    session.config = make_config(model_path=str(path))
+    session = CalibrationSession(make_config(model_path=str(path)))     # no file yet
+    train(session)
     assert session.save_model() == (True, f'saved {path}')
     return path
 
