@@ -19,6 +19,7 @@ import threading
 import time
 
 from geometry_msgs.msg import PoseStamped
+from kdecomp_ros import contract
 from kdecomp_ros.core.arm import SimulatedArm
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.model_io import save_model
@@ -36,8 +37,8 @@ from sensor_msgs.msg import JointState
 
 def learned(client) -> int:
     """Return samples_learned from a fresh learner status."""
-    return int(status_values(client.wait_for_status('learner: learner', timeout=10))
-               ['samples_learned'])
+    return int(status_values(client.wait_for_status(contract.LEARNER_STATUS, timeout=10))
+               [contract.KEY_SAMPLES_LEARNED])
 
 
 def main() -> int:
@@ -78,7 +79,7 @@ def main() -> int:
     node.create_timer(0.5, lambda: command.publish(JointState(
         name=robot.joint_names, position=robot.random_configurations(1, rng)[0].tolist())))
     try:
-        client.wait_for_status('learner: learner', timeout=30)
+        client.wait_for_status(contract.LEARNER_STATUS, timeout=30)
         time.sleep(3.0)                              # warm-up: discovery, first samples
         process = psutil.Process(learner.popen.pid)
         start_learned = learned(client)

@@ -1,6 +1,7 @@
 """User-input errors are one line (node exit 1, CLI exit 2); anything else keeps its traceback."""
 
 from kdecomp_ros.analysis.bag_data import read_bag
+from kdecomp_ros.calibration.bag_test_set import read_test_set
 from kdecomp_ros.cli import fit
 from kdecomp_ros.cli.main import main
 from kdecomp_ros.core.model_io import load_model
@@ -8,7 +9,6 @@ from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.errors import UserFileError, UserInputError
 from kdecomp_ros.recording.bag_writer import BagWriter
 from kdecomp_ros.recording.recover import recover
-from kdecomp_ros.ros.bag_test_set import read_test_set
 from kdecomp_ros.ros.params import ParameterError
 from kdecomp_ros.ros.spin import run_node
 import pytest

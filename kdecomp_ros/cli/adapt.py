@@ -2,6 +2,7 @@
 
 from .common import (add_experiment_options, add_robot_arguments, chain_split, load_cli_robot,
                      positive_int, print_result)
+from ..contract import ERROR_KEYS
 from ..core.training import MODES
 from ..experiments.fit_adapt import adapt_experiment, parse_deformation
 
@@ -9,8 +10,7 @@ NAME = 'adapt'
 HELP = 'learn offline on the intact robot, deform it, then adapt online and report the curve'
 
 TABLE_KEYS = ('robot', 'learner', 'chains', 'split', 'grid', 'deformation', 'mode',
-              'offline_samples', 'samples', 'test_size', 'mean_mm', 'std_mm', 'q95_mm',
-              'max_mm', 'mean_deg', 'q95_deg', 'fit_seconds')
+              'offline_samples', 'samples', 'test_size', *ERROR_KEYS, 'fit_seconds')
 
 
 def _deformation(text: str) -> str:

@@ -4,6 +4,7 @@ import argparse
 
 from .common import (add_experiment_options, add_robot_arguments, chain_split, load_cli_robot,
                      non_negative_float, positive_int, print_result)
+from ..contract import ERROR_KEYS
 from ..core.factory import LEARNER_TYPES
 from ..core.grid import SPACINGS
 from ..core.robot import RobotFileError
@@ -14,7 +15,7 @@ NAME = 'fit'
 HELP = 'learn a robot offline with one or more chains and report the test-set error'
 
 TABLE_KEYS = ('robot', 'learner', 'chains', 'split', 'grid', 'samples', 'test_size',
-              'mean_mm', 'std_mm', 'q95_mm', 'max_mm', 'mean_deg', 'q95_deg', 'fit_seconds')
+              *ERROR_KEYS, 'fit_seconds')
 
 
 def truth_arg(spec: str):

@@ -14,12 +14,13 @@ import rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from .. import contract
 from ..recording.bag_writer import BagWriter, BagWriterError
 from ..ros.params import as_float, as_str, as_str_list, declare_parameters, ParamSpec
 from ..ros.spin import run_node
 
-DEFAULT_TOPICS = ['joint_states', 'end_effector_pose', 'joint_command',
-                  'learner/predicted_pose', '/diagnostics']
+DEFAULT_TOPICS = [contract.JOINT_STATES, contract.END_EFFECTOR_POSE, contract.JOINT_COMMAND,
+                  contract.LEARNER_PREDICTED_POSE, contract.DIAGNOSTICS]
 
 SPECS = [
     ParamSpec('topics', DEFAULT_TOPICS, 'Topics to record; relative names resolve in the node '
