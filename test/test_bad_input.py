@@ -136,7 +136,7 @@ def test_bad_input_is_counted_and_never_learned(graph):
         (names, [np.nan] + list(q[1:])),                 # NaN
         (names, [np.inf] + list(q[1:])),                 # inf
         (names, q[:-1]),                                 # wrong length
-        (names[:-1] + ['elbow'], q),                     # unknown name
+        (names[:-1] + ['elbow'], q),                     # a stranger instead of one
         (names[:-1] + [names[0]], q),                    # duplicate name
         (names[:-1], q[:-1]),                            # a joint missing
     ]
@@ -169,8 +169,8 @@ def test_bad_input_is_counted_and_never_learned(graph):
     time.sleep(0.2)
     pub.pose(pub.stamp(), wrong)
 
-    expected = {'non_finite': 9, 'length_mismatch': 3, 'unknown_names': 3,
-                'duplicate_names': 3, 'missing_names': 3, 'non_unit_quaternion': 6,
+    expected = {'non_finite': 9, 'length_mismatch': 3, 'unknown_names': 0,
+                'duplicate_names': 3, 'missing_names': 6, 'non_unit_quaternion': 6,
                 'wrong_frame': 3, 'stamp_out_of_order': 2, 'duplicate_stamp': 2,
                 'future_stamp': 2, 'pose_without_joint_state': 18 + 1,
                 'joint_state_without_pose': 12 + 1}

@@ -36,13 +36,22 @@ def test_joint_map_maps_by_name_and_rejects_bad_states():
     np.testing.assert_array_equal(joints.positions(['c', 'a', 'b'], [3, 1, 2]), [1, 2, 3])
     cases = {'length_mismatch': (['a', 'b', 'c'], [1, 2]),
              'duplicate_names': (['a', 'a', 'c'], [1, 2, 3]),
-             'unknown_names': (['a', 'b', 'x'], [1, 2, 3]),
-             'missing_names': (['a', 'b'], [1, 2]),
+             'missing_names': (['a', 'b', 'x'], [1, 2, 3]),
+             'no_known_names': (['x', 'y'], [1, 2]),
              'non_finite': (['a', 'b', 'c'], [1, math.nan, 3])}
     for reason, (names, values) in cases.items():
         with pytest.raises(InvalidMessage) as info:
             joints.joint_state(JointState(name=names, position=[float(v) for v in values]))
         assert info.value.reason == reason
+
+
+def test_joint_map_ignores_other_joints_of_the_driver():
+    joints = JointMap(['a', 'b', 'c'])
+    # A driver's order, with a gripper finger (NaN: not ours to check) and a second arm.
+    names = ['finger', 'c', 'arm2_a', 'a', 'b']
+    values = [math.nan, 3.0, 9.0, 1.0, 2.0]
+    np.testing.assert_array_equal(joints.select(names, values), [1, 2, 3])
+    assert joints.select(['finger', 'arm2_a'], [0.0, 1.0]) is None
 
 
 def _pose(quat=(0.0, 0.0, 0.0, 1.0), frame='base', x=0.1):

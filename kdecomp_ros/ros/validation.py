@@ -3,16 +3,18 @@ Checks of incoming JointState and PoseStamped messages before anything learns fr
 
 Every check raises `InvalidMessage` with a short `reason` key (what the nodes count in their
 diagnostics) and a human-readable `detail` (what they log).  Joint states are mapped by
-name, never by position, so a publisher may order its joints as it likes.
+name, never by position, so a publisher may order its joints as it likes, and may publish
+joints the node does not use (gripper fingers, a second arm): those are ignored.
 """
 
-from typing import Dict, Sequence
+from typing import Dict, Optional, Sequence
 
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 from sensor_msgs.msg import JointState
 
 from .conversions import pose_arrays
+from ..calibration.validation import InvalidMessage
 from ..core.se3 import matrix_from_pose
 
 __all__ = ['InvalidMessage', 'JointMap', 'MAX_POSITION', 'check_pose', 'check_range']
@@ -22,15 +24,6 @@ __all__ = ['InvalidMessage', 'JointMap', 'MAX_POSITION', 'check_pose', 'check_ra
 MAX_POSITION = 1e6
 
 
-class InvalidMessage(ValueError):
-    """A message that must not be used; `reason` is a stable key for counting."""
-
-    def __init__(self, reason: str, detail: str):
-        super().__init__(f'{reason}: {detail}')
-        self.reason = reason
-        self.detail = detail
-
-
 class JointMap:
     """Maps named joint positions onto the node's joint order."""
 
@@ -38,11 +31,14 @@ class JointMap:
         self.names = list(names)
         self.index: Dict[str, int] = {n: i for i, n in enumerate(self.names)}
 
-    def positions(self, names: Sequence[str], values: Sequence[float]) -> np.ndarray:
+    def select(self, names: Sequence[str], values: Sequence[float]) -> Optional[np.ndarray]:
         """
-        Return positions in the node's joint order from (names, values), or InvalidMessage.
+        Return the node's joints in its order from (names, values); None when none is named.
 
-        Requires exactly the known joints, each once, with one finite value per name.
+        Other joints in the message are ignored: a driver publishes every joint it has
+        (gripper fingers, a second arm) in one joint_states.  A message naming some of the
+        node's joints but not all is refused (`missing_names`), as is one naming a joint twice
+        or whose lengths disagree; only the node's own joints must be finite.
         """
         names = list(names)
         if len(values) != len(names):
@@ -50,16 +46,28 @@ class JointMap:
                                  f'{len(names)} names but {len(values)} positions')
         if len(set(names)) != len(names):
             raise InvalidMessage('duplicate_names', f'names {names} repeat a joint')
-        unknown = [n for n in names if n not in self.index]
-        if unknown:
-            raise InvalidMessage('unknown_names', f'unknown joints {unknown}')
-        if len(names) != len(self.names):
-            missing = [n for n in self.names if n not in names]
+        where = {n: i for i, n in enumerate(names) if n in self.index}
+        if not where:
+            return None
+        if len(where) != len(self.names):
+            missing = [n for n in self.names if n not in where]
             raise InvalidMessage('missing_names', f'missing joints {missing}')
-        q = np.empty(len(self.names))
-        q[[self.index[n] for n in names]] = np.asarray(values, dtype=float)
+        q = np.asarray(values, dtype=float)[[where[n] for n in self.names]]
         if not np.all(np.isfinite(q)):
             raise InvalidMessage('non_finite', f'non-finite joint positions {q.tolist()}')
+        return q
+
+    def positions(self, names: Sequence[str], values: Sequence[float]) -> np.ndarray:
+        """
+        Return positions in the node's joint order from (names, values), or InvalidMessage.
+
+        As `select`, but a message naming none of the node's joints is refused
+        (`no_known_names`): for commands and queries, which are addressed to this node.
+        """
+        q = self.select(names, values)
+        if q is None:
+            raise InvalidMessage('no_known_names', f'none of the joints {self.names} in '
+                                 f'{list(names)}')
         return q
 
     def joint_state(self, msg: JointState) -> np.ndarray:

@@ -1,0 +1,1 @@
+"""ROS-free calibration session pieces: pairing, time offset, settling, stale tracker."""

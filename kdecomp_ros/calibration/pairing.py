@@ -1,0 +1,335 @@
+"""
+Pairing of a joint_states stream with a tracker's pose stream by time.
+
+A real robot is two devices on two rates: a driver publishing joint states (10 Hz .. 1 kHz)
+and a tracker publishing end-effector poses (10 .. 500 Hz), late and often stamped on
+arrival.  `TimePairing` buffers the joint states (at least `buffer` s) and, for a pose at
+stamp t, interpolates the joints linearly at t - `time_offset` (positive when the tracker's
+stamps lag its capture) between the two bracketing joint states, which must lie at most
+`max_joint_state_gap` apart.  A pose not bracketed within `pair_timeout` of its arrival is
+dropped and counted; joint states without a pose are normal traffic and never counted.
+
+Stamp rules (those of the former ros/sync.py StampSync, kept): each stream must come with
+strictly increasing stamps; a repeated stamp, one older than the last accepted one or one
+more than `max_future` ahead of the clock is refused (`InvalidMessage`, nothing changes).
+Clock jumps (docs/RELIABILITY.md): a stamp more than `jump` before the last accepted one of
+its stream is a clock that restarted.  That stream enters a new epoch: its buffered items
+are dropped, the other stream's buffered items of the old epoch are dropped, and until the
+other stream jumps too its (old-epoch) items are dropped on arrival; a pair is only ever
+built within one epoch.  `jump` 0 disables the rule.
+
+Joint states that contradict the stream (an implied speed above `max_joint_speed`, rad/s,
+one value or one per joint, against the last accepted state) are refused (`joint_speed`)
+and never enter the buffer, so no pose is ever interpolated across one: a second publisher
+on joint_states (a stray configuration among the real ones) is not learned.  When
+`resync_states` refused states in a row agree with each other, the stream itself moved
+(a restarted driver, or the first state was the stray one): the buffer restarts from them.
+
+A tracker clock far off the joints' (stamps further from the newest joint state than the
+buffer) is reported by `clock_mismatch`, so the session can WARN naming it instead of only
+counting dropped poses.
+"""
+
+from bisect import bisect_left
+from collections import Counter, deque
+from dataclasses import dataclass
+from typing import Deque, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+
+from .validation import InvalidMessage
+
+__all__ = ['JOINTS', 'POSES', 'Pair', 'PairingConfig', 'TimePairing', 'pair_recorded']
+
+JOINTS, POSES = 0, 1
+_STREAM_NAMES = ('joint_states', 'pose')
+# Poses in a row whose stamps are further than the buffer from the joints' before the skew
+# counts as a clock mismatch (one such pose may be a stray).
+_MISMATCH_POSES = 5
+
+
+@dataclass(frozen=True)
+class PairingConfig:
+    """Parameters of `TimePairing` (durations in seconds, as the nodes declare them)."""
+
+    time_offset: float = 0.0
+    max_joint_state_gap: float = 0.2
+    pair_timeout: float = 0.5
+    buffer: float = 1.0
+    max_future: float = 1.0
+    jump: float = 0.0
+    max_joint_speed: Union[float, Sequence[float]] = 10.0
+    resync_states: int = 5
+
+    def __post_init__(self):
+        """Refuse values the pairing cannot work with (ValueError naming the field)."""
+        for name in ('max_joint_state_gap', 'pair_timeout', 'buffer'):
+            if not getattr(self, name) > 0:
+                raise ValueError(f'{name} must be > 0, got {getattr(self, name)!r}')
+        for name in ('max_future', 'jump'):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f'{name} must be >= 0, got {getattr(self, name)!r}')
+        if not np.all(np.asarray(self.max_joint_speed, dtype=float) > 0):
+            raise ValueError(f'max_joint_speed must be > 0, got {self.max_joint_speed!r}')
+        if self.resync_states < 1:
+            raise ValueError(f'resync_states must be >= 1, got {self.resync_states!r}')
+
+
+@dataclass(frozen=True)
+class Pair:
+    """A pose with the joints interpolated at its capture time `joint_stamp` (ns)."""
+
+    stamp: int                  # the pose's stamp, ns
+    joint_stamp: int            # stamp - time offset: where q was interpolated, ns
+    q: np.ndarray
+    T: np.ndarray
+
+
+@dataclass
+class _Pose:
+    stamp: int
+    T: np.ndarray
+    arrival: int
+    epoch: int
+
+
+def _ns(seconds: float) -> int:
+    return int(round(seconds * 1e9))
+
+
+class TimePairing:
+    """Pair poses with joints interpolated at the pose's capture time (see module doc)."""
+
+    def __init__(self, config: PairingConfig = PairingConfig()):
+        self.config = config
+        self.time_offset_ns = _ns(config.time_offset)
+        self._gap_ns = _ns(config.max_joint_state_gap)
+        self._timeout_ns = _ns(config.pair_timeout)
+        self._buffer_ns = _ns(config.buffer)
+        self._future_ns = _ns(config.max_future)
+        self._jump_ns = _ns(config.jump)
+        self._speed = np.asarray(config.max_joint_speed, dtype=float)
+        self._stamps: List[int] = []
+        self._q: List[np.ndarray] = []
+        self._pending: Deque[_Pose] = deque()
+        self._refused: List[Tuple[int, np.ndarray]] = []   # consecutive joint_speed refusals
+        self._last: List[Optional[int]] = [None, None]
+        self._epoch = [0, 0]
+        self._mismatched = 0
+        self.skew_ns: Optional[int] = None
+        self.refused: Counter = Counter()     # messages refused (InvalidMessage), by reason
+        self.dropped: Counter = Counter()     # poses accepted but never paired, by reason
+        self.pairs = 0
+        self.jumps = 0
+        self.resyncs = 0
+
+    # -- stamp rules ----------------------------------------------------------------------
+
+    def _is_jump(self, stream: int, stamp: int) -> bool:
+        last = self._last[stream]
+        return self._jump_ns > 0 and last is not None and stamp < last - self._jump_ns
+
+    def _refuse(self, reason: str, detail: str) -> None:
+        self.refused[reason] += 1
+        raise InvalidMessage(reason, detail)
+
+    def _check_stamp(self, stream: int, stamp: int, now_ns: int) -> None:
+        last = self._last[stream]
+        if last is not None and stamp == last:
+            self._refuse('duplicate_stamp', f'{_STREAM_NAMES[stream]} stamp {stamp} ns seen '
+                         'before')
+        if last is not None and stamp < last and not self._is_jump(stream, stamp):
+            self._refuse('stamp_out_of_order', f'{_STREAM_NAMES[stream]} stamp {stamp} ns is '
+                         f'{(last - stamp) / 1e6:.3f} ms before the last accepted one')
+        if stamp > now_ns + self._future_ns:
+            self._refuse('future_stamp', f'{_STREAM_NAMES[stream]} stamp '
+                         f'{(stamp - now_ns) / 1e9:.3f} s in the future')
+
+    def _enter(self, stream: int, stamp: int) -> bool:
+        """Apply the epoch rule to an accepted stamp; False when the item must be dropped."""
+        if self._is_jump(stream, stamp):
+            self._epoch[stream] += 1
+            self.jumps += 1
+            if stream == JOINTS:
+                self._clear_joints()
+            else:
+                self._drop_pending('clock_jump')
+        self._last[stream] = stamp
+        if self._epoch[stream] < self._epoch[1 - stream]:
+            return False               # from before the other stream's jump
+        if self._epoch[stream] > self._epoch[1 - stream]:
+            if stream == JOINTS:
+                self._drop_pending('clock_jump')
+            else:
+                self._clear_joints()
+        return True
+
+    # -- joint states ---------------------------------------------------------------------
+
+    def _clear_joints(self) -> None:
+        self._stamps.clear()
+        self._q.clear()
+        self._refused.clear()
+
+    def _too_fast(self, stamp_a: int, q_a: np.ndarray, stamp_b: int, q_b: np.ndarray):
+        """Return the joint speeds implied between two states when any exceeds the limit."""
+        if stamp_b - stamp_a > self._gap_ns:
+            return None                # too far apart to say anything about the speed
+        speed = np.abs(q_b - q_a) / ((stamp_b - stamp_a) / 1e9)
+        return speed if np.any(speed > self._speed) else None
+
+    def _check_speed(self, stamp: int, q: np.ndarray) -> None:
+        """Refuse a state contradicting the stream; restart the stream when it moved."""
+        if not self._stamps:
+            return
+        speed = self._too_fast(self._stamps[-1], self._q[-1], stamp, q)
+        if speed is None:
+            self._refused.clear()
+            return
+        if self._refused and self._too_fast(*self._refused[-1], stamp, q) is not None:
+            self._refused.clear()
+        self._refused.append((stamp, q))
+        if len(self._refused) >= self.config.resync_states:
+            streak = self._refused[:]
+            self._clear_joints()
+            self.resyncs += 1
+            for s, q_s in streak[:-1]:
+                self._stamps.append(s)
+                self._q.append(q_s)
+            return
+        self._refuse('joint_speed', f'joint state at {stamp} ns implies joint speeds '
+                     f'{np.round(speed, 3).tolist()} rad/s against the previous one, '
+                     f'above {self._speed.tolist()}')
+
+    def add_joint_state(self, stamp_ns: int, q: np.ndarray, now_ns: int) -> List[Pair]:
+        """
+        Take a joint state (the node's joints, in its order); return the pairs it completes.
+
+        Raises InvalidMessage (and changes nothing but the refusal counters) when refused.
+        """
+        q = np.asarray(q, dtype=float)
+        self._check_stamp(JOINTS, stamp_ns, now_ns)
+        if not self._is_jump(JOINTS, stamp_ns):
+            self._check_speed(stamp_ns, q)
+        if not self._enter(JOINTS, stamp_ns):
+            self.expire(now_ns)
+            return []
+        self._stamps.append(stamp_ns)
+        self._q.append(q)
+        # Keep `buffer` s behind the newest state (and the one before it, for bracketing).
+        keep_from = bisect_left(self._stamps, stamp_ns - self._buffer_ns) - 1
+        if keep_from > 0:
+            del self._stamps[:keep_from]
+            del self._q[:keep_from]
+        return self._release(now_ns)
+
+    # -- poses ----------------------------------------------------------------------------
+
+    def add_pose(self, stamp_ns: int, T: np.ndarray, now_ns: int) -> List[Pair]:
+        """
+        Take a tracker pose; return the pairs now complete (this pose's, if bracketed).
+
+        Raises InvalidMessage (and changes nothing but the counters) when refused.
+        """
+        self._note_skew(stamp_ns)
+        self._check_stamp(POSES, stamp_ns, now_ns)
+        if self._enter(POSES, stamp_ns):
+            self._pending.append(_Pose(stamp_ns, np.asarray(T, dtype=float), now_ns,
+                                       self._epoch[POSES]))
+        return self._release(now_ns)
+
+    def _note_skew(self, stamp_ns: int) -> None:
+        if not self._stamps:
+            return
+        self.skew_ns = stamp_ns - self.time_offset_ns - self._stamps[-1]
+        if abs(self.skew_ns) > self._buffer_ns:
+            self._mismatched += 1
+        else:
+            self._mismatched = 0
+
+    @property
+    def clock_mismatch(self) -> Optional[float]:
+        """Return how far (s) the tracker's stamps lie from the joints' when beyond the buffer."""
+        if self._mismatched >= _MISMATCH_POSES and self.skew_ns is not None:
+            return self.skew_ns / 1e9
+        return None
+
+    def _resolve(self, pose: _Pose) -> Optional[Union[Pair, str]]:
+        """Return the pair of a pose, a drop reason, or None while it must wait."""
+        if not self._stamps:
+            return None
+        t = pose.stamp - self.time_offset_ns
+        if t > self._stamps[-1]:
+            return None
+        if t < self._stamps[0]:
+            return 'before_joint_states'
+        i = bisect_left(self._stamps, t)
+        if self._stamps[i] == t:
+            q = self._q[i]
+        else:
+            s_a, s_b = self._stamps[i - 1], self._stamps[i]
+            if s_b - s_a > self._gap_ns:
+                return 'joint_state_gap'
+            w = (t - s_a) / (s_b - s_a)
+            q = (1.0 - w) * self._q[i - 1] + w * self._q[i]
+        return Pair(pose.stamp, t, q, pose.T)
+
+    def _release(self, now_ns: int) -> List[Pair]:
+        pairs = []
+        while self._pending:
+            result = self._resolve(self._pending[0])
+            if result is None:
+                break
+            self._pending.popleft()
+            if isinstance(result, Pair):
+                pairs.append(result)
+            else:
+                self.dropped[result] += 1
+        self.pairs += len(pairs)
+        self.expire(now_ns)
+        return pairs
+
+    def expire(self, now_ns: int) -> None:
+        """Drop the poses waiting longer than pair_timeout (call it when no message comes)."""
+        while self._pending and now_ns - self._pending[0].arrival > self._timeout_ns:
+            self._pending.popleft()
+            self.dropped['pair_timeout'] += 1
+
+    def _drop_pending(self, reason: str) -> None:
+        self.dropped[reason] += len(self._pending)
+        self._pending.clear()
+
+    @property
+    def pending(self) -> int:
+        """Return the number of poses waiting for a later joint state."""
+        return len(self._pending)
+
+    def clear(self) -> None:
+        """Forget buffered joint states and waiting poses (stamp order is kept)."""
+        self._clear_joints()
+        self._pending.clear()
+
+
+def pair_recorded(joint_stamps: Sequence[int], q: np.ndarray, pose_stamps: Sequence[int],
+                  T: np.ndarray, config: PairingConfig = PairingConfig()
+                  ) -> Tuple[List[Pair], TimePairing]:
+    """
+    Pair recorded streams (a bag): joint states (N,), (N, n) and poses (M,), (M, 4, 4).
+
+    Messages are replayed in stamp order (joint states first on equal stamps) as if each
+    arrived at its stamp, so pair_timeout never drops a pose a later joint state brackets.
+    Refused messages are counted in the returned pairing's `refused`, not raised.
+    """
+    events = sorted([(int(s), JOINTS, i) for i, s in enumerate(joint_stamps)]
+                    + [(int(s), POSES, i) for i, s in enumerate(pose_stamps)])
+    pairing = TimePairing(config)
+    pairs: List[Pair] = []
+    for stamp, stream, i in events:
+        try:
+            if stream == JOINTS:
+                pairs.extend(pairing.add_joint_state(stamp, q[i], stamp))
+            else:
+                pairs.extend(pairing.add_pose(stamp, T[i], stamp))
+        except InvalidMessage:
+            continue
+    return pairs, pairing
