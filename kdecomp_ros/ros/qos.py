@@ -1,10 +1,17 @@
 """
 The QoS profile of every topic of the graph, in one place (documented in docs/ROS.md).
 
-* SAMPLES (`joint_states`, `end_effector_pose`, `~/predicted_pose`): reliable, volatile,
-  keep last 200.  The learner must not lose samples, and matching needs both halves of a
-  pair; 200 covers 0.2 s of backlog at 1 kHz.  (A sensor-data, best-effort profile would
-  silently drop samples under load.)
+* SAMPLES (publishers of `joint_states`, `end_effector_pose`, `~/predicted_pose`): reliable,
+  volatile, keep last 200.  A reliable publisher matches both reliable and best-effort
+  subscriptions (ros2 bag, RViz, ours), and loses nothing a reliable subscriber wants.
+* SAMPLE_SUBSCRIPTION (the learner's and evaluator's subscriptions to samples): best
+  effort, volatile, keep last 1000.  A best-effort subscription matches reliable and
+  best-effort publishers alike, while a reliable one never matches a best-effort publisher:
+  the common mocap driver (vrpn_mocap) and many camera trackers publish best effort (sensor
+  data), and nothing would arrive.  Depth 1000 holds 1 s of backlog at 1 kHz (a Franka's
+  joint_states), so a busy executor does not drop states that bracket a pose.  Delivery from
+  a reliable publisher is then best effort; the pairing tolerates a lost sample (the pose is
+  interpolated between the neighbours, or dropped and counted).
 * COMMAND (`joint_command`): reliable, keep last 10.  Only the newest target matters, but a
   command must not be lost.
 * QUERY (`~/fk_query`, `~/fk_answer`): reliable, keep last 10: a lost answer would show as a
@@ -14,16 +21,16 @@ The QoS profile of every topic of the graph, in one place (documented in docs/RO
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ['COMMAND', 'DIAGNOSTICS', 'QUERY', 'SAMPLES']
+__all__ = ['COMMAND', 'DIAGNOSTICS', 'QUERY', 'SAMPLE_SUBSCRIPTION', 'SAMPLES']
 
 
-def _reliable(depth: int) -> QoSProfile:
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth,
-                      reliability=ReliabilityPolicy.RELIABLE,
+def _profile(depth: int, reliability: ReliabilityPolicy) -> QoSProfile:
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=reliability,
                       durability=DurabilityPolicy.VOLATILE)
 
 
-SAMPLES = _reliable(200)
-COMMAND = _reliable(10)
-QUERY = _reliable(10)
-DIAGNOSTICS = _reliable(10)
+SAMPLES = _profile(200, ReliabilityPolicy.RELIABLE)
+SAMPLE_SUBSCRIPTION = _profile(1000, ReliabilityPolicy.BEST_EFFORT)
+COMMAND = _profile(10, ReliabilityPolicy.RELIABLE)
+QUERY = _profile(10, ReliabilityPolicy.RELIABLE)
+DIAGNOSTICS = _profile(10, ReliabilityPolicy.RELIABLE)
