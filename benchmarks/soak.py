@@ -149,7 +149,8 @@ def soak(args, tmp: Path) -> dict:
     model = trained_model(tmp / 'model.npz')
     rows = []
     with ProcessGroup(domain, tmp / 'soak_logs') as group:
-        group.start('sim_arm', {'rate_hz': float(args.rate), 'max_joint_velocity': 1.0})
+        group.start('sim_arm', {'joint_state_rate_hz': float(args.rate),
+                                'max_joint_velocity': 1.0})
         learner = group.start('learner', {'model_path': str(model)})
         group.start('evaluator', {'period': 1.0, 'test_size': 1000})
         client = GraphClient(domain, 'soak_probe')
@@ -212,8 +213,8 @@ def load(args, tmp: Path) -> list:
         with ProcessGroup(domain, tmp / f'load_logs_{rate}') as group:
             learners = []
             for ns in namespaces:
-                group.start('sim_arm', {'rate_hz': float(rate), 'max_joint_velocity': 1.0},
-                            namespace=ns)
+                group.start('sim_arm', {'joint_state_rate_hz': float(rate),
+                                        'max_joint_velocity': 1.0}, namespace=ns)
                 learners.append(group.start('learner', {'model_path': str(model)},
                                             namespace=ns))
             client = GraphClient(domain, 'load_probe')

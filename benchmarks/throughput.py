@@ -44,7 +44,7 @@ def learned(client) -> int:
 def main() -> int:
     """Run the benchmark and print its table."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--rate', type=float, default=1000.0, help='sim_arm rate_hz')
+    parser.add_argument('--rate', type=float, default=1000.0, help='sim_arm joint_state_rate_hz')
     parser.add_argument('--seconds', type=float, default=10.0, help='measured window')
     args = parser.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix='kdecomp_bench_'))
@@ -53,7 +53,8 @@ def main() -> int:
     fit_offline(decomp, SimulatedArm(robot))
     save_model(tmp / 'model.npz', decomp)
     group = NodeGroup(allocate_domain_id(), tmp)
-    group.start('kdecomp_ros.nodes.sim_arm', {'rate_hz': args.rate, 'max_joint_velocity': 1.0})
+    group.start('kdecomp_ros.nodes.sim_arm', {'joint_state_rate_hz': args.rate,
+                                              'max_joint_velocity': 1.0})
     learner = group.start('kdecomp_ros.nodes.learner', {'model_path': str(tmp / 'model.npz'),
                                                         'mode': 'concurrent'})
     client = GraphClient(group.domain_id, 'benchmark_client')

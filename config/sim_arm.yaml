@@ -1,13 +1,23 @@
 # Parameters of the sim_arm node with their defaults (the same as in
-# kdecomp_ros/nodes/sim_arm.py; test/test_ros_params.py checks they agree).
+# kdecomp_ros/nodes/sim_arm.py; test/test_ros_edge.py checks they agree).
 # Use: --ros-args --params-file config/sim_arm.yaml
 sim_arm:
   ros__parameters:
     # Robot preset name (config/robots) or path to a robot YAML file.
     robot: paper5
-    # Ticks per second: one joint_states + end_effector_pose pair each.
-    rate_hz: 100.0
-    # Joint speed toward joint_command, rad/s per joint; 0 moves at once.
+    # joint_states published per second (the driver's rate).
+    joint_state_rate_hz: 500.0
+    # end_effector_pose frames captured per second; 0: one pose with every joint state, with its stamp (no delay, no dropout).
+    tracker_rate_hz: 0.0
+    # Delay from capture to delivery of a tracker frame, s.
+    tracker_delay: 0.008
+    # Stamp of a tracker frame: capture (its capture time) or receive (its arrival, tracker_delay later).
+    tracker_stamp: receive
+    # Fraction of tracker frames lost (occlusion).
+    tracker_dropout: 0.03
+    # Joints published at 0 after the arm's in joint_states (e.g. a gripper finger).
+    extra_joints: []
+    # Joint speed toward the target (joint_command or joint_trajectory), rad/s per joint; 0 moves at once.
     max_joint_velocity: 1.0
     # Std of the Gaussian noise on each position axis of end_effector_pose, m.
     position_noise_std: 0.0

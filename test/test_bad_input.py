@@ -36,7 +36,7 @@ def graph(tmp_path_factory):
     fit_offline(decomp, SimulatedArm(ROBOT))
     save_model(tmp / 'model.npz', decomp)
     group = NodeGroup(allocate_domain_id(), tmp)
-    group.start('kdecomp_ros.nodes.sim_arm', {'rate_hz': 20.0},
+    group.start('kdecomp_ros.nodes.sim_arm', {'joint_state_rate_hz': 20.0},
                 remap={'joint_states': 'sim/joint_states',
                        'end_effector_pose': 'sim/end_effector_pose'})
     group.start('kdecomp_ros.nodes.learner', {'model_path': str(tmp / 'model.npz'),

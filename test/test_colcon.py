@@ -49,7 +49,7 @@ def test_installed_executables_start(install, tmp_path):
     site = next((install / 'kdecomp_ros' / 'lib').glob('python3*/site-packages'))
     group = NodeGroup(allocate_domain_id(), tmp_path)
     env = {'PYTHONPATH': f'{site}:{os.environ.get("PYTHONPATH", "")}'}
-    params = {'sim_arm': {'rate_hz': 20.0}, 'learner': {'mode': 'frozen'},
+    params = {'sim_arm': {'joint_state_rate_hz': 20.0}, 'learner': {'mode': 'frozen'},
               'evaluator': {'period': 0.5, 'test_size': 10}}
     client = GraphClient(group.domain_id)
     try:

@@ -38,7 +38,7 @@ EVALUATOR = 'kdecomp_ros.nodes.evaluator'
 RECORDER = 'kdecomp_ros.nodes.recorder'
 ROBOT = load_robot('paper5')
 TEST_SIZE = 200
-SIM_PARAMS = {'rate_hz': 50.0, 'max_joint_velocity': 0.0}   # an offline phase of ~5 s
+SIM_PARAMS = {'joint_state_rate_hz': 50.0, 'max_joint_velocity': 0.0}   # an offline phase of ~5 s
 SETTLE_TIMEOUT = 2.0
 
 
@@ -327,7 +327,7 @@ def sim_time_graph(tmp_path):
         msg.clock.sec, msg.clock.nanosec = divmod(clock['ns'], 10 ** 9)
         pub.publish(msg)
     timer = client.node.create_timer(0.005, tick)
-    group.start(SIM, {**SIM_PARAMS, 'rate_hz': 100.0, 'use_sim_time': True})
+    group.start(SIM, {**SIM_PARAMS, 'joint_state_rate_hz': 100.0, 'use_sim_time': True})
     group.start(LEARNER, {'model_path': str(tmp_path / 'model.npz'), 'use_sim_time': True,
                           'diagnostics_period': 0.5})
     wander = Wander(client, period=0.05)

@@ -356,7 +356,7 @@ def test_random_flood_through_the_live_learner(tmp_path):
     group = NodeGroup(allocate_domain_id(), tmp_path)
     client = None
     try:
-        group.start('kdecomp_ros.nodes.sim_arm', {'rate_hz': 20.0},
+        group.start('kdecomp_ros.nodes.sim_arm', {'joint_state_rate_hz': 20.0},
                     remap={'joint_states': 'sim/joint_states',
                            'end_effector_pose': 'sim/end_effector_pose'})
         group.start('kdecomp_ros.nodes.learner', {'model_path': str(tmp_path / 'model.npz'),

@@ -32,7 +32,7 @@ from std_srvs.srv import Trigger
 SIM = 'kdecomp_ros.nodes.sim_arm'
 LEARNER = 'kdecomp_ros.nodes.learner'
 EVALUATOR = 'kdecomp_ros.nodes.evaluator'
-FAST_ARM = {'rate_hz': 100.0, 'max_joint_velocity': 0.0}
+FAST_ARM = {'joint_state_rate_hz': 100.0, 'max_joint_velocity': 0.0}
 
 
 def mean_mm(status) -> float:
@@ -189,7 +189,7 @@ def test_bad_runtime_parameters_are_refused_and_change_nothing(graph):
     client = graph['client']
     for node, values in [('/sim_arm', {'tool_offset': [0.1, 0.2]}),
                          ('/sim_arm', {'encoder_offset': [0.1, 0.2]}),
-                         ('/sim_arm', {'rate_hz': 50.0}),
+                         ('/sim_arm', {'joint_state_rate_hz': 50.0}),
                          ('/learner', {'mode': 'sideways'}),
                          ('/learner', {'learning_rate': [0.5, 0.5, 0.5]}),
                          ('/learner', {'chains': 3})]:
@@ -219,7 +219,7 @@ def test_startup_failures_exit_non_zero(tmp_path):
     save_model(other, make_decomposition('psom', robot.joint_names, robot.lower, robot.upper, 3))
     alien = tmp_path / 'alien.npz'
     np.savez(alien, x=np.zeros(3))
-    cases = [(SIM, {'rate_hz': -1.0}, 'rate_hz'),
+    cases = [(SIM, {'joint_state_rate_hz': -1.0}, 'joint_state_rate_hz'),
              (SIM, {'robot': 'no_such_robot'}, 'robot'),
              (LEARNER, {'mode': 'sideways'}, 'mode'),
              (LEARNER, {'learner_type': 'gmm'}, 'offline only'),

@@ -153,7 +153,7 @@ def run_demo(out: Path, schedule: Schedule = FULL, domain_id: Optional[int] = No
     group = ProcessGroup(domain_id, out / 'logs')
     client = progress = None
     try:
-        group.start('sim_arm', {'robot': ROBOT, 'rate_hz': schedule.rate_hz,
+        group.start('sim_arm', {'robot': ROBOT, 'joint_state_rate_hz': schedule.rate_hz,
                                 'max_joint_velocity': 0.0, 'position_noise_std': 1e-4,
                                 'orientation_noise_std': 2e-4, 'seed': 1})
         group.start('learner', {'mode': 'concurrent'})

@@ -1,14 +1,23 @@
 """
-sim_arm: a simulated serial arm and its end-effector tracker.
+sim_arm: a simulated serial arm and its end-effector tracker, as a real set-up is two devices.
 
-Every tick it moves the joints toward the last `joint_command` (at `max_joint_velocity`)
-and publishes `joint_states` and `end_effector_pose` with one shared stamp; the pose is the
-true kinematics, deformed by `tool_offset` / `encoder_offset` (settable at run time), plus
-the configured noise.  `~/fk_query` -> `~/fk_answer` answers the noise-free deformed
-kinematics at given joints: ground truth for the evaluator only.
+The arm moves its joints toward the last target (at `max_joint_velocity`), taken from
+`joint_command` (sensor_msgs/JointState) or `joint_trajectory` (trajectory_msgs/
+JointTrajectory, as a joint_trajectory_controller takes it: the last point is the target),
+and its driver publishes `joint_states` at `joint_state_rate_hz`, with `extra_joints` (a
+gripper finger, say) at 0 after the arm's.  The tracker captures `end_effector_pose` at
+`tracker_rate_hz`, loses a fraction `tracker_dropout` of its frames (occlusion) and delivers
+the others `tracker_delay` late, stamped at capture or on arrival (`tracker_stamp`); frame
+`base_frame`.  `tracker_rate_hz` 0 is the idealised set-up: a pose with every joint state,
+with its stamp.  The pose is the true kinematics, deformed by `tool_offset` /
+`encoder_offset` (settable at run time), plus the configured noise.  `~/fk_query` ->
+`~/fk_answer` answers the noise-free deformed kinematics at given joints: ground truth for
+the evaluator only.
 """
 
+from collections import deque
 import sys
+from typing import Callable, List, Tuple
 
 from geometry_msgs.msg import PoseArray, PoseStamped
 import numpy as np
@@ -19,10 +28,10 @@ from trajectory_msgs.msg import JointTrajectory
 from ..core.arm import add_pose_noise
 from ..core.robot import load_robot
 from ..ros import qos
-from ..ros.conversions import pose_msgs_from_matrices
+from ..ros.conversions import pose_msgs_from_matrices, stamp_from_ns
 from ..ros.fk_query import answer_msg, parse_query
-from ..ros.params import (as_float, as_float_list, as_int, as_str, declare_parameters,
-                          on_set_parameters, ParameterError, ParamSpec)
+from ..ros.params import (as_float, as_float_list, as_int, as_str, as_str_list,
+                          declare_parameters, on_set_parameters, ParameterError, ParamSpec)
 from ..ros.spin import run_node
 from ..ros.validation import InvalidMessage, JointMap
 
@@ -31,10 +40,22 @@ __all__ = ['SPECS', 'SimArm', 'main']
 SPECS = [
     ParamSpec('robot', 'paper5', 'Robot preset name (config/robots) or path to a robot YAML '
               'file.', as_str()),
-    ParamSpec('rate_hz', 100.0, 'Ticks per second: one joint_states + end_effector_pose pair '
-              'each.', as_float(0.0, 10000.0, low_open=True)),
-    ParamSpec('max_joint_velocity', 1.0, 'Joint speed toward joint_command, rad/s per joint; '
-              '0 moves at once.', as_float(0.0)),
+    ParamSpec('joint_state_rate_hz', 500.0, 'joint_states published per second (the '
+              "driver's rate).", as_float(0.0, 10000.0, low_open=True)),
+    ParamSpec('tracker_rate_hz', 0.0, 'end_effector_pose frames captured per second; 0: one '
+              'pose with every joint state, with its stamp (no delay, no dropout).',
+              as_float(0.0, 10000.0)),
+    ParamSpec('tracker_delay', 0.008, 'Delay from capture to delivery of a tracker frame, s.',
+              as_float(0.0, 1.0)),
+    ParamSpec('tracker_stamp', 'receive', 'Stamp of a tracker frame: capture (its capture '
+              'time) or receive (its arrival, tracker_delay later).',
+              as_str(['capture', 'receive'])),
+    ParamSpec('tracker_dropout', 0.03, 'Fraction of tracker frames lost (occlusion).',
+              as_float(0.0, 1.0)),
+    ParamSpec('extra_joints', [], "Joints published at 0 after the arm's in joint_states "
+              '(e.g. a gripper finger).', as_str_list(non_empty=False)),
+    ParamSpec('max_joint_velocity', 1.0, 'Joint speed toward the target (joint_command or '
+              'joint_trajectory), rad/s per joint; 0 moves at once.', as_float(0.0)),
     ParamSpec('position_noise_std', 0.0, 'Std of the Gaussian noise on each position axis of '
               'end_effector_pose, m.', as_float(0.0)),
     ParamSpec('orientation_noise_std', 0.0, 'Std of the random rotation (per axis) applied '
@@ -49,33 +70,80 @@ SPECS = [
 ]
 
 
+class DelayedTracker:
+    """A tracker's timing: capture at a rate, lose some frames, deliver the rest late."""
+
+    def __init__(self, rate_hz: float, delay: float, stamp_at_capture: bool, dropout: float,
+                 rng: np.random.Generator):
+        self.period_ns = int(round(1e9 / rate_hz))
+        self.delay_ns = int(round(delay * 1e9))
+        self.stamp_at_capture = stamp_at_capture
+        self.dropout = dropout
+        self.rng = rng
+        self._next_ns = None
+        self._in_flight: deque = deque()     # (delivery ns, capture ns, pose)
+
+    def tick(self, now_ns: int, observe: Callable[[], np.ndarray],
+             slack_ns: int = 0) -> List[Tuple[int, object]]:
+        """Capture when due (within slack_ns); return the frames (stamp ns, pose) delivered."""
+        if self._next_ns is None or now_ns - self._next_ns > self.period_ns:
+            self._next_ns = now_ns           # first tick, or the clock stalled or jumped
+        if now_ns >= self._next_ns - slack_ns:
+            self._next_ns += self.period_ns
+            pose = observe()
+            if self.rng.random() >= self.dropout:
+                self._in_flight.append((now_ns + self.delay_ns, now_ns, pose))
+        delivered = []
+        while self._in_flight and self._in_flight[0][0] <= now_ns:
+            delivery, capture, pose = self._in_flight.popleft()
+            delivered.append((capture if self.stamp_at_capture else delivery, pose))
+        return delivered
+
+
 class SimArm(Node):
     """The simulated robot node."""
 
     def __init__(self, **kwargs):
         super().__init__('sim_arm', **kwargs)
-        self.params = declare_parameters(self, SPECS)
+        self.params = p = declare_parameters(self, SPECS)
         try:
-            self.robot = load_robot(self.params['robot'])
+            self.robot = load_robot(p['robot'])
         except (ValueError, OSError) as exc:
             raise ParameterError(f'parameter robot: {exc}') from None
+        clash = sorted(set(p['extra_joints']) & set(self.robot.joint_names))
+        if clash:
+            raise ParameterError(f'parameter extra_joints: {clash} are joints of the arm')
         self.joints = JointMap(self.robot.joint_names)
-        self.true_robot = self._deformed(self.params['tool_offset'],
-                                         self.params['encoder_offset'])
-        self.rng = np.random.default_rng(self.params['seed'])
+        self.true_robot = self._deformed(p['tool_offset'], p['encoder_offset'])
+        self.rng = np.random.default_rng(p['seed'])
         self.q = (self.robot.lower + self.robot.upper) / 2.0
         self.target = self.q.copy()
         self.rejected = {}
-        self.dt = 1.0 / self.params['rate_hz']
+        self.tracker = None
+        if p['tracker_rate_hz'] > 0:
+            self.tracker = DelayedTracker(p['tracker_rate_hz'], p['tracker_delay'],
+                                          p['tracker_stamp'] == 'capture',
+                                          p['tracker_dropout'], self.rng)
+        # One simulation tick serves both devices, at the faster one's rate.
+        self.dt = 1.0 / max(p['joint_state_rate_hz'], p['tracker_rate_hz'])
+        self.joint_period_ns = int(round(1e9 / p['joint_state_rate_hz']))
+        # A tick is due when it is within half a tick of its time: timer jitter must not
+        # skip one (at equal rates every tick publishes).
+        self.slack_ns = int(self.dt * 0.5e9)
+        self._next_joint_ns = None
         self.joint_pub = self.create_publisher(JointState, 'joint_states', qos.SAMPLES)
         self.pose_pub = self.create_publisher(PoseStamped, 'end_effector_pose', qos.SAMPLES)
         self.answer_pub = self.create_publisher(PoseArray, '~/fk_answer', qos.QUERY)
         self.create_subscription(JointState, 'joint_command', self._on_command, qos.COMMAND)
+        self.create_subscription(JointTrajectory, 'joint_trajectory', self._on_trajectory,
+                                 qos.COMMAND)
         self.create_subscription(JointTrajectory, '~/fk_query', self._on_query, qos.QUERY)
         on_set_parameters(self, SPECS, self._apply)
         self.create_timer(self.dt, self._tick)
+        tracker = (f'tracker {p["tracker_rate_hz"]:g} Hz, {p["tracker_delay"] * 1e3:g} ms late'
+                   if self.tracker else 'a pose with every joint state')
         self.get_logger().info(f'{self.robot.name}: {self.robot.n} joints at '
-                               f'{self.params["rate_hz"]:g} Hz')
+                               f'{p["joint_state_rate_hz"]:g} Hz, {tracker}')
 
     def _deformed(self, tool, encoder):
         """Return the true robot under a deformation; ValueError when it does not fit."""
@@ -104,15 +172,36 @@ class SimArm(Node):
         self.get_logger().warning(f'ignored {what} ({exc}); {self.rejected[key]} so far',
                                   throttle_duration_sec=1.0)
 
-    def _on_command(self, msg: JointState) -> None:
+    def _set_target(self, what: str, names, positions) -> None:
         try:
-            q = self.joints.joint_state(msg)
+            q = self.joints.positions(names, positions)
             if np.any(q < self.robot.lower - 1e-9) or np.any(q > self.robot.upper + 1e-9):
                 raise InvalidMessage('out_of_range', f'{q.tolist()} outside the joint ranges')
         except InvalidMessage as exc:
-            self._reject('joint_command', exc)
+            self._reject(what, exc)
             return
         self.target = q
+
+    def _on_command(self, msg: JointState) -> None:
+        self._set_target('joint_command', msg.name, msg.position)
+
+    def _on_trajectory(self, msg: JointTrajectory) -> None:
+        # The arm moves at max_joint_velocity: only where the trajectory ends matters.
+        if not msg.points:
+            self._reject('joint_trajectory', InvalidMessage('no_points', 'empty trajectory'))
+            return
+        self._set_target('joint_trajectory', msg.joint_names, msg.points[-1].positions)
+
+    def _observe(self) -> np.ndarray:
+        T = add_pose_noise(self.true_robot.fk(self.q[None]), self.params['position_noise_std'],
+                           self.params['orientation_noise_std'], self.rng)
+        return T[0]
+
+    def _publish_pose(self, stamp_ns: int, T: np.ndarray) -> None:
+        pose = PoseStamped(pose=pose_msgs_from_matrices(T[None])[0])
+        pose.header.stamp = stamp_from_ns(stamp_ns)
+        pose.header.frame_id = self.params['base_frame']
+        self.pose_pub.publish(pose)
 
     def _tick(self) -> None:
         step = self.params['max_joint_velocity'] * self.dt
@@ -121,16 +210,21 @@ class SimArm(Node):
             self.q = self.target.copy()
         else:
             self.q = self.q + np.clip(delta, -step, step)
-        T = add_pose_noise(self.true_robot.fk(self.q[None]), self.params['position_noise_std'],
-                           self.params['orientation_noise_std'], self.rng)
-        stamp = self.get_clock().now().to_msg()
-        joints = JointState(name=self.robot.joint_names, position=self.q.tolist())
-        joints.header.stamp = stamp
-        pose = PoseStamped(pose=pose_msgs_from_matrices(T)[0])
-        pose.header.stamp = stamp
-        pose.header.frame_id = self.params['base_frame']
-        self.joint_pub.publish(joints)
-        self.pose_pub.publish(pose)
+        now = self.get_clock().now().nanoseconds
+        if self._next_joint_ns is None or now - self._next_joint_ns > self.joint_period_ns:
+            self._next_joint_ns = now                # first tick, or the clock stalled
+        if now >= self._next_joint_ns - self.slack_ns:
+            self._next_joint_ns += self.joint_period_ns
+            extra = self.params['extra_joints']
+            joints = JointState(name=self.robot.joint_names + extra,
+                                position=self.q.tolist() + [0.0] * len(extra))
+            joints.header.stamp = stamp_from_ns(now)
+            self.joint_pub.publish(joints)
+            if self.tracker is None:
+                self._publish_pose(now, self._observe())
+        if self.tracker is not None:
+            for stamp, T in self.tracker.tick(now, self._observe, self.slack_ns):
+                self._publish_pose(stamp, T)
 
     def _on_query(self, msg: JointTrajectory) -> None:
         try:
