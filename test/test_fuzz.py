@@ -69,7 +69,9 @@ def test_joint_state_is_mapped_or_refused(msg_names, values):
         assert exc.reason and exc.detail
         return
     assert q.shape == (5,) and np.all(np.isfinite(q))
-    assert sorted(msg_names) == sorted(NAMES)
+    # Every joint of ours named once, others (a gripper, a second arm) ignored.
+    assert all(msg_names.count(n) == 1 for n in NAMES)
+    np.testing.assert_array_equal(q, [values[msg_names.index(n)] for n in NAMES])
 
 
 def pose_msg(position, quat, frame='base'):
