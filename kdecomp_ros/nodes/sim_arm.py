@@ -35,7 +35,7 @@ from ..ros.params import (as_float, as_float_list, as_int, as_str, as_str_list,
 from ..ros.spin import run_node
 from ..ros.validation import InvalidMessage, JointMap
 
-__all__ = ['SPECS', 'SimArm', 'main']
+__all__ = ['DelayedTracker', 'SPECS', 'SimArm', 'main']
 
 SPECS = [
     ParamSpec('robot', 'paper5', 'Robot preset name (config/robots) or path to a robot YAML '
@@ -86,7 +86,7 @@ class DelayedTracker:
     def tick(self, now_ns: int, observe: Callable[[], np.ndarray],
              slack_ns: int = 0) -> List[Tuple[int, object]]:
         """Capture when due (within slack_ns); return the frames (stamp ns, pose) delivered."""
-        if self._next_ns is None or now_ns - self._next_ns > self.period_ns:
+        if self._next_ns is None or abs(now_ns - self._next_ns) > self.period_ns:
             self._next_ns = now_ns           # first tick, or the clock stalled or jumped
         if now_ns >= self._next_ns - slack_ns:
             self._next_ns += self.period_ns
@@ -119,18 +119,14 @@ class SimArm(Node):
         self.q = (self.robot.lower + self.robot.upper) / 2.0
         self.target = self.q.copy()
         self.rejected = {}
-        self.tracker = None
-        if p['tracker_rate_hz'] > 0:
-            self.tracker = DelayedTracker(p['tracker_rate_hz'], p['tracker_delay'],
-                                          p['tracker_stamp'] == 'capture',
-                                          p['tracker_dropout'], self.rng)
+        self.tracker = DelayedTracker(p['tracker_rate_hz'], p['tracker_delay'],
+                                      p['tracker_stamp'] == 'capture', p['tracker_dropout'],
+                                      self.rng) if p['tracker_rate_hz'] > 0 else None
         # One simulation tick serves both devices, at the faster one's rate.
         self.dt = 1.0 / max(p['joint_state_rate_hz'], p['tracker_rate_hz'])
         self.joint_period_ns = int(round(1e9 / p['joint_state_rate_hz']))
-        # A tick is due when it is within half a tick of its time: timer jitter must not
-        # skip one (at equal rates every tick publishes).
-        self.slack_ns = int(self.dt * 0.5e9)
-        self._next_joint_ns = None
+        # A tick is due within half a tick of its time: timer jitter must not skip one.
+        self.slack_ns, self._next_joint_ns = int(self.dt * 0.5e9), None
         self.joint_pub = self.create_publisher(JointState, 'joint_states', qos.SAMPLES)
         self.pose_pub = self.create_publisher(PoseStamped, 'end_effector_pose', qos.SAMPLES)
         self.answer_pub = self.create_publisher(PoseArray, '~/fk_answer', qos.QUERY)
@@ -203,6 +199,17 @@ class SimArm(Node):
         pose.header.frame_id = self.params['base_frame']
         self.pose_pub.publish(pose)
 
+    def _joint_is_due(self, now: int) -> bool:
+        """Tell whether the driver publishes on this tick (every tick when it sets the pace)."""
+        if self.params['joint_state_rate_hz'] >= self.params['tracker_rate_hz']:
+            return True
+        if self._next_joint_ns is None or abs(now - self._next_joint_ns) > self.joint_period_ns:
+            self._next_joint_ns = now                # first tick, or the clock stalled or jumped
+        if now < self._next_joint_ns - self.slack_ns:
+            return False
+        self._next_joint_ns += self.joint_period_ns
+        return True
+
     def _tick(self) -> None:
         step = self.params['max_joint_velocity'] * self.dt
         delta = self.target - self.q
@@ -211,10 +218,7 @@ class SimArm(Node):
         else:
             self.q = self.q + np.clip(delta, -step, step)
         now = self.get_clock().now().nanoseconds
-        if self._next_joint_ns is None or now - self._next_joint_ns > self.joint_period_ns:
-            self._next_joint_ns = now                # first tick, or the clock stalled
-        if now >= self._next_joint_ns - self.slack_ns:
-            self._next_joint_ns += self.joint_period_ns
+        if self._joint_is_due(now):
             extra = self.params['extra_joints']
             joints = JointState(name=self.robot.joint_names + extra,
                                 position=self.q.tolist() + [0.0] * len(extra))
