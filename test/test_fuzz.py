@@ -72,7 +72,9 @@ def test_joint_state_is_mapped_or_refused(msg_names, values):
         assert exc.reason and exc.detail
         return
     assert q.shape == (5,) and np.all(np.isfinite(q))
-    assert sorted(msg_names) == sorted(NAMES)
+    # Every joint of ours named once, others (a gripper, a second arm) ignored.
+    assert all(msg_names.count(n) == 1 for n in NAMES)
+    np.testing.assert_array_equal(q, [values[msg_names.index(n)] for n in NAMES])
 
 
 def pose_msg(position, quat, frame='base'):
@@ -359,7 +361,7 @@ def test_random_flood_through_the_live_learner(tmp_path):
     group = ProcessGroup(allocate_domain_id(), tmp_path)
     client = None
     try:
-        group.start('sim_arm', {'rate_hz': 20.0},
+        group.start('sim_arm', {'joint_state_rate_hz': 20.0},
                     remap={'joint_states': 'sim/joint_states',
                            'end_effector_pose': 'sim/end_effector_pose'})
         group.start('learner', {'model_path': str(tmp_path / 'model.npz'),

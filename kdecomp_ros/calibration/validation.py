@@ -8,7 +8,7 @@ Messages are read by field name only (calibration.fields), so live rclpy message
 messages deserialised from a bag are checked alike.
 """
 
-from typing import Callable, Dict, Sequence
+from typing import Callable, Dict, Optional, Sequence
 
 import numpy as np
 
@@ -40,11 +40,14 @@ class JointMap:
         self.names = list(names)
         self.index: Dict[str, int] = {n: i for i, n in enumerate(self.names)}
 
-    def positions(self, names: Sequence[str], values: Sequence[float]) -> np.ndarray:
+    def select(self, names: Sequence[str], values: Sequence[float]) -> Optional[np.ndarray]:
         """
-        Return positions in the node's joint order from (names, values), or InvalidMessage.
+        Return the node's joints in its order from (names, values); None when none is named.
 
-        Requires exactly the known joints, each once, with one finite value per name.
+        Other joints in the message are ignored: a driver publishes every joint it has
+        (gripper fingers, a second arm) in one joint_states.  A message naming some of the
+        node's joints but not all is refused (`missing_names`), as is one naming a joint twice
+        or whose lengths disagree; only the node's own joints must be finite.
         """
         names = list(names)
         if len(values) != len(names):
@@ -52,16 +55,28 @@ class JointMap:
                                  f'{len(names)} names but {len(values)} positions')
         if len(set(names)) != len(names):
             raise InvalidMessage('duplicate_names', f'names {names} repeat a joint')
-        unknown = [n for n in names if n not in self.index]
-        if unknown:
-            raise InvalidMessage('unknown_names', f'unknown joints {unknown}')
-        if len(names) != len(self.names):
-            missing = [n for n in self.names if n not in names]
+        where = {n: i for i, n in enumerate(names) if n in self.index}
+        if not where:
+            return None
+        if len(where) != len(self.names):
+            missing = [n for n in self.names if n not in where]
             raise InvalidMessage('missing_names', f'missing joints {missing}')
-        q = np.empty(len(self.names))
-        q[[self.index[n] for n in names]] = np.asarray(values, dtype=float)
+        q = np.asarray(values, dtype=float)[[where[n] for n in self.names]]
         if not np.all(np.isfinite(q)):
             raise InvalidMessage('non_finite', f'non-finite joint positions {q.tolist()}')
+        return q
+
+    def positions(self, names: Sequence[str], values: Sequence[float]) -> np.ndarray:
+        """
+        Return positions in the node's joint order from (names, values), or InvalidMessage.
+
+        As `select`, but a message naming none of the node's joints is refused
+        (`no_known_names`): for commands and queries, which are addressed to this node.
+        """
+        q = self.select(names, values)
+        if q is None:
+            raise InvalidMessage('no_known_names', f'none of the joints {self.names} in '
+                                 f'{list(names)}')
         return q
 
     def joint_state(self, msg) -> np.ndarray:
