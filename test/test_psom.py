@@ -52,6 +52,30 @@ def test_mixed_grid_reproduces_nodes_and_contracts_in_batches(monkeypatch):
     assert np.allclose(one_by_one, whole, atol=1e-12)
 
 
+def _reference_predict(psom, x):
+    """Evaluate the PSOM by its definition: sum over nodes of prod_j L_j(x_j) times w."""
+    bases = [lagrange_basis(nodes, x[:, j]) for j, nodes in enumerate(psom.nodes)]
+    letters = 'abcdefghij'[:len(bases)]
+    spec = ','.join(f'n{c}' for c in letters) + f',{letters}k->nk'
+    return np.einsum(spec, *bases, psom.weights).reshape(-1, 3, 4)
+
+
+@pytest.mark.parametrize('grid', [[5, 5, 5], [2, 3, 5], [1, 4, 2], [6]])
+def test_fast_evaluation_equals_the_definition(grid, monkeypatch):
+    """The batched and the one-configuration paths equal the plain formula to 1e-12."""
+    robot = load_robot('paper5')
+    k = len(grid)
+    psom = PSOM(robot.lower[:k], robot.upper[:k], grid)
+    psom.weights = np.random.default_rng(5).normal(size=psom.weights.shape)
+    x = np.random.default_rng(6).uniform(psom.lower, psom.upper, size=(300, k))
+    x[0] = psom.training_inputs()[-1]          # exactly on a node as well
+    want = _reference_predict(psom, x)
+    assert np.abs(psom.predict(x)[:, :3] - want).max() < 1e-12
+    one_by_one = np.stack([psom.predict(xi[None])[0] for xi in x[:30]])
+    assert np.abs(one_by_one[:, :3] - want[:30]).max() < 1e-12
+    monkeypatch.setattr('kdecomp_ros.core.psom._BATCH_ELEMENTS', 64)   # many small batches
+    assert np.abs(psom.predict(x)[:, :3] - want).max() < 1e-12
+
 def test_derivative_matches_finite_differences():
     _, psom = _trained([4, 3, 5])
     x = np.random.default_rng(1).uniform(psom.lower, psom.upper, size=(10, 3))

@@ -92,9 +92,15 @@ class Decomposition:
         return self.chains[0].kind
 
     def chain_outputs(self, q: np.ndarray) -> List[np.ndarray]:
-        """Orthonormalised outputs N_j(q_j), each (N, 4, 4)."""
+        """
+        Return the orthonormalised outputs N_j(q_j), each (N, 4, 4).
+
+        The raw outputs are orthonormalised in one stacked call: for the one configuration
+        of a joint state, Gram-Schmidt's numpy call overhead then comes once, not d times.
+        """
         q = np.atleast_2d(np.asarray(q, dtype=float))
-        return [gram_schmidt(c.predict(q[:, s])) for c, s in zip(self.chains, self.slices)]
+        raw = np.stack([c.predict(q[:, s]) for c, s in zip(self.chains, self.slices)])
+        return list(gram_schmidt(raw))
 
     def predict(self, q: np.ndarray) -> np.ndarray:
         """Learned forward kinematics (N, 4, 4) = N1(q1) ... Nd(qd) (eq. 8)."""

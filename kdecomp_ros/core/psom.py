@@ -88,6 +88,71 @@ def lagrange_basis_derivative(nodes: np.ndarray, x: np.ndarray) -> np.ndarray:
     return out
 
 
+def _stack_axes(nodes: list, inv_diff: list) -> tuple:
+    """
+    Pad the axes of a grid to one (k, m) node table, m = the largest axis.
+
+    Returns (nodes, inverse differences (k, m, m), unit (k, m, m), mask (k, m), shift (k, m),
+    weights (k, m)) for the two evaluations below.  In the product form `unit` is 1 on the
+    diagonal and in every padded row or column and the padded inverse differences are 0;
+    in the prefix form x * mask + shift is x - node, and exactly 1 where padded; weights are
+    the barycentric 1 / prod_{c != a} (x_a - x_c).  So padding never changes a real value.
+    """
+    k, m = len(nodes), max(len(n) for n in nodes)
+    table, inv, unit = np.zeros((k, m)), np.zeros((k, m, m)), np.ones((k, m, m))
+    mask, weights = np.zeros((k, m)), np.zeros((k, m))
+    for j, (axis, axis_inv) in enumerate(zip(nodes, inv_diff)):
+        g = len(axis)
+        table[j, :g] = axis
+        inv[j, :g, :g] = axis_inv
+        unit[j, :g, :g] = np.eye(g)
+        mask[j, :g] = 1.0
+        differences = axis[:, None] - axis[None, :] + np.eye(g)
+        weights[j, :g] = 1.0 / differences.prod(axis=1)
+    shift = (1.0 - mask) - table * mask
+    arrays = (table, inv, unit, mask, shift, weights)
+    for array in arrays:
+        array.setflags(write=False)
+    return arrays
+
+
+def _basis_table(x: np.ndarray, stacked: tuple) -> np.ndarray:
+    """
+    Lagrange bases of every joint at inputs x (k,) or (N, k) on a padded table: (..., k, m).
+
+    One configuration: the product of ratios of `lagrange_basis` (3 numpy calls).  A batch:
+    the same polynomial as barycentric weight * prefix product * suffix product of the
+    differences x - x_c, O(m) instead of O(m^2) per value (2-3x faster for 1000 queries;
+    equal to ~1e-16).  Both are exact at the nodes (a zero factor kills every other basis).
+    """
+    nodes, inv_diff, unit, mask, shift, weights = stacked
+    if x.ndim == 1:
+        return ((x[:, None, None] - nodes[:, None, :]) * inv_diff + unit).prod(axis=-1)
+    differences = x[..., None] * mask + shift
+    prefix, suffix = np.ones(differences.shape), np.ones(differences.shape)
+    np.cumprod(differences[..., :-1], axis=-1, out=prefix[..., 1:])
+    np.cumprod(differences[..., :0:-1], axis=-1, out=suffix[..., -2::-1])
+    return prefix * suffix * weights
+
+
+def _balanced_split(grid: tuple) -> int:
+    """Return how many leading joints to contract first: lead and rest nodes near sqrt(size)."""
+    leads = np.cumprod(grid)[:-1]
+    if not len(leads):
+        return len(grid)            # one joint: everything is lead
+    return int(np.argmin(np.abs(np.log(leads) - np.log(np.prod(grid)) / 2))) + 1
+
+
+def _tensor_rows(bases: list, n: int = 0) -> np.ndarray:
+    """Tensor-product basis per query, (n, prod of sizes), C order of the weights; no bases: 1."""
+    if not bases:
+        return np.ones((n, 1))
+    out = bases[0]
+    for b in bases[1:]:
+        out = (out[:, :, None] * b[:, None, :]).reshape(len(out), -1)
+    return out
+
+
 class PSOM:
     """A PSOM over k joints with `grid[i]` nodes along joint i."""
 
@@ -105,6 +170,8 @@ class PSOM:
         self.nodes = [grid_nodes(lo, hi, g, spacing)
                       for lo, hi, g in zip(self.lower, self.upper, self.grid)]
         self._inv_diff = [_inverse_differences(nodes) for nodes in self.nodes]
+        self._stacked = _stack_axes(self.nodes, self._inv_diff)
+        self._split = _balanced_split(self.grid)
         self.weights = np.zeros(self.grid + (12,))
         self.weights[..., [0, 5, 10]] = 1.0     # identity until trained
         self._last_basis = (None, None, None)
@@ -141,9 +208,22 @@ class PSOM:
         weights[flat] = flatten_poses(np.asarray(T, dtype=float))
 
     def _bases(self, q: np.ndarray, derivative_joint: int = -1) -> list:
-        return [lagrange_basis_derivative(nodes, q[:, j]) if j == derivative_joint
-                else lagrange_basis(nodes, q[:, j], inv)
-                for j, (nodes, inv) in enumerate(zip(self.nodes, self._inv_diff))]
+        """
+        Return the per-joint bases at inputs q (N, k): a list of (N, grid[j]) arrays.
+
+        All joints are evaluated together on the padded node table (see `_stack_axes`): a
+        few numpy calls instead of a few per joint, as per-call overhead dominates the one
+        configuration of a joint state.  `derivative_joint` gets the basis derivative.
+        """
+        if len(q) == 1:
+            table = _basis_table(q[0], self._stacked)[None]
+        else:
+            table = _basis_table(q, self._stacked)
+        bases = [table[:, j, :g] for j, g in enumerate(self.grid)]
+        if derivative_joint >= 0:
+            bases[derivative_joint] = lagrange_basis_derivative(self.nodes[derivative_joint],
+                                                                q[:, derivative_joint])
+        return bases
 
     def _tensor_basis(self, q: np.ndarray):
         """
@@ -164,19 +244,27 @@ class PSOM:
         return self._last_basis[1], self._last_basis[2]
 
     def _contract(self, bases: list) -> np.ndarray:
-        """Contract the weights with per-joint bases one joint at a time, in query batches."""
+        """
+        Contract the weights with per-joint bases, (N, 12), in query batches.
+
+        The weights are viewed as a (lead, rest * 12) matrix, lead = the nodes of the first
+        `_split` joints: one BLAS product with the leading tensor basis, then one batched
+        (1 x rest) @ (rest x 12) product with the remaining tensor basis.  Balancing lead
+        and rest keeps both steps large and few (a joint-by-joint contraction makes k - 1
+        batched products of tiny matrices).
+        """
         n = bases[0].shape[0]
-        per_query = max(self.size // self.grid[0], 1) * 12
-        step = max(1, _BATCH_ELEMENTS // per_query)
-        flat_w = self.weights.reshape(self.grid[0], -1)
+        lead = int(np.prod(self.grid[:self._split]))
+        rest = self.size // lead
+        step = max(1, _BATCH_ELEMENTS // (rest * 13 + lead))
+        flat_w = self.weights.reshape(lead, rest * 12)
         out = np.empty((n, 12))
         for start in range(0, n, step):
             sl = slice(start, start + step)
-            acc = bases[0][sl] @ flat_w                       # (n, rest of the grid * 12)
-            for b, m in zip(bases[1:], self.grid[1:]):
-                # A batched (1 x m) @ (m x rest) product per query: BLAS, not einsum loops.
-                acc = (b[sl][:, None, :] @ acc.reshape(len(acc), m, -1))[:, 0]
-            out[sl] = acc
+            head = _tensor_rows([b[sl] for b in bases[:self._split]])
+            acc = (head @ flat_w).reshape(len(head), rest, 12)
+            tail = _tensor_rows([b[sl] for b in bases[self._split:]], len(head))
+            out[sl] = (tail[:, None, :] @ acc)[:, 0]
         return out
 
     def predict(self, q: np.ndarray) -> np.ndarray:
