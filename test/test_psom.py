@@ -76,6 +76,7 @@ def test_fast_evaluation_equals_the_definition(grid, monkeypatch):
     monkeypatch.setattr('kdecomp_ros.core.psom._BATCH_ELEMENTS', 64)   # many small batches
     assert np.abs(psom.predict(x)[:, :3] - want).max() < 1e-12
 
+
 def test_derivative_matches_finite_differences():
     _, psom = _trained([4, 3, 5])
     x = np.random.default_rng(1).uniform(psom.lower, psom.upper, size=(10, 3))
