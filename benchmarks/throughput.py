@@ -1,30 +1,43 @@
 """
-Throughput of the learner node: sim_arm at a high rate, learner learning in `concurrent`.
+Driver rates: today's learner on a driver + tracker load, beside raw rclpy on the same load.
 
-Starts sim_arm (paper5, default 1 kHz, the arm wandering between random targets) and a
-learner that loads a model trained offline with the core, lets it learn online for
-`--seconds`, and prints: the fraction of published samples answered (each is predicted, then
-learned), the samples learned, the p50/p99 latency
-from a pose's stamp to the reception of its `~/predicted_pose` by a third process, and the
-learner's CPU use.  Not a test: numbers depend on the machine and its load.
+The load is benchmarks/driver_load.py (joint_states and end_effector_pose on their own
+schedules and stamps, the poses a few ms behind; paper5 on a smooth trajectory).  Each row
+runs twice in turn: once with the raw rclpy echo of benchmarks/raw_probe.py, once with the
+learner (a model trained offline by the core, mode concurrent) and the evaluator and the
+recorder running.  A third process (this one) receives the answers on `predicted_pose`.
 
-    .venv/bin/python benchmarks/throughput.py [--rate 1000] [--seconds 10]
+Reported per target: joint states answered (% of those sent in the window), latency from
+a joint state's stamp to the reception of its answer (p50 / p99), poses learned (% of the
+poses sent: with async stamps and today's identical-stamp pairing that is 0; it becomes
+meaningful with pairing by time), CPU of the answering processes (% of one core), and the
+ratio learner / raw.  The driver's own lateness (p99) is printed too: it is part of every
+latency.  Not a test: numbers depend on the machine and its load.
+
+    .venv/bin/python benchmarks/throughput.py [--loads 1k,4k,8robots] [--seconds 10]
+        [--executor single|events] [--targets raw,learner]
 """
 
 import argparse
+from dataclasses import dataclass
 from pathlib import Path
+import struct
 import sys
 import tempfile
 import threading
 import time
+from typing import Dict, List
 
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 import psutil
-from sensor_msgs.msg import JointState
+import rclpy
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'test'))
-from graph_helpers import (allocate_domain_id, GraphClient, NodeGroup,  # noqa: E402, I100
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / 'test'))
+from graph_helpers import (allocate_domain_id, GraphClient, NodeGroup, PYTHON,  # noqa: E402, I100
                            status_values)
 from kdecomp_ros.core.arm import SimulatedArm  # noqa: E402
 from kdecomp_ros.core.factory import make_decomposition  # noqa: E402
@@ -32,85 +45,260 @@ from kdecomp_ros.core.model_io import save_model  # noqa: E402
 from kdecomp_ros.core.robot import load_robot  # noqa: E402
 from kdecomp_ros.core.training import fit_offline  # noqa: E402
 from kdecomp_ros.ros import qos  # noqa: E402
-from kdecomp_ros.ros.conversions import stamp_ns  # noqa: E402
+
+BENCH = Path(__file__).resolve().parent
+WARMUP = 3.0            # s of load before the measured window (discovery, first samples)
+DRAIN = 2.0             # s after the load for answers still queued (they count, late)
 
 
-def learned(client) -> int:
-    """Return samples_learned from a fresh learner status."""
-    return int(status_values(client.wait_for_status('learner: learner', timeout=10))
-               ['samples_learned'])
+@dataclass
+class Load:
+    """A row of the table: per-robot rates and the number of robots (namespaces)."""
+
+    name: str
+    joint_rate: float
+    pose_rate: float
+    robots: int
+
+
+LOADS = {'1k': Load('1 kHz joints + 250 Hz tracker', 1000.0, 250.0, 1),
+         '4k': Load('4 kHz joints + 250 Hz tracker (overload)', 4000.0, 250.0, 1),
+         '8robots': Load('8 robots x (125 Hz joints + 60 Hz tracker)', 125.0, 60.0, 8)}
+
+
+def namespaces(load: Load) -> List[str]:
+    """Return the namespace of each robot ('' for a single robot at the root)."""
+    return [''] if load.robots == 1 else [f'robot{i}' for i in range(load.robots)]
+
+
+def _topic(ns: str, name: str) -> str:
+    return f'/{ns}/{name}' if ns else f'/{name}'
+
+
+class AnswerProbe:
+    """
+    Receive the answers as cheaply as rclpy allows: raw CDR, EventsExecutor, own thread.
+
+    Deserialising every answer in Python under the SingleThreadedExecutor made this
+    receiving process, not the node measured, the bottleneck at 4 kHz.  The callback only
+    keeps the bytes and the receive time; the stamps are read from the CDR afterwards.
+    """
+
+    def __init__(self, domain_id: int, topics: List[str]):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = Node('rates_answer_probe', context=self.context)
+        self.received: Dict[str, list] = {t: [] for t in topics}
+        for topic in topics:
+            self.node.create_subscription(
+                PoseStamped, topic, lambda raw, t=topic: self.received[t].append(
+                    (raw, time.time_ns())), qos.SAMPLES, raw=True)
+        self.executor = EventsExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while not self._stop.is_set():
+            self.executor.spin_once(timeout_sec=0.1)
+
+    def answers(self, topic: str) -> List[tuple]:
+        """Return (stamp ns, receive ns) of every answer on `topic`."""
+        out = []
+        for raw, received in self.received[topic]:
+            sec, nanosec = struct.unpack_from('<iI', raw, 4)   # after the CDR header
+            out.append((sec * 1_000_000_000 + nanosec, received))
+        return out
+
+    def close(self) -> None:
+        """
+        Stop receiving.
+
+        The spinning thread stops first: EventsExecutor.shutdown() or a context shutdown
+        (which calls the executor's wake()) from another thread hangs while it spins.
+        """
+        self._stop.set()
+        self._thread.join()
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+class _Sampler:
+    """CPU seconds of some processes and the learner's status, sampled every 0.25 s."""
+
+    def __init__(self, pids: List[int], client: GraphClient, status: str):
+        self.procs = [psutil.Process(pid) for pid in pids]
+        self.client, self.status = client, status
+        self.samples = []                 # (time ns, cpu s, samples_learned or None)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(0.25):
+            cpu = sum(p.cpu_times().user + p.cpu_times().system for p in self.procs)
+            latest = self.client.latest(self.status) if self.status else None
+            learned = int(status_values(latest)['samples_learned']) if latest else None
+            self.samples.append((time.time_ns(), cpu, learned))
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def between(self, start: int, end: int):
+        """Return (CPU % of one core, samples learned) between two times (ns)."""
+        inside = [s for s in self.samples if start <= s[0] <= end]
+        if len(inside) < 2:
+            return float('nan'), None
+        first, last = inside[0], inside[-1]
+        cpu = 100 * (last[1] - first[1]) / ((last[0] - first[0]) / 1e9)
+        learned = (last[2] - first[2]) if first[2] is not None and last[2] is not None \
+            else None
+        return cpu, learned
+
+
+def _start_target(group: NodeGroup, target: str, executor: str, ns: str, tmp: Path,
+                  model: Path) -> list:
+    """Start the answering processes of one robot; return the handles whose CPU counts."""
+    remap = {'__ns': f'/{ns}'} if ns else {}
+    if target == 'raw':
+        return [group.start(PYTHON, remap=remap,
+                            extra_args=[str(BENCH / 'raw_probe.py'), '--executor', executor])]
+    params = {'model_path': str(model), 'mode': 'concurrent'}
+    if executor == 'events':
+        learner = group.start(PYTHON, params, remap=remap,
+                              extra_args=[str(BENCH / 'events_learner.py')])
+    else:
+        learner = group.start('kdecomp_ros.nodes.learner', params, remap=remap)
+    group.start('kdecomp_ros.nodes.evaluator', remap=remap)
+    group.start('kdecomp_ros.nodes.recorder', {'output': str(tmp / f'bag_{ns or "root"}')},
+                remap=remap)
+    return [learner]
+
+
+def run_once(load: Load, target: str, executor: str, seconds: float, model: Path) -> dict:
+    """Run one load against one target; return its row."""
+    tmp = Path(tempfile.mkdtemp(prefix=f'kdecomp_rates_{target}_'))
+    group = NodeGroup(allocate_domain_id(), tmp)
+    spaces = namespaces(load)
+    answer = 'raw_echo/predicted_pose' if target == 'raw' else 'learner/predicted_pose'
+    client = GraphClient(group.domain_id, 'rates_client')
+    probe = AnswerProbe(group.domain_id, [_topic(ns, answer) for ns in spaces])
+    sampler = None
+    try:
+        handles = [h for ns in spaces
+                   for h in _start_target(group, target, executor, ns, tmp, model)]
+        if target == 'learner':
+            client.wait_for_status('learner: learner', timeout=60)
+        else:
+            time.sleep(3.0)
+        sampler = _Sampler([h.proc.pid for h in handles], client,
+                           'learner: learner' if target == 'learner' and load.robots == 1
+                           else '')
+        stamps = tmp / 'stamps.npz'
+        driver = group.start(PYTHON, name='driver_load', extra_args=[
+            str(BENCH / 'driver_load.py'), '--joint-rate', str(load.joint_rate),
+            '--pose-rate', str(load.pose_rate), '--seconds', str(WARMUP + seconds),
+            '--namespaces', ','.join(spaces), '--stamps', str(stamps)])
+        driver.proc.wait(timeout=WARMUP + seconds + 120)
+        time.sleep(DRAIN)
+        sampler.stop()
+        if driver.proc.returncode != 0 or not stamps.exists():
+            raise RuntimeError(f'driver_load failed:\n{driver.log()}')
+        sent = np.load(stamps)
+    finally:
+        if sampler is not None:
+            sampler.stop()
+        probe.close()
+        client.close()
+        group.stop_all()
+    received = {ns: probe.answers(_topic(ns, answer)) for ns in spaces}
+    return _row(load, target, spaces, sent, received, sampler, seconds)
+
+
+def _row(load, target, spaces, sent, received, sampler, seconds) -> dict:
+    """Summarise one run over the measured window (the last `seconds` of the load)."""
+    published = answered = poses = 0
+    latency, late = [], []
+    start = end = None
+    for ns in spaces:
+        joints = sent[f'joint_{ns}']
+        start = int(joints[0] + WARMUP * 1e9) if start is None else start
+        end = int(joints[-1])
+        in_window = joints[joints >= start]
+        published += len(in_window)
+        late.extend(sent[f'late_{ns}'][joints >= start] / 1e6)
+        pose_stamps = sent[f'pose_{ns}']
+        poses += int(np.sum(pose_stamps >= start))
+        answers = {s: r for s, r in received[ns] if s >= start}
+        hits = np.isin(in_window, np.fromiter(answers, dtype=np.int64, count=len(answers)))
+        answered += int(hits.sum())
+        latency.extend((answers[s] - s) / 1e6 for s in in_window[hits])
+    cpu, learned = sampler.between(start, end)
+    lat = np.array(latency)
+    return {'load': load.name, 'target': target, 'sent_hz': published / seconds,
+            'answered_pct': 100 * answered / max(published, 1),
+            'p50_ms': np.percentile(lat, 50) if len(lat) else float('nan'),
+            'p99_ms': np.percentile(lat, 99) if len(lat) else float('nan'),
+            'poses': poses, 'learned': learned,
+            'cpu_pct': cpu, 'driver_late_p99_ms': float(np.percentile(late, 99))}
+
+
+def _fmt(value, spec: str) -> str:
+    if value is None or (isinstance(value, float) and np.isnan(value)):
+        return '-'
+    return format(value, spec)
+
+
+def table(rows: List[dict]) -> str:
+    """Format the rows as Markdown, each learner row followed by its ratio to raw."""
+    lines = ['| load | target | sent (joint states/s) | answered | latency p50 / p99 (ms) '
+             '| poses learned | CPU (% of a core) | driver late p99 (ms) |',
+             '|---|---|---:|---:|---:|---:|---:|---:|']
+    raw = {}
+    for r in rows:
+        learned = '-' if r['learned'] is None else (
+            f'{r["learned"]} of {r["poses"]} ({100 * r["learned"] / max(r["poses"], 1):.0f} %)')
+        lines.append(f'| {r["load"]} | {r["target"]} | {r["sent_hz"]:.0f} | '
+                     f'{r["answered_pct"]:.1f} % | {_fmt(r["p50_ms"], ".2f")} / '
+                     f'{_fmt(r["p99_ms"], ".2f")} | {learned} | {_fmt(r["cpu_pct"], ".0f")} | '
+                     f'{r["driver_late_p99_ms"]:.2f} |')
+        if r['target'].startswith('raw'):
+            raw[r['load']] = r
+        elif r['load'] in raw:
+            b = raw[r['load']]
+            answered = r['answered_pct'] / max(b['answered_pct'], 1e-9)
+            lines.append(f'| | ratio to raw | | {answered:.3f} | '
+                         f'{r["p50_ms"] / b["p50_ms"]:.1f}x / {r["p99_ms"] / b["p99_ms"]:.1f}x '
+                         f'| | {r["cpu_pct"] / b["cpu_pct"]:.1f}x | |')
+    return '\n'.join(lines)
 
 
 def main() -> int:
-    """Run the benchmark and print its table."""
+    """Run the requested loads and print the table."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--rate', type=float, default=1000.0, help='sim_arm rate_hz')
+    parser.add_argument('--loads', default='1k,4k,8robots',
+                        help=f'comma list of {", ".join(LOADS)}')
+    parser.add_argument('--targets', default='raw,learner')
+    parser.add_argument('--executor', choices=('single', 'events'), default='single')
     parser.add_argument('--seconds', type=float, default=10.0, help='measured window')
     args = parser.parse_args()
-    tmp = Path(tempfile.mkdtemp(prefix='kdecomp_bench_'))
+    tmp = Path(tempfile.mkdtemp(prefix='kdecomp_rates_model_'))
     robot = load_robot('paper5')
     decomp = make_decomposition('psom', robot.joint_names, robot.lower, robot.upper, 5)
     fit_offline(decomp, SimulatedArm(robot))
     save_model(tmp / 'model.npz', decomp)
-    group = NodeGroup(allocate_domain_id(), tmp)
-    group.start('kdecomp_ros.nodes.sim_arm', {'rate_hz': args.rate, 'max_joint_velocity': 1.0})
-    learner = group.start('kdecomp_ros.nodes.learner', {'model_path': str(tmp / 'model.npz'),
-                                                        'mode': 'concurrent'})
-    client = GraphClient(group.domain_id, 'benchmark_client')
-    lock = threading.Lock()
-    window = {'on': False, 'published': 0, 'latency': []}
-
-    def on_joints(msg):
-        with lock:
-            if window['on']:
-                window['published'] += 1
-
-    def on_predicted(msg):
-        now = client.node.get_clock().now().nanoseconds
-        with lock:
-            if window['on']:
-                window['latency'].append((now - stamp_ns(msg.header.stamp)) / 1e6)
-
-    node = client.node
-    node.create_subscription(JointState, 'joint_states', on_joints, qos.SAMPLES)
-    node.create_subscription(PoseStamped, 'learner/predicted_pose', on_predicted, qos.SAMPLES)
-    command = node.create_publisher(JointState, 'joint_command', qos.COMMAND)
-    rng = np.random.default_rng(0)
-    node.create_timer(0.5, lambda: command.publish(JointState(
-        name=robot.joint_names, position=robot.random_configurations(1, rng)[0].tolist())))
-    try:
-        client.wait_for_status('learner: learner', timeout=30)
-        time.sleep(3.0)                              # warm-up: discovery, first samples
-        process = psutil.Process(learner.proc.pid)
-        start_learned = learned(client)
-        process.cpu_percent(None)
-        with lock:
-            window['on'] = True
-        time.sleep(args.seconds)
-        with lock:
-            window['on'] = False
-        cpu = process.cpu_percent(None)
-        time.sleep(1.5)                              # let the learner drain its queue
-        end_learned = learned(client)
-    finally:
-        client.close()
-        group.stop_all()
-    latency = np.array(window['latency'])
-    # Every joint state the learner processes is answered on ~/predicted_pose before it is
-    # learned from, so answers / published (same window, same probe) is the fraction kept up
-    # with.  samples_learned comes from the 1 Hz status, so its window edges are +-1 s.
-    fraction = len(latency) / max(window['published'], 1)
-    rows = [('sim_arm rate (Hz)', f'{args.rate:g}'), ('window (s)', f'{args.seconds:g}'),
-            ('samples published', window['published']),
-            ('samples learned (status, +-1 s)', end_learned - start_learned),
-            ('fraction answered', f'{100 * fraction:.1f} %'),
-            ('predicted_pose received', len(latency)),
-            ('latency p50 (ms)', f'{np.percentile(latency, 50):.2f}' if len(latency) else '-'),
-            ('latency p99 (ms)', f'{np.percentile(latency, 99):.2f}' if len(latency) else '-'),
-            ('learner CPU (% of one core)', f'{cpu:.0f}')]
-    width = max(len(r[0]) for r in rows)
-    for key, value in rows:
-        print(f'{key:<{width}}  {value}')
+    rows = []
+    for key in args.loads.split(','):
+        for target in args.targets.split(','):
+            row = run_once(LOADS[key], target, args.executor, args.seconds, tmp / 'model.npz')
+            row['target'] = f'{target} ({args.executor})'
+            rows.append(row)
+            print(table(rows[-1:]), flush=True)
+    print()
+    print(table(rows))
     return 0
 
 
