@@ -9,7 +9,7 @@ deserialisation (what the executor's take does), validation, the throttled logge
 one-row arrays, the prediction, building and publishing the answer, the stream pairing,
 one learning step, and the whole callbacks.  Then the executors' own cost per message:
 a no-op subscription on a loopback publisher, drained by SingleThreadedExecutor.spin_once
-and by EventsExecutor.  Medians over `--messages` calls; ROS-free except for the rclpy
+and by EventsExecutor.  Fastest of five rounds of `--messages` calls; ROS-free except for the rclpy
 objects.  Also writes a cProfile of the joint-state callback to --profile (optional).
 
     .venv/bin/python benchmarks/message_path.py [--messages 3000] [--profile out.prof]
@@ -47,9 +47,13 @@ from sensor_msgs.msg import JointState
 
 
 def per_call_us(fn: Callable[[int], object], count: int) -> float:
-    """Return the median time of fn(i), i = 0..count-1, in us (three rounds, median)."""
+    """
+    Return the time per call of fn(i), i = 0..count-1, in us: the fastest of five rounds.
+
+    The fastest round is the one least stretched by other processes on a shared machine.
+    """
     rounds = []
-    for _ in range(3):
+    for _ in range(5):
         start = time.perf_counter()
         for i in range(count):
             fn(i)
@@ -169,7 +173,7 @@ def executor_cost(count: int) -> List[tuple]:
                     executor.spin_once(timeout_sec=0.1)
                 total += time.perf_counter() - start
             seconds.append(total / len(received) * 1e6)
-        rows.append((f'{label}: take + dispatch, no-op callback', float(np.median(seconds))))
+        rows.append((f'{label}: take + dispatch, no-op callback', float(np.min(seconds))))
         executor.shutdown()
         node.destroy_node()
     return rows
