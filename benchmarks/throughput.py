@@ -10,9 +10,9 @@ recorder running.  A third process (this one) receives the answers on `predicted
 Reported per target: joint states answered (% of those sent in the window), latency from
 a joint state's stamp to the reception of its answer (p50 / p99), poses learned (% of the
 poses sent: with async stamps and today's identical-stamp pairing that is 0; it becomes
-meaningful with pairing by time), CPU of the answering processes (% of one core), and the
-ratio learner / raw.  The driver's own lateness (p99) is printed too: it is part of every
-latency.  Not a test: numbers depend on the machine and its load.
+meaningful with pairing by time), CPU of the answering processes and of the evaluator +
+recorder (% of one core), and the ratio learner / raw.  The driver's own lateness (p99) is
+printed too: it is part of every latency.  Not a test: numbers depend on the machine and its load.
 
     .venv/bin/python benchmarks/throughput.py [--loads 1k,4k,8robots] [--seconds 10]
         [--executor single|events] [--targets raw,learner]
@@ -161,21 +161,21 @@ class _Sampler:
 
 def _start_target(group: NodeGroup, target: str, executor: str, ns: str, tmp: Path,
                   model: Path) -> list:
-    """Start the answering processes of one robot; return the handles whose CPU counts."""
+    """Start one robot's processes; return (the answering one, evaluator and recorder)."""
     remap = {'__ns': f'/{ns}'} if ns else {}
     if target == 'raw':
-        return [group.start(PYTHON, remap=remap,
-                            extra_args=[str(BENCH / 'raw_probe.py'), '--executor', executor])]
+        return [group.start(PYTHON, remap=remap, extra_args=[
+            str(BENCH / 'raw_probe.py'), '--executor', executor])], []
     params = {'model_path': str(model), 'mode': 'concurrent'}
     if executor == 'events':
         learner = group.start(PYTHON, params, remap=remap,
                               extra_args=[str(BENCH / 'events_learner.py')])
     else:
         learner = group.start('kdecomp_ros.nodes.learner', params, remap=remap)
-    group.start('kdecomp_ros.nodes.evaluator', remap=remap)
-    group.start('kdecomp_ros.nodes.recorder', {'output': str(tmp / f'bag_{ns or "root"}')},
-                remap=remap)
-    return [learner]
+    support = [group.start('kdecomp_ros.nodes.evaluator', remap=remap),
+               group.start('kdecomp_ros.nodes.recorder',
+                           {'output': str(tmp / f'bag_{ns or "root"}')}, remap=remap)]
+    return [learner], support
 
 
 def run_once(load: Load, target: str, executor: str, seconds: float, model: Path) -> dict:
@@ -186,10 +186,11 @@ def run_once(load: Load, target: str, executor: str, seconds: float, model: Path
     answer = 'raw_echo/predicted_pose' if target == 'raw' else 'learner/predicted_pose'
     client = GraphClient(group.domain_id, 'rates_client')
     probe = AnswerProbe(group.domain_id, [_topic(ns, answer) for ns in spaces])
-    sampler = None
+    sampler = support_sampler = None
     try:
-        handles = [h for ns in spaces
-                   for h in _start_target(group, target, executor, ns, tmp, model)]
+        started = [_start_target(group, target, executor, ns, tmp, model) for ns in spaces]
+        handles = [h for answering, _ in started for h in answering]
+        support = [h for _, others in started for h in others]
         if target == 'learner':
             client.wait_for_status('learner: learner', timeout=60)
         else:
@@ -197,6 +198,7 @@ def run_once(load: Load, target: str, executor: str, seconds: float, model: Path
         sampler = _Sampler([h.proc.pid for h in handles], client,
                            'learner: learner' if target == 'learner' and load.robots == 1
                            else '')
+        support_sampler = _Sampler([h.proc.pid for h in support], client, '')
         stamps = tmp / 'stamps.npz'
         driver = group.start(PYTHON, name='driver_load', extra_args=[
             str(BENCH / 'driver_load.py'), '--joint-rate', str(load.joint_rate),
@@ -205,17 +207,22 @@ def run_once(load: Load, target: str, executor: str, seconds: float, model: Path
         driver.proc.wait(timeout=WARMUP + seconds + 120)
         time.sleep(DRAIN)
         sampler.stop()
+        support_sampler.stop()
         if driver.proc.returncode != 0 or not stamps.exists():
             raise RuntimeError(f'driver_load failed:\n{driver.log()}')
         sent = np.load(stamps)
     finally:
-        if sampler is not None:
-            sampler.stop()
+        for each in (sampler, support_sampler):
+            if each is not None:
+                each.stop()
         probe.close()
         client.close()
         group.stop_all()
     received = {ns: probe.answers(_topic(ns, answer)) for ns in spaces}
-    return _row(load, target, spaces, sent, received, sampler, seconds)
+    row = _row(load, target, spaces, sent, received, sampler, seconds)
+    if support:
+        row['support_cpu_pct'] = support_sampler.between(row['start'], row['end'])[0]
+    return row
 
 
 def _row(load, target, spaces, sent, received, sampler, seconds) -> dict:
@@ -243,7 +250,8 @@ def _row(load, target, spaces, sent, received, sampler, seconds) -> dict:
             'p50_ms': np.percentile(lat, 50) if len(lat) else float('nan'),
             'p99_ms': np.percentile(lat, 99) if len(lat) else float('nan'),
             'poses': poses, 'learned': learned,
-            'cpu_pct': cpu, 'driver_late_p99_ms': float(np.percentile(late, 99))}
+            'cpu_pct': cpu, 'driver_late_p99_ms': float(np.percentile(late, 99)),
+            'start': start, 'end': end}
 
 
 def _fmt(value, spec: str) -> str:
@@ -255,8 +263,9 @@ def _fmt(value, spec: str) -> str:
 def table(rows: List[dict]) -> str:
     """Format the rows as Markdown, each learner row followed by its ratio to raw."""
     lines = ['| load | target | sent (joint states/s) | answered | latency p50 / p99 (ms) '
-             '| poses learned | CPU (% of a core) | driver late p99 (ms) |',
-             '|---|---|---:|---:|---:|---:|---:|---:|']
+             '| poses learned | CPU (% of a core) | evaluator + recorder CPU | '
+             'driver late p99 (ms) |',
+             '|---|---|---:|---:|---:|---:|---:|---:|---:|']
     raw = {}
     for r in rows:
         learned = '-' if r['learned'] is None else (
@@ -264,6 +273,7 @@ def table(rows: List[dict]) -> str:
         lines.append(f'| {r["load"]} | {r["target"]} | {r["sent_hz"]:.0f} | '
                      f'{r["answered_pct"]:.1f} % | {_fmt(r["p50_ms"], ".2f")} / '
                      f'{_fmt(r["p99_ms"], ".2f")} | {learned} | {_fmt(r["cpu_pct"], ".0f")} | '
+                     f'{_fmt(r.get("support_cpu_pct"), ".0f")} | '
                      f'{r["driver_late_p99_ms"]:.2f} |')
         if r['target'].startswith('raw'):
             raw[r['load']] = r
@@ -272,7 +282,7 @@ def table(rows: List[dict]) -> str:
             answered = r['answered_pct'] / max(b['answered_pct'], 1e-9)
             lines.append(f'| | ratio to raw | | {answered:.3f} | '
                          f'{r["p50_ms"] / b["p50_ms"]:.1f}x / {r["p99_ms"] / b["p99_ms"]:.1f}x '
-                         f'| | {r["cpu_pct"] / b["cpu_pct"]:.1f}x | |')
+                         f'| | {r["cpu_pct"] / b["cpu_pct"]:.1f}x | | |')
     return '\n'.join(lines)
 
 
