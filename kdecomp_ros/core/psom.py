@@ -128,11 +128,16 @@ def _basis_table(x: np.ndarray, stacked: tuple) -> np.ndarray:
     nodes, inv_diff, unit, mask, shift, weights = stacked
     if x.ndim == 1:
         return ((x[:, None, None] - nodes[:, None, :]) * inv_diff + unit).prod(axis=-1)
-    differences = x[..., None] * mask + shift
-    prefix, suffix = np.ones(differences.shape), np.ones(differences.shape)
-    np.cumprod(differences[..., :-1], axis=-1, out=prefix[..., 1:])
-    np.cumprod(differences[..., :0:-1], axis=-1, out=suffix[..., -2::-1])
-    return prefix * suffix * weights
+    # Node axis first, (m, N, k): each prefix / suffix step is one product of whole slabs
+    # (np.cumprod along a short last axis loops per row: twice as slow).
+    differences = x[None] * mask.T[:, None, :] + shift.T[:, None, :]
+    prefix, suffix = np.empty_like(differences), np.empty_like(differences)
+    m = len(differences)
+    prefix[0] = suffix[-1] = 1.0
+    for a in range(1, m):
+        np.multiply(prefix[a - 1], differences[a - 1], out=prefix[a])
+        np.multiply(suffix[m - a], differences[m - a], out=suffix[m - a - 1])
+    return np.moveaxis(prefix * suffix, 0, -1) * weights
 
 
 def _balanced_split(grid: tuple) -> int:
