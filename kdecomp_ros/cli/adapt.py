@@ -1,19 +1,21 @@
 """`kdecomp adapt`: online adaptation after a deformation (Section V-B)."""
 
-from .common import chain_split, positive_int, print_result, robot_arg
+import argparse
+
+from .common import chain_split, non_negative_float, positive_int, print_result, robot_arg
 from ..core.experiments import adapt_experiment, parse_deformation
 from ..core.training import MODES
+from ..experiments.motion import Motion, MOTIONS
 
 NAME = 'adapt'
 HELP = 'learn offline on the intact robot, deform it, then adapt online and report the curve'
 
 TABLE_KEYS = ('robot', 'learner', 'chains', 'split', 'grid', 'deformation', 'mode',
               'offline_samples', 'samples', 'test_size', 'mean_mm', 'std_mm', 'q95_mm',
-              'max_mm', 'mean_deg', 'q95_deg', 'fit_seconds')
+              'max_mm', 'mean_deg', 'q95_deg', 'fit_seconds', 'motion')
 
 
 def _deformation(text: str) -> str:
-    import argparse
     try:
         parse_deformation(text)
     except ValueError as exc:
@@ -25,13 +27,29 @@ def add_arguments(parser) -> None:
     """Options of DESIGN.md's `kdecomp adapt`."""
     parser.add_argument('--robot', required=True, type=robot_arg)
     parser.add_argument('--deformation', required=True, type=_deformation,
-                        help='tool:X_M (extend the last link by X m) or encoder:DEG')
+                        help='tool:X_M (extend the last link by X m), encoder:DEG or none')
     parser.add_argument('--mode', required=True, choices=[m for m in MODES if m != 'frozen'])
     parser.add_argument('--samples', required=True, type=positive_int)
     parser.add_argument('--chains', type=positive_int, default=2)
     parser.add_argument('--split', help='explicit chain lengths (overrides --chains)')
     parser.add_argument('--grid', default='5', help='offline grid: int or comma list')
     parser.add_argument('--learner', choices=('psom', 'trig'), default='psom')
+    parser.add_argument('--motion', choices=MOTIONS, default='random',
+                        help='online stream: i.i.d. random configurations or a trajectory '
+                             '(a new random target every --segment-s)')
+    parser.add_argument('--segment-s', type=_positive_float, default=1.5,
+                        help='trajectory: seconds between targets')
+    parser.add_argument('--joint-speed', type=_positive_float, default=1.0,
+                        help='trajectory: speed of each joint, rad/s')
+    parser.add_argument('--sample-hz', type=_positive_float, default=117.0,
+                        help='trajectory: pose samples per second')
+    parser.add_argument('--stamp-error-ms', type=float, default=0.0,
+                        help='trajectory: each pose is paired with the joint state this many '
+                             'ms earlier (negative: later)')
+    parser.add_argument('--noise-position-mm', type=non_negative_float, default=0.0,
+                        help='pose noise of the online samples, mm per axis')
+    parser.add_argument('--noise-orientation-deg', type=non_negative_float, default=0.0,
+                        help='pose noise of the online samples, deg per axis')
     parser.add_argument('--eval-every', type=positive_int,
                         help='test-set evaluation interval in samples (default samples/50)')
     parser.add_argument('--test-size', type=positive_int, default=1000)
@@ -39,13 +57,24 @@ def add_arguments(parser) -> None:
     parser.add_argument('--json', action='store_true', help='print one JSON object')
 
 
+def _positive_float(text: str) -> float:
+    value = non_negative_float(text)
+    if value == 0:
+            raise argparse.ArgumentTypeError(f'expected a number > 0, got {text!r}')
+    return value
+
+
 def run(args) -> int:
     """Adapt and print the result (with the learning curve)."""
     split = chain_split(args)
+    motion = Motion(args.motion, args.segment_s, args.joint_speed, args.sample_hz,
+                    args.stamp_error_ms)
     result = adapt_experiment(
         args.robot, args.deformation, mode=args.mode, samples=args.samples,
         chains=args.chains, split=split, grid=args.grid, eval_every=args.eval_every,
-        test_size=args.test_size, seed=args.seed, learner=args.learner)
+        test_size=args.test_size, seed=args.seed, learner=args.learner, motion=motion,
+        noise_position_mm=args.noise_position_mm,
+        noise_orientation_deg=args.noise_orientation_deg)
     print_result(result, args.json, TABLE_KEYS)
     if not args.json:
         print('curve (samples, mean_mm): ' + ', '.join(f'{s}:{e:.3g}' for s, e in result['curve']))

@@ -11,13 +11,14 @@ from typing import Callable, Optional, Sequence
 
 import numpy as np
 
-from .arm import SimulatedArm
+from .arm import add_pose_noise, SimulatedArm
 from .decomposition import split_chains
 from .factory import make_decomposition
 from .metrics import summarize
 from .robot import Robot
 from .training import fit_offline, learn_sample
 from .trig import refine_jointly
+from ..experiments.motion import Motion, motion_stream
 
 __all__ = ['adapt_experiment', 'evaluate', 'fit_experiment', 'parse_deformation']
 
@@ -25,19 +26,25 @@ _REPORT_KEYS = ('mean_mm', 'std_mm', 'q95_mm', 'max_mm', 'mean_deg', 'q95_deg')
 
 
 def parse_deformation(text: str) -> Callable[[Robot], Robot]:
-    """'tool:X_M' (extend the last link by X metres) or 'encoder:DEG' (shift every encoder)."""
+    """
+    Parse 'tool:X_M' (extend the last link by X m), 'encoder:DEG' (shift every encoder).
+
+    'none' leaves the robot intact (do-no-harm runs of online learning).
+    """
+    if text == 'none':
+        return lambda robot: robot
     kind, _, value = text.partition(':')
     try:
         amount = float(value)
     except ValueError:
-        raise ValueError(f'deformation must be tool:X_M or encoder:DEG, got {text!r}') from None
+        raise ValueError(f'deformation must be tool:X_M, encoder:DEG or none, got {text!r}') from None
     if not np.isfinite(amount):
         raise ValueError(f'deformation amount must be finite, got {text!r}')
     if kind == 'tool':
         return lambda robot: robot.with_tool([amount, 0.0, 0.0])
     if kind == 'encoder':
         return lambda robot: robot.with_encoder_offset(np.radians(amount))
-    raise ValueError(f'deformation must be tool:X_M or encoder:DEG, got {text!r}')
+    raise ValueError(f'deformation must be tool:X_M, encoder:DEG or none, got {text!r}')
 
 
 def evaluate(model, q_test: np.ndarray, T_test: np.ndarray) -> dict:
@@ -150,12 +157,17 @@ def adapt_experiment(robot: Robot, deformation: str, mode: str = 'concurrent',
                      spacing: Optional[str] = None, rates: Optional[Sequence[float]] = None,
                      eval_every: Optional[int] = None, test_size: int = 1000,
                      seed: int = 0, learner: str = 'psom',
-                     forgetting: Optional[float] = None) -> dict:
+                     forgetting: Optional[float] = None, motion: Optional[Motion] = None,
+                     noise_position_mm: float = 0.0,
+                     noise_orientation_deg: float = 0.0) -> dict:
     """
     Section V-B: offline model of the intact robot, deform it, learn online from it.
 
-    The curve holds [samples_seen, mean_mm] on a test set of the deformed robot, from 0.
+    The online stream follows `motion` (default i.i.d. random configurations) and its poses
+    carry the given noise; the offline phase stays noise-free.  The curve holds
+    [samples_seen, mean_mm] on a test set of the deformed robot, from 0.
     """
+    motion = Motion() if motion is None else motion
     deformed = parse_deformation(deformation)(robot)
     rng = np.random.default_rng(seed)
     q_test = robot.random_configurations(test_size, rng)
@@ -165,8 +177,10 @@ def adapt_experiment(robot: Robot, deformation: str, mode: str = 'concurrent',
     model = make_decomposition(learner, robot.joint_names, robot.lower, robot.upper, grid,
                                split=sizes, spacing=spacing, **options)
     offline = fit_offline(model, SimulatedArm(robot))
-    stream = robot.random_configurations(samples, np.random.default_rng(seed + 1))
-    T_stream = deformed.fk(stream)
+    stream, observed = motion_stream(motion, robot, samples, np.random.default_rng(seed + 1))
+    T_stream = add_pose_noise(deformed.fk(observed), noise_position_mm / 1000.0,
+                              np.radians(noise_orientation_deg),
+                              np.random.default_rng(seed + 3))
     eval_every = eval_every or max(1, samples // 50)
     curve = [[0, evaluate(model, q_test, T_test)['mean_mm']]]
     start = time.perf_counter()
@@ -179,7 +193,7 @@ def adapt_experiment(robot: Robot, deformation: str, mode: str = 'concurrent',
         'robot': robot.name, 'learner': learner, 'chains': len(sizes), 'split': sizes,
         'grid': [list(c.grid) for c in model.chains], 'deformation': deformation,
         'mode': mode, 'offline_samples': offline.samples, 'samples': samples,
-        'test_size': test_size,
+        'test_size': test_size, 'motion': motion.to_dict(),
     }
     result.update(evaluate(model, q_test, T_test))
     result['fit_seconds'] = seconds
