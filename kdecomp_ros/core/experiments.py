@@ -15,8 +15,9 @@ from .arm import add_pose_noise, SimulatedArm
 from .decomposition import split_chains
 from .factory import make_decomposition
 from .metrics import summarize
+from .online import OnlineLearner
 from .robot import Robot
-from .training import fit_offline, learn_sample
+from .training import fit_offline
 from .trig import refine_jointly
 from ..experiments.motion import Motion, motion_stream
 
@@ -37,7 +38,8 @@ def parse_deformation(text: str) -> Callable[[Robot], Robot]:
     try:
         amount = float(value)
     except ValueError:
-        raise ValueError(f'deformation must be tool:X_M, encoder:DEG or none, got {text!r}') from None
+        raise ValueError(
+            f'deformation must be tool:X_M, encoder:DEG or none, got {text!r}') from None
     if not np.isfinite(amount):
         raise ValueError(f'deformation amount must be finite, got {text!r}')
     if kind == 'tool':
@@ -159,12 +161,14 @@ def adapt_experiment(robot: Robot, deformation: str, mode: str = 'concurrent',
                      seed: int = 0, learner: str = 'psom',
                      forgetting: Optional[float] = None, motion: Optional[Motion] = None,
                      noise_position_mm: float = 0.0,
-                     noise_orientation_deg: float = 0.0) -> dict:
+                     noise_orientation_deg: float = 0.0,
+                     online: Optional[dict] = None) -> dict:
     """
     Section V-B: offline model of the intact robot, deform it, learn online from it.
 
     The online stream follows `motion` (default i.i.d. random configurations) and its poses
-    carry the given noise; the offline phase stays noise-free.  The curve holds
+    carry the given noise; the offline phase stays noise-free.  Learning is the learner
+    node's: core.online.OnlineLearner, with `online` its options.  The curve holds
     [samples_seen, mean_mm] on a test set of the deformed robot, from 0.
     """
     motion = Motion() if motion is None else motion
@@ -183,9 +187,10 @@ def adapt_experiment(robot: Robot, deformation: str, mode: str = 'concurrent',
                               np.random.default_rng(seed + 3))
     eval_every = eval_every or max(1, samples // 50)
     curve = [[0, evaluate(model, q_test, T_test)['mean_mm']]]
+    learner_state = OnlineLearner(model, **(online or {}))
     start = time.perf_counter()
     for i, (q, T) in enumerate(zip(stream, T_stream), start=1):
-        learn_sample(model, q, T, mode, rates)
+        learner_state.learn(q, T, mode, rates)
         if i % eval_every == 0 or i == samples:
             curve.append([i, evaluate(model, q_test, T_test)['mean_mm']])
     seconds = time.perf_counter() - start
@@ -197,5 +202,6 @@ def adapt_experiment(robot: Robot, deformation: str, mode: str = 'concurrent',
     }
     result.update(evaluate(model, q_test, T_test))
     result['fit_seconds'] = seconds
+    result['updates_refused'] = learner_state.counters['updates_refused']
     result['curve'] = curve
     return result

@@ -163,6 +163,14 @@ class PSOM:
             self._last_basis = (key, H.ravel(), norm2)
         return self._last_basis[1], self._last_basis[2]
 
+    def basis(self, q: np.ndarray) -> np.ndarray:
+        """
+        Return H (size,) at one input q (k,): the raw output there is H @ weights (size, 12).
+
+        The output is linear in the weights, which the online learner's least squares uses.
+        """
+        return self._tensor_basis(np.asarray(q, dtype=float).ravel())[0]
+
     def _contract(self, bases: list) -> np.ndarray:
         """Contract the weights with per-joint bases one joint at a time, in query batches."""
         n = bases[0].shape[0]

@@ -185,6 +185,10 @@ class TrigLearner:
             out = b if out is None else (out[:, :, None] * b[:, None, :]).reshape(len(q), -1)
         return out
 
+    def basis(self, q: np.ndarray) -> np.ndarray:
+        """Return the features phi (3^k,) at one input q (k,): the raw output is phi @ weights."""
+        return self._features(np.asarray(q, dtype=float).reshape(1, -1))[0]
+
     def training_inputs(self) -> np.ndarray:
         """Return the grid nodes (3 or more per joint), (prod(grid), k): a full-rank design."""
         mesh = np.meshgrid(*self.nodes, indexing='ij')

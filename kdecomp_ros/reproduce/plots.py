@@ -99,7 +99,8 @@ def plot_table1(table: List[dict], path: Path, title: str) -> None:
 
 
 def plot_online(rows: List[dict], path: Path, title: str, names: dict,
-                colors: Sequence[str] = ('tab:red', 'tab:blue', 'tab:green')) -> None:
+                colors: Sequence[str] = ('tab:red', 'tab:blue', 'tab:green', 'tab:purple',
+                                         'tab:orange')) -> None:
     """Learning curves after a deformation: mean error vs samples seen, std over seeds."""
     fig, ax = plt.subplots(figsize=(7, 5))
     for (run, name), color in zip(names.items(), colors):

@@ -30,9 +30,9 @@ _OFFLINE_COLUMNS = ('model', 'chains', 'split', 'grid', 'nodes', 'samples', 'see
                     'eval_seconds', 'peak_traced_mb', 'peak_rss_mb')
 _OFFLINE_MD = ('model', 'grid', 'samples', 'mean_mm', 'mean_mm_seed_std', 'q95_mm', 'max_mm',
                'mean_deg', 'fit_seconds')
-_ONLINE_COLUMNS = ('run', 'deformation', 'chains', 'mode', 'samples_seen', 'mean_mm',
+_ONLINE_COLUMNS = ('run', 'deformation', 'chains', 'mode', 'motion', 'samples_seen', 'mean_mm',
                    'mean_mm_seed_std', 'seeds')
-_ONLINE_SUMMARY = ('run', 'mode', 'chains', 'offline_samples', 'samples', 'seeds', 'start_mm',
+_ONLINE_SUMMARY = ('run', 'mode', 'chains', 'motion', 'offline_samples', 'samples', 'seeds', 'start_mm',
                    'final_mm', 'final_mm_seed_std', 'final_q95_mm', 'final_mean_deg',
                    'seconds_per_run')
 _TABLE1_COLUMNS = ('precision_mm', 'paper_n_s', 'paper_n_d', 'paper_ratio', 'n_s', 'n_d',
@@ -166,12 +166,15 @@ def _fig6(ctx: _Context) -> dict:
 
 _ONLINE_TITLES = {
     'fig7': ('Fig. 7: paper5, tool 0.4 m, concurrent learning',
-             {'single': 'single PSOM (rate 1)', 'decomposition': 'decomposition (0.5/0.5)'}),
+             {'single': 'single PSOM (rate 1)', 'decomposition': 'decomposition (0.5/0.5)',
+              'decomposition_trajectory': 'decomposition, trajectory'}),
     'fig8': ('Fig. 8: paper5, tool 0.4 m, learning one network only',
-             {'n1_only': 'N1 only (rate 1)', 'n2_only': 'N2 only (rate 1)',
-              'both': 'both (0.5/0.5)'}),
+             {'n1_only': 'N1 only (Kalman)', 'n2_only': 'N2 only (Kalman)',
+              'both': 'both (0.5/0.5)', 'n2_only_trajectory': 'N2 only, trajectory',
+              'both_trajectory': 'both, trajectory'}),
     'fig9': ('Fig. 9: paper5, encoders +10 deg, concurrent learning',
-             {'single': 'single PSOM (rate 1)', 'decomposition': 'decomposition (0.5/0.5)'}),
+             {'single': 'single PSOM (rate 1)', 'decomposition': 'decomposition (0.5/0.5)',
+              'decomposition_trajectory': 'decomposition, trajectory'}),
 }
 
 

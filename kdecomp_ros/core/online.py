@@ -1,0 +1,286 @@
+"""
+Online learning that survives real robot motion: Kalman or replayed steps, with guards.
+
+Algorithm 3 presents each sample once and moves every learning chain towards its target by
+normalised LMS.  On i.i.d. samples that converges; on a trajectory (consecutive samples a
+few mrad apart, one segment a line through joint space) each step re-fits the same small
+region and bends the rest of the map (paper5, tool +0.1 m, n2_only: 70 mm after 10,000
+trajectory samples), and the trig RLS winds up to 1e39.  Here:
+
+* One learning chain (n2_only, n1_only): a Kalman step.  Given the other chains, chain j's
+  raw output at q is linear in its weights, y = h(q)^T W (PSOM: the Lagrange tensor basis,
+  trig: the (1, cos, sin) features), so its target (Algorithm 3, line 3) is a linear
+  measurement of W.  The prior is the current model with covariance P (shared by the 12
+  outputs): directions a trajectory does not excite keep their values, samples along one
+  segment are averaged instead of re-fitted.  k = P h / (h^T P h + noise_std^2),
+  W += rate k e^T, P -= k h^T P.  (Same case: 0.18 mm.)
+* Bounded covariance: after each step P <- (1 - a) P + a P0, with P0 = prior_std^2 / E|h|^2 I
+  the covariance after a reset: P <= P0 always (no wind-up) and P >= a P0 (it never
+  freezes); a is set so that a steady filter averages about `memory` samples.
+* Several chains at once (concurrent): the problem is bilinear, a chain's covariance built
+  while the other chains had other values goes stale, and Kalman steps (joint or per chain)
+  diverged on trajectories in every variant tried.  Algorithm 3's normalised LMS (rates
+  1/d) is stable on i.i.d. samples, so it is kept and fed i.i.d.-like samples: each sample
+  joins a workspace-balanced replay memory (core.replay) and `replay` random cells of it
+  are learned per sample.  Chains above 1000 weights (a single 5^5 PSOM) take this path too:
+  the O(p^2) Kalman step is too slow for them.
+* Fixed gauge: concurrent learning can only determine N1 C^-1 and C N2 (Appendix A); after
+  each concurrent step the constant C = N_j(reference) of every chain that is the identity
+  at the reference in the decomposition's form is moved into its neighbour, so C cannot
+  drift.
+* Guards: the residual of the composed model at the sample is compared with the median of
+  the recent accepted residuals.  A sample `outlier_factor` times above it (and above
+  `outlier_floor`) is refused; `shift_run` such samples in a row are a persistent shift (a
+  deformation): accepted, and P and the replay memory are reset so that adaptation runs at
+  full speed at once.  An update that would make any weight non-finite is refused and the
+  model kept.  Refusals are counted in `counters` (`updates_refused` and one key per reason).
+"""
+
+from collections import deque
+from typing import Dict, List, Optional, Sequence
+
+import numpy as np
+
+from .decomposition import compose, Decomposition
+from .learner import flatten_poses
+from .replay import ReplayMemory
+from .se3 import invert
+from .training import chain_targets, default_rates, learning_chains
+
+__all__ = ['OnlineLearner']
+
+# Above this many weights per chain the O(p^2) Kalman step is too slow for a 1 kHz stream
+# (the single 5^5 PSOM has 3125): such a chain learns by replayed Algorithm 3 instead.
+_KALMAN_MAX = 1000
+# Residual norms kept for the outlier test, and how many are needed before it is applied.
+_RESIDUAL_WINDOW = 512
+_RESIDUAL_MIN = 16
+
+
+class OnlineLearner:
+    """
+    Stateful online learning of a Decomposition from a stream of (q, pose) samples.
+
+    Options: `prior_std` (prior std of a chain output number after a reset or a shift: m
+    or rad), `noise_std` (measurement std: pose noise, stamp and model errors), `memory`
+    (samples averaged in steady state), `outlier_factor`, `outlier_floor`
+    (residual norm of the 12 pose numbers below which nothing is refused), `shift_run`
+    (suspicious samples in a row that make a persistent shift), `gauge` (fix C in
+    concurrent mode).
+    """
+
+    def __init__(self, decomp: Decomposition, prior_std: float = 0.1,
+                 noise_std: float = 1e-3, memory: float = 2000.0,
+                 outlier_factor: float = 8.0, outlier_floor: float = 0.02,
+                 shift_run: int = 5, gauge: bool = True, replay: int = 3,
+                 replay_bins: int = 4, replay_age: int = 6000):
+        for name, value in (('prior_std', prior_std), ('noise_std', noise_std),
+                            ('memory', memory)):
+            if not (np.isfinite(value) and value > 0.0):
+                raise ValueError(f'{name} must be a finite number > 0, got {value}')
+        if not (np.isfinite(outlier_factor) and outlier_factor > 1.0):
+            raise ValueError(f'outlier_factor must be > 1, got {outlier_factor}')
+        if not (np.isfinite(outlier_floor) and outlier_floor >= 0.0):
+            raise ValueError(f'outlier_floor must be >= 0, got {outlier_floor}')
+        if int(shift_run) < 1:
+            raise ValueError(f'shift_run must be >= 1, got {shift_run}')
+        self.prior_std = float(prior_std)
+        self.noise_std = float(noise_std)
+        self.memory = float(memory)
+        # Random-walk relaxation per sample: a steady Kalman filter then averages about
+        # `memory` samples along a direction excited by every sample.
+        self.relaxation = (self.noise_std / (self.prior_std * self.memory)) ** 2
+        self.outlier_factor = float(outlier_factor)
+        self.outlier_floor = float(outlier_floor)
+        self.shift_run = int(shift_run)
+        self.gauge = bool(gauge)
+        if int(replay) < 0:
+            raise ValueError(f'replay must be >= 0, got {replay}')
+        self.replay = int(replay)
+        self._replay_settings = (int(replay_bins), int(replay_age))
+        self.counters: Dict[str, int] = {}
+        self.reset(decomp)
+
+    def reset(self, decomp: Optional[Decomposition] = None) -> None:
+        """Start afresh (after an offline phase or a model load): prior covariance, no history."""
+        if decomp is not None:
+            for chain in decomp.chains:
+                if not hasattr(chain, 'basis'):
+                    raise ValueError(f'the {chain.kind} learner has no linear basis; online '
+                                     f'learning needs psom or trig')
+            self.decomp = decomp
+        # The prior P0 = prior_std^2 / E|h|^2 I per chain, E over its training inputs, so
+        # prior_std is the prior std of a chain output whatever the basis scale (PSOM
+        # |h| <= 1, trig |phi|^2 ~ 3^k).
+        prior = []
+        for chain in self.decomp.chains:
+            H = np.array([chain.basis(x) for x in chain.training_inputs()])
+            scale = float(np.mean(np.sum(H ** 2, axis=1)))
+            prior.append(np.full(len(H[0]), self.prior_std ** 2 / scale))
+        self._prior = np.concatenate(prior)
+        bounds = np.cumsum([0] + [len(p) for p in prior])
+        self._blocks = [slice(int(lo), int(hi)) for lo, hi in zip(bounds[:-1], bounds[1:])]
+        self.covariance = np.diag(self._prior)
+        self._residuals = deque(maxlen=_RESIDUAL_WINDOW)
+        self._suspicious = 0
+        self._constants: Dict[int, np.ndarray] = {}
+        self.memory = ReplayMemory(self.decomp.lower, self.decomp.upper,
+                                   *self._replay_settings)
+        self.counters = {'updates': 0, 'updates_refused': 0, 'refused_outlier': 0,
+                         'refused_non_finite': 0, 'shifts': 0}
+
+    def _weights(self, j: int) -> np.ndarray:
+        return self.decomp.chains[j].weights.reshape(-1, 12)
+
+    def _set_weights(self, j: int, weights: np.ndarray) -> None:
+        chain = self.decomp.chains[j]
+        chain.weights = weights.reshape(chain.weights.shape)
+
+    def _refuse(self, reason: str) -> bool:
+        self.counters['updates_refused'] += 1
+        self.counters[reason] += 1
+        return False
+
+    def _screen(self, residual: float) -> bool:
+        """Return True when the sample may be learned; resets P on a persistent shift."""
+        if len(self._residuals) >= _RESIDUAL_MIN:
+            limit = max(self.outlier_floor,
+                        self.outlier_factor * float(np.median(self._residuals)))
+            if residual > limit:
+                self._suspicious += 1
+                if self._suspicious < self.shift_run:
+                    return False
+                # A persistent shift: the recent history no longer describes the robot.
+                self.counters['shifts'] += 1
+                self._residuals.clear()
+                self.memory.clear()
+                self.covariance = np.diag(self._prior)
+        self._suspicious = 0
+        self._residuals.append(residual)
+        return True
+
+    def learn(self, q: np.ndarray, T: np.ndarray, mode: str,
+              rates: Optional[Sequence[float]] = None,
+              outputs: Optional[List[np.ndarray]] = None) -> bool:
+        """
+        Learn one sample in `mode`; return True if learned, False if refused (counted).
+
+        `rates` scale each chain's correction (default 1: the Kalman gain shares the error
+        between the learning chains by itself); `outputs` may pass the orthonormalised chain
+        outputs at q, each (4, 4), computed with the current model.
+        """
+        decomp = self.decomp
+        chains = learning_chains(mode, decomp.d)
+        q = np.asarray(q, dtype=float)
+        T = np.asarray(T, dtype=float)
+        if q.shape != (decomp.n_joints,) or T.shape != (4, 4):
+            raise ValueError(f'learn needs q ({decomp.n_joints},) and T (4, 4), got '
+                             f'{q.shape} and {T.shape}')
+        if not chains:
+            return False
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(T))):
+            return self._refuse('refused_non_finite')
+        if outputs is None:
+            outputs = [o[0] for o in decomp.chain_outputs(q[None])]
+        residual = float(np.linalg.norm(flatten_poses(T - compose(outputs))))
+        if not self._screen(residual):
+            return self._refuse('refused_outlier')
+        if len(chains) == 1 and len(self._prior[self._blocks[chains[0]]]) <= _KALMAN_MAX:
+            learned = self._kalman(q, T, outputs, chains[0], 1.0 if rates is None
+                                   else rates[chains[0]])
+        else:
+            learned = self._replayed(q, T, outputs, mode, rates)
+        if not learned:
+            return self._refuse('refused_non_finite')
+        self.counters['updates'] += 1
+        return True
+
+    def _kalman(self, q: np.ndarray, T: np.ndarray, outputs: List[np.ndarray], j: int,
+                rate: float) -> bool:
+        """Kalman step of the one learning chain j: the model is linear in its weights."""
+        decomp = self.decomp
+        target = chain_targets(decomp, q, T, outputs)[j]
+        block = self._blocks[j]
+        h = decomp.chains[j].basis(q[decomp.slices[j]])
+        P = self.covariance[block, block]
+        Ph = P @ h
+        gain = Ph / (h @ Ph + self.noise_std ** 2)
+        W = self._weights(j)
+        W_new = W + np.outer(rate * gain, flatten_poses(target) - h @ W)
+        P_new = P - np.outer(gain, Ph)
+        P_new = (1.0 - self.relaxation) * (P_new + P_new.T) / 2.0
+        P_new[np.diag_indices_from(P_new)] += self.relaxation * self._prior[block]
+        if not (np.all(np.isfinite(W_new)) and np.all(np.isfinite(P_new))):
+            return False
+        self._set_weights(j, W_new)
+        self.covariance[block, block] = P_new
+        return True
+
+    def _replayed(self, q: np.ndarray, T: np.ndarray, outputs: List[np.ndarray], mode: str,
+                  rates: Optional[Sequence[float]]) -> bool:
+        """
+        Algorithm 3 (normalised LMS, rates 1/d) on samples replayed from the memory.
+
+        Several chains learning at once is bilinear: a covariance of one chain, built while
+        the others had other values, goes stale and a Kalman step then diverges on
+        trajectories.  Algorithm 3 is stable on i.i.d. samples, and the replayed memory
+        makes the stream about i.i.d.
+        """
+        decomp = self.decomp
+        chains = learning_chains(mode, decomp.d)
+        rates = default_rates(mode, decomp.d) if rates is None else rates
+        saved = [self._weights(j).copy() for j in chains]
+        # The sample joins the memory and is learned only when drawn, like every cell: a
+        # region the arm dwells in gets no more weight than one it passed through.
+        self.memory.add(q, T)
+        for qi, Ti in self.memory.draw(self.replay):
+            targets = chain_targets(decomp, qi, Ti)
+            for j in chains:
+                h = decomp.chains[j].basis(qi[decomp.slices[j]])
+                W = self._weights(j)
+                error = flatten_poses(targets[j]) - h @ W
+                self._set_weights(j, W + np.outer(h * (rates[j] / (h @ h)), error))
+        if not all(np.all(np.isfinite(self._weights(j))) for j in chains):
+            for j, W in zip(chains, saved):
+                self._set_weights(j, W)
+            self.memory.undo_add()
+            return False
+        if self.gauge:
+            self._fix_gauge()
+        return True
+
+    def _fix_gauge(self) -> None:
+        """Move C = N_j(reference) of each identity-at-reference chain into its neighbour."""
+        decomp = self.decomp
+        ref = decomp.reference[None]
+        if decomp.variant == 'K':
+            # N_{j-1} C C^-1 N_j, last chain first so each fixed chain stays fixed.
+            for j in range(decomp.d - 1, 0, -1):
+                C = decomp.chain_outputs(ref)[j][0]
+                self._transform(j, left=invert(C))
+                self._transform(j - 1, right=C)
+        else:
+            for j in range(decomp.d - 1):
+                C = decomp.chain_outputs(ref)[j][0]
+                self._transform(j, right=invert(C))
+                self._transform(j + 1, left=C)
+
+    def _transform(self, j: int, left: np.ndarray = None, right: np.ndarray = None) -> None:
+        """Re-express chain j as left @ N_j or N_j @ right (rigid), exactly in its weights."""
+        W = self._weights(j).reshape(-1, 3, 4)
+        if right is not None:
+            W = W @ right
+        else:
+            # Row 4 of N_j is (0, 0, 0, 1) = the constant function: its weights u solve
+            # basis(q) @ u = 1, so the translation of `left` is added through u.
+            W = left[:3, :3] @ W + self._constant(j)[:, None, None] * \
+                np.concatenate([np.zeros((3, 3)), left[:3, 3:]], axis=1)
+        self._set_weights(j, W.reshape(-1, 12))
+
+    def _constant(self, j: int) -> np.ndarray:
+        """Return weights u with basis(q) @ u = 1 for every q of chain j (cached)."""
+        if j not in self._constants:
+            chain = self.decomp.chains[j]
+            H = np.array([chain.basis(x) for x in chain.training_inputs()])
+            self._constants[j] = np.linalg.lstsq(H, np.ones(len(H)), rcond=None)[0]
+        return self._constants[j]
