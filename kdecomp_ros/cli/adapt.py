@@ -60,7 +60,7 @@ def add_arguments(parser) -> None:
 def _positive_float(text: str) -> float:
     value = non_negative_float(text)
     if value == 0:
-            raise argparse.ArgumentTypeError(f'expected a number > 0, got {text!r}')
+        raise argparse.ArgumentTypeError(f'expected a number > 0, got {text!r}')
     return value
 
 

@@ -73,7 +73,8 @@ def online_family(name: str, quick: bool = False, seeds: Optional[int] = None,
                             'mean_mm': float(errors[seed, i])})
         summary.append({
             'run': run_name, 'deformation': deformation, 'chains': chains, 'mode': mode,
-            'motion': motion, 'grid': runs[0]['grid'], 'offline_samples': runs[0]['offline_samples'],
+            'motion': motion, 'grid': runs[0]['grid'],
+            'offline_samples': runs[0]['offline_samples'],
             'samples': runs[0]['samples'], 'seeds': len(runs),
             'start_mm': float(errors[:, 0].mean()),
             'final_mm': float(errors[:, -1].mean()),

@@ -32,7 +32,8 @@ _OFFLINE_MD = ('model', 'grid', 'samples', 'mean_mm', 'mean_mm_seed_std', 'q95_m
                'mean_deg', 'fit_seconds')
 _ONLINE_COLUMNS = ('run', 'deformation', 'chains', 'mode', 'motion', 'samples_seen', 'mean_mm',
                    'mean_mm_seed_std', 'seeds')
-_ONLINE_SUMMARY = ('run', 'mode', 'chains', 'motion', 'offline_samples', 'samples', 'seeds', 'start_mm',
+_ONLINE_SUMMARY = ('run', 'mode', 'chains', 'motion', 'offline_samples', 'samples', 'seeds',
+                   'start_mm',
                    'final_mm', 'final_mm_seed_std', 'final_q95_mm', 'final_mean_deg',
                    'seconds_per_run')
 _TABLE1_COLUMNS = ('precision_mm', 'paper_n_s', 'paper_n_d', 'paper_ratio', 'n_s', 'n_d',
