@@ -52,6 +52,8 @@ __all__ = ['OnlineLearner']
 # Above this many weights per chain the O(p^2) Kalman step is too slow for a 1 kHz stream
 # (the single 5^5 PSOM has 3125): such a chain learns by replayed Algorithm 3 instead.
 _KALMAN_MAX = 1000
+# The moving-sample noise term is at most this many times noise_std^2.
+_STEP_NOISE_MAX = 100.0
 # Residual norms kept for the outlier test, and how many are needed before it is applied.
 _RESIDUAL_WINDOW = 512
 _RESIDUAL_MIN = 16
@@ -73,7 +75,7 @@ class OnlineLearner:
                  noise_std: float = 1e-3, memory: float = 2000.0,
                  outlier_factor: float = 8.0, outlier_floor: float = 0.02,
                  shift_run: int = 5, gauge: bool = True, replay: int = 3,
-                 replay_bins: int = 4, replay_age: int = 6000):
+                 replay_bins: int = 4, replay_age: int = 6000, stamp_periods: float = 1.0):
         for name, value in (('prior_std', prior_std), ('noise_std', noise_std),
                             ('memory', memory)):
             if not (np.isfinite(value) and value > 0.0):
@@ -97,6 +99,9 @@ class OnlineLearner:
         if int(replay) < 0:
             raise ValueError(f'replay must be >= 0, got {replay}')
         self.replay = int(replay)
+        if not (np.isfinite(stamp_periods) and stamp_periods >= 0.0):
+            raise ValueError(f'stamp_periods must be >= 0, got {stamp_periods}')
+        self.stamp_periods = float(stamp_periods)
         self._replay_settings = (int(replay_bins), int(replay_age))
         self.counters: Dict[str, int] = {}
         self.reset(decomp)
@@ -123,6 +128,7 @@ class OnlineLearner:
         self.covariance = np.diag(self._prior)
         self._residuals = deque(maxlen=_RESIDUAL_WINDOW)
         self._suspicious = 0
+        self._last = None
         self._constants: Dict[int, np.ndarray] = {}
         self.memory = ReplayMemory(self.decomp.lower, self.decomp.upper,
                                    *self._replay_settings)
@@ -182,12 +188,22 @@ class OnlineLearner:
             return self._refuse('refused_non_finite')
         if outputs is None:
             outputs = [o[0] for o in decomp.chain_outputs(q[None])]
-        residual = float(np.linalg.norm(flatten_poses(T - compose(outputs))))
+        predicted = flatten_poses(compose(outputs))
+        # How far the model moved since the last sample: a timing error of `stamp_periods`
+        # sample periods makes a pose error of about that times this step, so a moving
+        # sample is a noisier measurement than one taken at rest.
+        step = 0.0 if self._last is None else float(np.sum((predicted - self._last) ** 2))
+        self._last = predicted
+        residual = float(np.linalg.norm(flatten_poses(T) - predicted))
         if not self._screen(residual):
             return self._refuse('refused_outlier')
         if len(chains) == 1 and len(self._prior[self._blocks[chains[0]]]) <= _KALMAN_MAX:
+            # Capped at 100x the noise variance: i.i.d. samples (a jump per sample) must not
+            # weigh less than a fast trajectory sample does.
+            noise = self.noise_std ** 2 * (1.0 + min(
+                self.stamp_periods ** 2 * step / 12.0 / self.noise_std ** 2, _STEP_NOISE_MAX))
             learned = self._kalman(q, T, outputs, chains[0], 1.0 if rates is None
-                                   else rates[chains[0]])
+                                   else rates[chains[0]], noise)
         else:
             learned = self._replayed(q, T, outputs, mode, rates)
         if not learned:
@@ -196,7 +212,7 @@ class OnlineLearner:
         return True
 
     def _kalman(self, q: np.ndarray, T: np.ndarray, outputs: List[np.ndarray], j: int,
-                rate: float) -> bool:
+                rate: float, noise: float) -> bool:
         """Kalman step of the one learning chain j: the model is linear in its weights."""
         decomp = self.decomp
         target = chain_targets(decomp, q, T, outputs)[j]
@@ -204,7 +220,7 @@ class OnlineLearner:
         h = decomp.chains[j].basis(q[decomp.slices[j]])
         P = self.covariance[block, block]
         Ph = P @ h
-        gain = Ph / (h @ Ph + self.noise_std ** 2)
+        gain = Ph / (h @ Ph + noise)
         W = self._weights(j)
         W_new = W + np.outer(rate * gain, flatten_poses(target) - h @ W)
         P_new = P - np.outer(gain, Ph)

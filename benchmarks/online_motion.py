@@ -1,0 +1,77 @@
+"""
+Online learning on trajectory data never diverges: the long runs of issue 11.
+
+Usage: .venv/bin/python benchmarks/online_motion.py [--samples 100000] [--robots paper5 ...]
+       [--learners psom trig] [--stamps 4 -4]
+
+For each robot, learner, deformation (intact, tool +0.1 m, encoders +5 deg), mode
+(concurrent, n2_only, n1_only) and stamp error, runs `adapt_experiment` on a trajectory
+(a new random target every 1.5 s, 1 rad/s per joint, 117 Hz) with 0.2 mm / 0.05 deg pose
+noise, evaluating every 1000 samples, and prints one Markdown row: the error at the start
+of adaptation, the worst and the final evaluation, the bound of the issue
+(max(2x start, start + 0.5 mm)), whether every evaluation was finite and within it, and the
+refused updates.  Seeded; nothing is asserted (test/test_online_motion.py runs 20,000).
+"""
+
+import argparse
+import math
+import sys
+import time
+
+from kdecomp_ros.core.experiments import adapt_experiment
+from kdecomp_ros.core.robot import load_robot
+from kdecomp_ros.experiments.motion import Motion
+
+GRID = {'psom': '5', 'trig': '3'}
+DEFORMATIONS = ('none', 'tool:0.1', 'encoder:5')
+MODES = ('concurrent', 'n2_only', 'n1_only')
+NOISE = {'noise_position_mm': 0.2, 'noise_orientation_deg': 0.05}
+
+
+def run_one(robot, learner: str, deformation: str, mode: str, samples: int,
+            stamp_ms: float) -> dict:
+    """One long trajectory run; returns the row's numbers."""
+    start = time.perf_counter()
+    result = adapt_experiment(robot, deformation, mode, samples, grid=GRID[learner],
+                              learner=learner, eval_every=1000, test_size=500,
+                              motion=Motion('trajectory', stamp_error_ms=stamp_ms), **NOISE)
+    errors = [e for _, e in result['curve']]
+    first = errors[0]
+    bound = max(2.0 * first, first + 0.5)
+    finite = all(math.isfinite(e) for e in errors)
+    return {'start': first, 'worst': max(errors[1:]), 'final': errors[-1], 'bound': bound,
+            'ok': finite and max(errors[1:]) <= bound,
+            'refused': result['updates_refused'], 'seconds': time.perf_counter() - start}
+
+
+def main(argv=None) -> int:
+    """Run the grid of long runs and print the table."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
+    parser.add_argument('--samples', type=int, default=100000)
+    parser.add_argument('--robots', nargs='+', default=['paper5', 'paper8', 'ur5', 'puma560'])
+    parser.add_argument('--learners', nargs='+', default=['psom', 'trig'])
+    parser.add_argument('--stamps', nargs='+', type=float, default=[4.0, -4.0])
+    args = parser.parse_args(argv)
+    print(f'{args.samples} trajectory samples, 0.2 mm / 0.05 deg noise, mean error in mm')
+    print('| robot | learner | deformation | mode | stamp ms | start | worst | final | bound '
+          '| ok | refused | s |')
+    print('|' + '---|' * 12)
+    failures = 0
+    for name in args.robots:
+        robot = load_robot(name)
+        for learner in args.learners:
+            for deformation in DEFORMATIONS:
+                for mode in MODES:
+                    for stamp in args.stamps:
+                        r = run_one(robot, learner, deformation, mode, args.samples, stamp)
+                        failures += not r['ok']
+                        print(f'| {name} | {learner} | {deformation} | {mode} | {stamp:+g} | '
+                              f'{r["start"]:.3g} | {r["worst"]:.3g} | {r["final"]:.3g} | '
+                              f'{r["bound"]:.3g} | {"yes" if r["ok"] else "NO"} | '
+                              f'{r["refused"]} | {r["seconds"]:.0f} |', flush=True)
+    print(f'{failures} runs outside the bound', file=sys.stderr)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,179 @@
+"""Online learning on real robot motion: trajectories, stamp errors, noise, guards (issue 11)."""
+
+from kdecomp_ros.core.arm import SimulatedArm
+from kdecomp_ros.core.experiments import adapt_experiment
+from kdecomp_ros.core.factory import make_decomposition
+from kdecomp_ros.core.online import OnlineLearner
+from kdecomp_ros.core.robot import load_robot
+from kdecomp_ros.core.training import fit_offline
+from kdecomp_ros.experiments.motion import Motion, motion_stream
+import numpy as np
+import pytest
+
+NOISE = {'noise_position_mm': 0.2, 'noise_orientation_deg': 0.05}
+GRID = {'psom': '5', 'trig': '3'}
+
+
+@pytest.fixture(scope='module')
+def paper5():
+    return load_robot('paper5')
+
+
+def _run(robot, learner, deformation, mode, samples, motion='trajectory', stamp_ms=0.0,
+         noise=True):
+    return adapt_experiment(robot, deformation, mode, samples, grid=GRID[learner],
+                            learner=learner, eval_every=1000,
+                            motion=Motion(motion, stamp_error_ms=stamp_ms),
+                            **(NOISE if noise else {}))
+
+
+def _errors(result):
+    return np.array([e for _, e in result['curve']])
+
+
+def test_trajectory_moves_smoothly_within_the_ranges(paper5):
+    motion = Motion('trajectory', segment_s=1.5, joint_speed=1.0, sample_hz=117.0)
+    paired, observed = motion_stream(motion, paper5, 2000, np.random.default_rng(0))
+    assert np.array_equal(paired, observed)
+    assert np.all(observed >= paper5.lower) and np.all(observed <= paper5.upper)
+    steps = np.abs(np.diff(observed, axis=0))
+    assert steps.max() <= 1.0 / 117.0 + 1e-12      # each joint clipped to 1 rad/s
+    # A new target every 1.5 s: the arm travels far over the stream, not a jitter.
+    assert np.ptp(observed, axis=0).min() > 0.5 * (paper5.upper - paper5.lower).min()
+
+
+def test_stamp_error_pairs_the_joint_state_of_another_time(paper5):
+    # 3 samples at 117 Hz: the joint state paired with pose i is the one of pose i - 3.
+    late = Motion('trajectory', stamp_error_ms=3000.0 / 117.0)
+    paired, observed = motion_stream(late, paper5, 500, np.random.default_rng(1))
+    assert np.allclose(paired[3:], observed[:-3])
+    early = Motion('trajectory', stamp_error_ms=-3000.0 / 117.0)
+    paired, observed = motion_stream(early, paper5, 500, np.random.default_rng(1))
+    assert np.allclose(paired[:-3], observed[3:])
+
+
+def test_bad_motion_settings_are_refused():
+    with pytest.raises(ValueError, match='trajectory'):
+        Motion('random', stamp_error_ms=4.0)
+    with pytest.raises(ValueError, match='joint_speed'):
+        Motion('trajectory', joint_speed=0.0)
+    with pytest.raises(ValueError, match='motion'):
+        Motion('zigzag')
+
+
+@pytest.fixture(scope='module')
+def tool_runs(paper5):
+    """Tool +0.1 m, n2_only, trajectory, noise, 10,000 samples, stamp error 0 / +4 / -4 ms."""
+    return {(learner, stamp): _run(paper5, learner, 'tool:0.1', 'n2_only', 10000,
+                                   stamp_ms=stamp)
+            for learner in ('psom', 'trig') for stamp in (0.0, 4.0, -4.0)}
+
+
+@pytest.mark.parametrize('learner, limit_mm', [('psom', 1.0), ('trig', 0.3)])
+def test_n2_only_follows_a_tool_on_a_trajectory(tool_runs, learner, limit_mm):
+    result = tool_runs[learner, 0.0]
+    assert 95.0 < result['curve'][0][1] < 105.0
+    assert result['mean_mm'] <= limit_mm
+
+
+@pytest.mark.parametrize('stamp', [4.0, -4.0])
+def test_stamp_error_costs_at_most_twice_the_error(tool_runs, stamp):
+    assert tool_runs['psom', stamp]['mean_mm'] <= 2.0 * tool_runs['psom', 0.0]['mean_mm']
+    # trig is exact at 0 ms (hundredths of a mm), while 4 ms at 1 rad/s is 4 mrad of joint
+    # error per moving joint, a bias of the data: it must still meet the tool limit.
+    assert tool_runs['trig', stamp]['mean_mm'] <= 0.3
+    for learner in ('psom', 'trig'):
+        assert np.all(np.isfinite(_errors(tool_runs[learner, stamp])))
+
+
+def test_trig_concurrent_never_diverges_with_stamp_error(paper5):
+    # Today's trig RLS reached 1e39 mm on this stream (issue 11).
+    result = _run(paper5, 'trig', 'tool:0.1', 'concurrent', 20000, stamp_ms=4.0)
+    errors = _errors(result)
+    assert np.all(np.isfinite(errors))
+    assert errors[1:].max() <= max(2.0 * errors[0], errors[0] + 0.5)
+
+
+def _trained(paper5, learner='psom'):
+    decomp = make_decomposition(learner, paper5.joint_names, paper5.lower, paper5.upper,
+                                GRID[learner])
+    fit_offline(decomp, SimulatedArm(paper5))
+    return decomp
+
+
+def _weights(decomp):
+    return [c.weights.copy() for c in decomp.chains]
+
+
+def test_isolated_outlier_is_refused_and_counted(paper5):
+    decomp = _trained(paper5)
+    online = OnlineLearner(decomp)
+    q = paper5.random_configurations(100, np.random.default_rng(2))
+    T = paper5.fk(q)
+    for qi, Ti in zip(q[:50], T[:50]):
+        assert online.learn(qi, Ti, 'n2_only')
+    before = _weights(decomp)
+    glitch = T[50].copy()
+    glitch[:3, 3] += 0.3                            # a tracker glitch: 0.3 m off
+    assert not online.learn(q[50], glitch, 'n2_only')
+    assert online.counters['updates_refused'] == 1
+    assert all(np.array_equal(a, c.weights) for a, c in zip(before, decomp.chains))
+    assert online.learn(q[51], T[51], 'n2_only')    # the stream goes on
+
+
+def test_persistent_shift_is_accepted_after_a_short_run(paper5):
+    decomp = _trained(paper5)
+    online = OnlineLearner(decomp, shift_run=5)
+    rng = np.random.default_rng(3)
+    q = paper5.random_configurations(50, rng)
+    for qi, Ti in zip(q, paper5.fk(q)):
+        online.learn(qi, Ti, 'n2_only')
+    tool = paper5.with_tool([0.1, 0.0, 0.0])
+    q = paper5.random_configurations(200, rng)
+    learned = [online.learn(qi, Ti, 'n2_only') for qi, Ti in zip(q, tool.fk(q))]
+    assert learned[:4] == [False] * 4 and all(learned[4:])
+    assert online.counters['shifts'] == 1
+    test = paper5.random_configurations(200, rng)
+    error = np.linalg.norm(decomp.predict(test)[:, :3, 3] - tool.fk(test)[:, :3, 3], axis=1)
+    assert error.mean() < 0.01                      # adapted from 100 mm
+
+
+@pytest.mark.parametrize('mode', ['n2_only', 'concurrent'])
+def test_model_never_leaves_finite_values(paper5, mode):
+    decomp = _trained(paper5)
+    online = OnlineLearner(decomp)
+    q = paper5.random_configurations(3, np.random.default_rng(4))
+    tool = paper5.with_tool([0.05, 0.0, 0.0])
+    before = _weights(decomp)
+    # An update that overflows (an infinite rate stands in for any cause).
+    assert not online.learn(q[0], tool.fk(q[:1])[0], mode, rates=[np.inf, np.inf])
+    nan_pose = paper5.fk(q[1:2])[0]
+    nan_pose[0, 0] = np.nan
+    assert not online.learn(q[1], nan_pose, mode)
+    assert online.counters['refused_non_finite'] == 2
+    assert all(np.array_equal(a, c.weights) for a, c in zip(before, decomp.chains))
+    assert online.learn(q[2], tool.fk(q[2:])[0], mode)
+    assert all(np.all(np.isfinite(c.weights)) for c in decomp.chains)
+
+
+def test_learn_checks_shapes_and_frozen_learns_nothing(paper5):
+    decomp = _trained(paper5)
+    online = OnlineLearner(decomp)
+    q = np.zeros(5)
+    with pytest.raises(ValueError, match='learn needs'):
+        online.learn(np.zeros(4), np.eye(4), 'n2_only')
+    before = _weights(decomp)
+    assert not online.learn(q, paper5.fk(q[None])[0], 'frozen')
+    assert all(np.array_equal(a, c.weights) for a, c in zip(before, decomp.chains))
+    with pytest.raises(ValueError, match='memory'):
+        OnlineLearner(decomp, memory=0.0)
+
+
+def test_reset_takes_a_new_model(paper5):
+    online = OnlineLearner(_trained(paper5))
+    other = _trained(paper5, 'trig')
+    online.reset(other)
+    assert online.decomp is other
+    assert online.counters['updates'] == 0
+    q = paper5.random_configurations(1, np.random.default_rng(5))[0]
+    assert online.learn(q, paper5.with_tool([0.1, 0, 0]).fk(q[None])[0], 'n2_only')
