@@ -121,6 +121,18 @@ def test_isolated_outlier_is_refused_and_counted(paper5):
     assert online.learn(q[51], T[51], 'n2_only')    # the stream goes on
 
 
+def test_deformation_from_the_first_sample_is_a_shift(paper5):
+    decomp = _trained(paper5)
+    online = OnlineLearner(decomp, shift_run=5)
+    q = paper5.random_configurations(100, np.random.default_rng(6))
+    tool = paper5.with_tool([0.1, 0.0, 0.0])
+    learned = [online.learn(qi, Ti, 'n2_only') for qi, Ti in zip(q, tool.fk(q))]
+    assert learned[:5] == [False] * 4 + [True]
+    # While it adapts, a sample in a region not yet adapted may look isolated: a few only.
+    assert learned[4:].count(False) <= 5
+    assert online.counters['shifts'] == 1
+
+
 def test_persistent_shift_is_accepted_after_a_short_run(paper5):
     decomp = _trained(paper5)
     online = OnlineLearner(decomp, shift_run=5)
@@ -143,7 +155,7 @@ def test_model_never_leaves_finite_values(paper5, mode):
     decomp = _trained(paper5)
     online = OnlineLearner(decomp)
     q = paper5.random_configurations(3, np.random.default_rng(4))
-    tool = paper5.with_tool([0.05, 0.0, 0.0])
+    tool = paper5.with_tool([0.01, 0.0, 0.0])      # below the outlier floor
     before = _weights(decomp)
     # An update that overflows (an infinite rate stands in for any cause).
     assert not online.learn(q[0], tool.fk(q[:1])[0], mode, rates=[np.inf, np.inf])
@@ -176,4 +188,4 @@ def test_reset_takes_a_new_model(paper5):
     assert online.decomp is other
     assert online.counters['updates'] == 0
     q = paper5.random_configurations(1, np.random.default_rng(5))[0]
-    assert online.learn(q, paper5.with_tool([0.1, 0, 0]).fk(q[None])[0], 'n2_only')
+    assert online.learn(q, paper5.with_tool([0.01, 0, 0]).fk(q[None])[0], 'n2_only')

@@ -125,9 +125,12 @@ class OnlineLearner:
         self._prior = np.concatenate(prior)
         bounds = np.cumsum([0] + [len(p) for p in prior])
         self._blocks = [slice(int(lo), int(hi)) for lo, hi in zip(bounds[:-1], bounds[1:])]
-        self.covariance = np.diag(self._prior)
+        # A fresh model is trusted to noise_std (its offline fit); a persistent shift (also
+        # one present from the first sample) sets P to the prior for fast adaptation.
+        self.covariance = np.diag(self._prior) * (self.noise_std / self.prior_std) ** 2
         self._residuals = deque(maxlen=_RESIDUAL_WINDOW)
         self._suspicious = 0
+        self._fresh = True
         self._last = None
         self._constants: Dict[int, np.ndarray] = {}
         self.memory = ReplayMemory(self.decomp.lower, self.decomp.upper,
@@ -152,16 +155,21 @@ class OnlineLearner:
         if len(self._residuals) >= _RESIDUAL_MIN:
             limit = max(self.outlier_floor,
                         self.outlier_factor * float(np.median(self._residuals)))
-            if residual > limit:
-                self._suspicious += 1
-                if self._suspicious < self.shift_run:
-                    return False
-                # A persistent shift: the recent history no longer describes the robot.
-                self.counters['shifts'] += 1
-                self._residuals.clear()
-                self.memory.clear()
-                self.covariance = np.diag(self._prior)
+        else:
+            # No recent distribution yet: right after a reset only the floor can tell a
+            # deformation from the model's own error; right after a shift, learn.
+            limit = self.outlier_floor if self._fresh else np.inf
+        if residual > limit:
+            self._suspicious += 1
+            if self._suspicious < self.shift_run:
+                return False
+            # A persistent shift: the recent history no longer describes the robot.
+            self.counters['shifts'] += 1
+            self._residuals.clear()
+            self.memory.clear()
+            self.covariance = np.diag(self._prior)
         self._suspicious = 0
+        self._fresh = False
         self._residuals.append(residual)
         return True
 
