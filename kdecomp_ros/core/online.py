@@ -32,8 +32,14 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
   the recent accepted residuals.  A sample `outlier_factor` times above it (and above
   `outlier_floor`) is refused; `shift_run` such samples in a row are a persistent shift (a
   deformation): accepted, and P and the replay memory are reset so that adaptation runs at
-  full speed at once.  An update that would make any weight non-finite is refused and the
-  model kept.  Refusals are counted in `counters` (`updates_refused` and one key per reason).
+  full speed at once.  A fresh model (after `reset`) is trusted to noise_std, and until
+  the residual history fills only `outlier_floor` is tested, so a deformation present from
+  the first sample is such a shift too, while small errors are averaged, not re-fitted.
+* Moving samples: a timing error of `stamp_periods` sample periods makes a pose error of
+  about that times the model's step since the last sample, so the Kalman noise grows with
+  it (capped at 100x): samples at rest weigh more than fast ones.
+* An update that would make any weight non-finite is refused and the model kept.
+  Refusals are counted in `counters` (`updates_refused` and one key per reason).
 """
 
 from collections import deque
@@ -68,7 +74,9 @@ class OnlineLearner:
     (samples averaged in steady state), `outlier_factor`, `outlier_floor`
     (residual norm of the 12 pose numbers below which nothing is refused), `shift_run`
     (suspicious samples in a row that make a persistent shift), `gauge` (fix C in
-    concurrent mode).
+    concurrent mode), `replay` (memory samples learned per concurrent sample),
+    `replay_bins` (memory cells per joint), `replay_age` (samples a memory entry lives),
+    `stamp_periods` (timing error, in sample periods, that moving samples are weighted for).
     """
 
     def __init__(self, decomp: Decomposition, prior_std: float = 0.1,
