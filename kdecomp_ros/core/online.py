@@ -12,8 +12,8 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
   trig: the (1, cos, sin) features), so its target (Algorithm 3, line 3) is a linear
   measurement of W.  The prior is the current model with covariance P (shared by the 12
   outputs): directions a trajectory does not excite keep their values, samples along one
-  segment are averaged instead of re-fitted.  k = P h / (h^T P h + noise_std^2),
-  W += rate k e^T, P -= k h^T P.  (Same case: 0.18 mm.)
+  segment are averaged instead of re-fitted.  k = P h / (h^T P h + r), r = noise_std^2,
+  W += rate k e^T, P -= k h^T P.  (Same case: 0.24 mm.)
 * Bounded covariance: after each step P <- (1 - a) P + a P0, with P0 = prior_std^2 / E|h|^2 I
   the covariance after a reset: P <= P0 always (no wind-up) and P >= a P0 (it never
   freezes); a is set so that a steady filter averages about `memory` samples.
