@@ -11,33 +11,41 @@ from typing import Callable, Optional, Sequence
 
 import numpy as np
 
-from ..core.arm import SimulatedArm
+from .motion import Motion, motion_stream
+from ..core.arm import add_pose_noise, SimulatedArm
 from ..core.decomposition import split_chains
 from ..core.factory import make_decomposition
 from ..core.metrics import summarize
+from ..core.online import OnlineLearner
 from ..core.recipes import recipe_rng, RecordingArm, train_offline
 from ..core.robot import Robot
-from ..core.training import fit_offline, learn_sample
+from ..core.training import fit_offline
 from ..errors import UserInputError
 
 __all__ = ['adapt_experiment', 'evaluate', 'evaluation_set', 'fit_experiment', 'parse_deformation']
 
 
 def parse_deformation(text: str) -> Callable[[Robot], Robot]:
-    """'tool:X_M' (extend the last link by X metres) or 'encoder:DEG' (shift every encoder)."""
+    """
+    Parse 'tool:X_M' (extend the last link by X m), 'encoder:DEG' (shift every encoder).
+
+    'none' leaves the robot intact (do-no-harm runs of online learning).
+    """
+    if text == 'none':
+        return lambda robot: robot
     kind, _, value = text.partition(':')
     try:
         amount = float(value)
     except ValueError:
         raise UserInputError(
-            f'deformation must be tool:X_M or encoder:DEG, got {text!r}') from None
+            f'deformation must be tool:X_M, encoder:DEG or none, got {text!r}') from None
     if not np.isfinite(amount):
         raise UserInputError(f'deformation amount must be finite, got {text!r}')
     if kind == 'tool':
         return lambda robot: robot.with_tool([amount, 0.0, 0.0])
     if kind == 'encoder':
         return lambda robot: robot.with_encoder_offset(np.radians(amount))
-    raise UserInputError(f'deformation must be tool:X_M or encoder:DEG, got {text!r}')
+    raise UserInputError(f'deformation must be tool:X_M, encoder:DEG or none, got {text!r}')
 
 
 def evaluate(model, q_test: np.ndarray, T_test: np.ndarray) -> dict:
@@ -145,24 +153,34 @@ def adapt_experiment(robot: Robot, deformation: str, mode: str = 'concurrent',
                      spacing: Optional[str] = None, rates: Optional[Sequence[float]] = None,
                      eval_every: Optional[int] = None, test_size: int = 1000,
                      seed: int = 0, learner: str = 'psom',
-                     forgetting: Optional[float] = None) -> dict:
+                     forgetting: Optional[float] = None, motion: Optional[Motion] = None,
+                     noise_position_mm: float = 0.0,
+                     noise_orientation_deg: float = 0.0,
+                     online: Optional[dict] = None) -> dict:
     """
     Section V-B: offline model of the intact robot, deform it, learn online from it.
 
-    The curve holds [samples_seen, mean_mm] on a test set of the deformed robot, from 0.
+    The online stream follows `motion` (default i.i.d. random configurations) and its poses
+    carry the given noise; the offline phase stays noise-free.  Learning is the learner
+    node's: core.online.OnlineLearner, with `online` its options.  The curve holds
+    [samples_seen, mean_mm] on a test set of the deformed robot, from 0.
     """
+    motion = Motion() if motion is None else motion
     deformed = parse_deformation(deformation)(robot)
     q_test, T_test = evaluation_set(robot, deformed, test_size, seed)
     options = {'forgetting': forgetting} if learner == 'trig' else {}
     sizes, model = _user_decomposition(learner, robot, grid, chains, split, spacing, **options)
     offline = train_offline(model, SimulatedArm(robot), recipe_rng(seed))
-    stream = robot.random_configurations(samples, np.random.default_rng(seed + 1))
-    T_stream = deformed.fk(stream)
+    stream, observed = motion_stream(motion, robot, samples, np.random.default_rng(seed + 1))
+    T_stream = add_pose_noise(deformed.fk(observed), noise_position_mm / 1000.0,
+                              np.radians(noise_orientation_deg),
+                              np.random.default_rng(seed + 3))
     eval_every = eval_every or max(1, samples // 50)
     curve = [[0, evaluate(model, q_test, T_test)['mean_mm']]]
+    learner_state = OnlineLearner(model, **(online or {}))
     start = time.perf_counter()
     for i, (q, T) in enumerate(zip(stream, T_stream), start=1):
-        learn_sample(model, q, T, mode, rates)
+        learner_state.learn(q, T, mode, rates)
         if i % eval_every == 0 or i == samples:
             curve.append([i, evaluate(model, q_test, T_test)['mean_mm']])
     seconds = time.perf_counter() - start
@@ -170,9 +188,10 @@ def adapt_experiment(robot: Robot, deformation: str, mode: str = 'concurrent',
         'robot': robot.name, 'learner': learner, 'chains': len(sizes), 'split': sizes,
         'grid': [list(c.grid) for c in model.chains], 'deformation': deformation,
         'mode': mode, 'offline_samples': offline.samples, 'samples': samples,
-        'test_size': test_size,
+        'test_size': test_size, 'motion': motion.to_dict(),
     }
     result.update(evaluate(model, q_test, T_test))
     result['fit_seconds'] = seconds
+    result['updates_refused'] = learner_state.counters['updates_refused']
     result['curve'] = curve
     return result
