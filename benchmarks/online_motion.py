@@ -18,8 +18,8 @@ import math
 import sys
 import time
 
-from kdecomp_ros.core.experiments import adapt_experiment
 from kdecomp_ros.core.robot import load_robot
+from kdecomp_ros.experiments.fit_adapt import adapt_experiment
 from kdecomp_ros.experiments.motion import Motion
 
 GRID = {'psom': '5', 'trig': '3'}

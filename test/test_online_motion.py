@@ -1,11 +1,11 @@
 """Online learning on real robot motion: trajectories, stamp errors, noise, guards (issue 11)."""
 
 from kdecomp_ros.core.arm import SimulatedArm
-from kdecomp_ros.core.experiments import adapt_experiment
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.online import OnlineLearner
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.training import fit_offline
+from kdecomp_ros.experiments.fit_adapt import adapt_experiment
 from kdecomp_ros.experiments.motion import Motion, motion_stream
 import numpy as np
 import pytest
