@@ -1,6 +1,7 @@
 """`kdecomp fit`: offline learning (Algorithms 1-2) and the test-set error."""
 
 import argparse
+from pathlib import Path
 
 from .common import (add_experiment_options, add_robot_arguments, chain_split, load_cli_robot,
                      non_negative_float, positive_int, print_result)
@@ -47,6 +48,8 @@ def add_arguments(parser) -> None:
                         help='GMM components (default: samples / 16, at most 128)')
     parser.add_argument('--noise-position-mm', type=non_negative_float, default=0.0)
     parser.add_argument('--noise-orientation-deg', type=non_negative_float, default=0.0)
+    parser.add_argument('--save', metavar='MODEL', type=Path,
+                        help='write the trained model (.npz) for the learner node model_path')
     add_experiment_options(parser)
 
 
@@ -59,6 +62,6 @@ def run(args) -> int:
         spacing=args.spacing, components=args.components,
         noise_position_mm=args.noise_position_mm,
         noise_orientation_deg=args.noise_orientation_deg, test_size=args.test_size,
-        seed=args.seed, truth=args.truth, ridge=args.ridge)
+        seed=args.seed, truth=args.truth, ridge=args.ridge, save=args.save)
     print_result(result, args.json, TABLE_KEYS)
     return 0

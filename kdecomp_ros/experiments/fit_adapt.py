@@ -16,13 +16,15 @@ from ..core.arm import add_pose_noise, SimulatedArm
 from ..core.decomposition import split_chains
 from ..core.factory import make_decomposition
 from ..core.metrics import summarize
+from ..core.model_io import save_model
 from ..core.online import OnlineLearner
 from ..core.recipes import recipe_rng, RecordingArm, train_offline
 from ..core.robot import Robot
 from ..core.training import fit_offline
-from ..errors import UserInputError
+from ..errors import user_file_error, UserInputError
 
-__all__ = ['adapt_experiment', 'evaluate', 'evaluation_set', 'fit_experiment', 'parse_deformation']
+__all__ = ['adapt_experiment', 'evaluate', 'evaluation_set', 'fit_experiment', 'parse_deformation',
+           'write_model']
 
 
 def parse_deformation(text: str) -> Callable[[Robot], Robot]:
@@ -84,7 +86,8 @@ def fit_experiment(robot: Robot, learner: str = 'psom', grid='5', chains: int = 
                    split: Optional[Sequence[int]] = None, spacing: Optional[str] = None,
                    components: Optional[int] = None, noise_position_mm: float = 0.0,
                    noise_orientation_deg: float = 0.0, test_size: int = 1000,
-                   seed: int = 0, truth=None, ridge: Optional[float] = None) -> dict:
+                   seed: int = 0, truth=None, ridge: Optional[float] = None,
+                   save=None) -> dict:
     """
     Learn `robot` offline (Algorithms 1-2), then measure the test-set error.
 
@@ -93,6 +96,8 @@ def fit_experiment(robot: Robot, learner: str = 'psom', grid='5', chains: int = 
     for joint names and ranges, while `learner='dh'` calibrates `robot` (the nominal DH
     model) on the very configurations the decomposition's offline phase would visit
     (the chain sweeps of Algorithms 1-2 for this grid and split).  `ridge` goes to trig.
+    With `save` (a path) the trained model is written there, a file the learner node loads
+    with `model_path` (a DH calibration is not a learner model: refused).
     """
     truth = robot if truth is None else truth
     if truth.n != robot.n:
@@ -106,11 +111,16 @@ def fit_experiment(robot: Robot, learner: str = 'psom', grid='5', chains: int = 
     arm = SimulatedArm(truth, noise_position_mm / 1000.0, np.radians(noise_orientation_deg),
                        np.random.default_rng(seed + 1))
     if learner == 'dh':
+        if save is not None:
+            raise UserInputError('--save: a dh calibration is not a learner model (use a '
+                                 'psom, gmm or trig learner)')
         return _fit_dh(robot, arm, grid, chains, split, spacing, q_test, T_test, test_size)
     sizes, model = _user_decomposition(learner, robot, grid, chains, split, spacing, **options)
     start = time.perf_counter()
     report = train_offline(model, arm, recipe_rng(seed))
     fit_seconds = time.perf_counter() - start
+    if save is not None:
+        write_model(save, model)
     result = {
         'robot': robot.name, 'learner': learner, 'chains': len(sizes), 'split': sizes,
         'grid': [list(c.grid) for c in model.chains], 'samples': report.samples,
@@ -120,6 +130,14 @@ def fit_experiment(robot: Robot, learner: str = 'psom', grid='5', chains: int = 
     result.update(evaluate(model, q_test, T_test))
     result['fit_seconds'] = fit_seconds
     return result
+
+
+def write_model(path, model) -> None:
+    """Save a trained model where the user asked; an OSError becomes a UserFileError."""
+    try:
+        save_model(path, model)
+    except OSError as exc:
+        raise user_file_error(path, exc, 'write the model') from None
 
 
 def _fit_dh(nominal: Robot, arm, grid, chains, split, spacing, q_test, T_test,
