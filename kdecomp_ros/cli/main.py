@@ -4,11 +4,11 @@ import argparse
 import sys
 from typing import List, Optional
 
-from . import adapt, analyze, demo, fit, reproduce
+from . import adapt, analyze, demo, evaluate, fit, reproduce
 from ..errors import UserInputError
 
 # Each verb module provides NAME, HELP, add_arguments(parser) and run(args) -> int.
-VERBS = [fit, adapt, reproduce, demo, analyze]
+VERBS = [fit, adapt, reproduce, demo, analyze, evaluate]
 
 
 class UsageError(Exception):
