@@ -3,7 +3,7 @@
 import argparse
 
 from .common import (add_experiment_options, add_robot_arguments, chain_split, load_cli_robot,
-                     non_negative_float, positive_int, print_result)
+                     non_negative_float, positive_float, positive_int, print_result)
 from ..contract import ERROR_KEYS
 from ..core.training import MODES
 from ..experiments.fit_adapt import adapt_experiment, parse_deformation
@@ -38,29 +38,20 @@ def add_arguments(parser) -> None:
     parser.add_argument('--motion', choices=MOTIONS, default='random',
                         help='online stream: i.i.d. random configurations or a trajectory '
                              '(a new random target every --segment-s)')
-    parser.add_argument('--segment-s', type=_positive_float, default=1.5,
-                        help='trajectory: seconds between targets')
-    parser.add_argument('--joint-speed', type=_positive_float, default=1.0,
-                        help='trajectory: speed of each joint, rad/s')
-    parser.add_argument('--sample-hz', type=_positive_float, default=117.0,
-                        help='trajectory: pose samples per second')
+    for flag, default, text in (('--segment-s', 1.5, 'seconds between targets'),
+                                ('--joint-speed', 1.0, 'speed of each joint, rad/s'),
+                                ('--sample-hz', 117.0, 'pose samples per second')):
+        parser.add_argument(flag, type=positive_float, default=default,
+                            help=f'trajectory: {text}')
     parser.add_argument('--stamp-error-ms', type=float, default=0.0,
                         help='trajectory: each pose is paired with the joint state this many '
                              'ms earlier (negative: later)')
-    parser.add_argument('--noise-position-mm', type=non_negative_float, default=0.0,
-                        help='pose noise of the online samples, mm per axis')
-    parser.add_argument('--noise-orientation-deg', type=non_negative_float, default=0.0,
-                        help='pose noise of the online samples, deg per axis')
+    for flag, unit in (('--noise-position-mm', 'mm'), ('--noise-orientation-deg', 'deg')):
+        parser.add_argument(flag, type=non_negative_float, default=0.0,
+                            help=f'pose noise of the online samples, {unit} per axis')
     parser.add_argument('--eval-every', type=positive_int,
                         help='test-set evaluation interval in samples (default samples/50)')
     add_experiment_options(parser)
-
-
-def _positive_float(text: str) -> float:
-    value = non_negative_float(text)
-    if value == 0:
-        raise argparse.ArgumentTypeError(f'expected a number > 0, got {text!r}')
-    return value
 
 
 def run(args) -> int:

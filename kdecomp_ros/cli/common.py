@@ -12,7 +12,7 @@ from ..core.urdf_chain import UrdfChain
 from ..errors import user_file_error, UserInputError
 
 __all__ = ['add_experiment_options', 'add_robot_arguments', 'chain_split', 'load_cli_robot',
-           'non_negative_float', 'output_dir', 'positive_int', 'print_result']
+           'non_negative_float', 'output_dir', 'positive_float', 'positive_int', 'print_result']
 
 
 def float_list(text: str) -> list:
@@ -58,26 +58,31 @@ def load_cli_robot(args, learner: str):
     return robot
 
 
+def _checked_number(text: str, parse, ok, expected: str):
+    """Parse `text` with `parse` and accept it if `ok(value)`; else an argparse error."""
+    try:
+        value = parse(text)
+    except ValueError:
+        value = None
+    if value is None or not ok(value):
+        raise argparse.ArgumentTypeError(f'expected {expected}, got {text!r}')
+    return value
+
+
 def positive_int(text: str) -> int:
     """Parse an int >= 1 (an argparse type)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a positive integer, got {text!r}') from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f'expected a positive integer, got {text!r}')
-    return value
+    return _checked_number(text, int, lambda v: v >= 1, 'a positive integer')
 
 
 def non_negative_float(text: str) -> float:
     """Parse a finite float >= 0 (an argparse type)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a number >= 0, got {text!r}') from None
-    if not math.isfinite(value) or value < 0:
-        raise argparse.ArgumentTypeError(f'expected a number >= 0, got {text!r}')
-    return value
+    return _checked_number(text, float, lambda v: math.isfinite(v) and v >= 0,
+                           'a number >= 0')
+
+
+def positive_float(text: str) -> float:
+    """Parse a finite float > 0 (an argparse type)."""
+    return _checked_number(text, float, lambda v: math.isfinite(v) and v > 0, 'a number > 0')
 
 
 def add_experiment_options(parser) -> None:
