@@ -19,7 +19,8 @@ evaluator:
     joint_lower: [-0.7853981633974483, -0.7853981633974483, -0.7853981633974483, -0.7853981633974483, -0.7853981633974483]
     # Upper joint limits of the test set, rad.
     joint_upper: [0.7853981633974483, 0.7853981633974483, 0.7853981633974483, 0.7853981633974483, 0.7853981633974483]
-    # rosbag2 directory whose joint_states/end_effector_pose pairs are the test set and ground truth; empty: random test set and ground_truth_query.
+    # rosbag2 directory whose joint_states/end_effector_pose pairs are the test set and ground
+    # truth; empty: random test set and ground_truth_query.
     test_set_bag: ''
     # Pairs of the online (prequential) error window.
     online_window: 200
@@ -31,12 +32,22 @@ evaluator:
     warn_deg: 1.0
     # Mean orientation error from which the level is ERROR, deg.
     error_deg: 5.0
-    # Largest stamp difference of a predicted/observed pose pair (and of bag pairs), s.
-    sync_tolerance: 0.0001
+    # Pairing of a test_set_bag joint_states / end_effector_pose pair: end_effector_pose stamp
+    # minus its capture time (positive when the tracker stamps on arrival), s; the joints are
+    # interpolated at stamp - offset.
+    pose_time_offset: 0.0
+    # Pairing: largest gap between the two joint states bracketing a pose, s.
+    max_joint_state_gap: 0.2
+    # Pairing: a pose not bracketed by joint states this long after its arrival is dropped
+    # (counted), s.
+    pair_timeout: 0.5
+    # Joint states implying a speed above this against the previous one are refused (joint_speed),
+    # rad/s: one value or one per joint.
+    max_joint_speed: [10.0]
     # Stamps further ahead of the node clock are refused, s.
     max_future_stamp: 1.0
-    # A stamp this much before the last one of its stream is a clock restart (new epoch, no
-    # pair across it), not an out-of-order message, s; 0: refuse every backward stamp.
+    # A stamp this much before the last one of its stream is a clock restart (new epoch, no pair
+    # across it), not an out-of-order message, s; 0: refuse every backward stamp.
     clock_jump_threshold: 1.0
     # Expected frame_id of end_effector_pose and of the bag poses.
     base_frame: base

@@ -13,9 +13,11 @@ learner:
     grid: [5]
     # Grid node spacing: chebyshev or equidistant.
     node_spacing: chebyshev
-    # Online rate per chain; empty: the core defaults (1/d each when concurrent, 1 for the learning chain otherwise) (settable at run time).
+    # Online rate per chain; empty: the core defaults (1/d each when concurrent, 1 for the learning
+    # chain otherwise) (settable at run time).
     learning_rate: []
-    # Reference configuration of Algorithms 1-2, rad, one per joint; empty: the middle of every joint range.
+    # Reference configuration of Algorithms 1-2, rad, one per joint; empty: the middle of every
+    # joint range.
     reference: []
     # Joint names, base to tip.
     joint_names: [j1, j2, j3, j4, j5]
@@ -28,29 +30,56 @@ learner:
     joint_range_margin: 0.1
     # Model file (.npz): loaded at start when it exists, written by ~/save_model; empty: none.
     model_path: ''
-    # Largest stamp difference of a joint_states / end_effector_pose pair, s.
-    sync_tolerance: 0.0001
+    # Pairing of a joint_states / end_effector_pose pair: end_effector_pose stamp minus its capture
+    # time (positive when the tracker stamps on arrival), s; the joints are interpolated at stamp -
+    # offset.
+    pose_time_offset: 0.0
+    # Pairing: largest gap between the two joint states bracketing a pose, s.
+    max_joint_state_gap: 0.2
+    # Pairing: a pose not bracketed by joint states this long after its arrival is dropped
+    # (counted), s.
+    pair_timeout: 0.5
+    # Joint states implying a speed above this against the previous one are refused (joint_speed),
+    # rad/s: one value or one per joint.
+    max_joint_speed: [10.0]
     # Stamps further ahead of the node clock are refused, s.
     max_future_stamp: 1.0
-    # A stamp this much before the last one of its stream is a clock restart (new epoch, no
-    # pair across it), not an out-of-order message, s; 0: refuse every backward stamp.
+    # A stamp this much before the last one of its stream is a clock restart (new epoch, no pair
+    # across it), not an out-of-order message, s; 0: refuse every backward stamp.
     clock_jump_threshold: 1.0
     # Expected frame_id of end_effector_pose; frame of predicted_pose and fk_answer.
     base_frame: base
     # Largest | |quaternion| - 1 | accepted.
     quaternion_tolerance: 0.001
-    # Offline phase: largest joint deviation from the commanded target of an observation that counts, rad.
+    # Refine pose_time_offset online against the model once trained; the estimate is used only once
+    # it is confident.
+    estimate_time_offset: true
+    # No end_effector_pose for this long while joint states arrive is a WARN (tracker_silent), s.
+    tracker_timeout: 1.0
+    # Offline phase: a target is reached when every joint stays this close to it for settle_time,
+    # rad (real arms: docs/REAL_ROBOT.md).
     settle_tolerance: 0.0001
-    # Offline phase: longest wait for a settled observation of one target, s.
+    # Offline phase: how long the joints must stay within settle_tolerance; the poses captured
+    # meanwhile are averaged, s.
+    settle_time: 0.3
+    # Offline phase: fewest poses in the settled window of an observation.
+    settle_poses: 5
+    # Offline phase: longest wait for a settled observation of one target (retried once), s.
     settle_timeout: 5.0
+    # Offline phase targets: joint_state (sensor_msgs/JointState on joint_command) or
+    # joint_trajectory (one-point trajectory_msgs/JointTrajectory on joint_trajectory, as a
+    # joint_trajectory_controller takes it).
+    command_type: joint_state
+    # joint_trajectory commands: time_from_start is the largest joint move over this speed, rad/s.
+    command_speed: 0.5
     # Offline phase: seed of the random configurations a training recipe visits.
     seed: 0
     # IK on ~/ik_goal: damped-least-squares restarts (the first from the newest joint state).
     ik_restarts: 8
     # IK: weight of the orientation error, m/rad (0: position only).
     ik_orientation_weight: 0.5
-    # IK: a solution whose model position residual exceeds this (m) is answered as the best
-    # found and logged as unreachable.
+    # IK: a solution whose model position residual exceeds this (m) is answered as the best found
+    # and logged as unreachable.
     ik_tolerance: 0.0001
     # Period of the /diagnostics status, s.
     diagnostics_period: 1.0

@@ -9,24 +9,33 @@ description; a name changed here changes the public contract.
 from typing import Tuple
 
 __all__ = [
+    'COMMAND_JOINT_STATE', 'COMMAND_JOINT_TRAJECTORY', 'COMMAND_TYPES',
+    'CONDITION_CLOCK_MISMATCH', 'CONDITION_TRACKER_FROZEN', 'CONDITION_TRACKER_SILENT',
     'DIAGNOSTICS', 'END_EFFECTOR_POSE', 'ERROR_KEYS', 'EVALUATOR_NODE', 'FK_ANSWER',
-    'FK_QUERY', 'IK_GOAL', 'IK_SOLUTION', 'JOINT_COMMAND', 'JOINT_STATES', 'KEY_CHAINS',
-    'KEY_CLOCK_JUMPS', 'KEY_LEARNER_TYPE', 'KEY_MODE', 'KEY_PHASE', 'KEY_PREDICTIONS',
-    'KEY_RATE_HZ', 'KEY_REJECTED', 'KEY_SAMPLES_LEARNED', 'KEY_SAMPLES_REJECTED',
-    'LEARNER_NODE', 'LEARNER_PREDICTED_POSE', 'LEARNER_STATUS', 'LEVEL_NAMES', 'METRIC_KEYS',
-    'N_TEST', 'ONLINE_STATUS', 'PHASES', 'PHASE_IDLE', 'PHASE_OFFLINE', 'PHASE_ONLINE',
-    'PREDICTED_POSE', 'RECORDER_NODE', 'SAVE_MODEL', 'SIM_ARM_NODE', 'START_OFFLINE_PHASE',
-    'STATUS_LEARNER', 'STATUS_ONLINE', 'STATUS_TEST_SET', 'TEST_SET_STATUS', 'rejected_key',
-    'status_name', 'status_what',
+    'FK_QUERY', 'IK_GOAL', 'IK_SOLUTION', 'JOINT_COMMAND', 'JOINT_STATES', 'JOINT_TRAJECTORY',
+    'KEY_CHAINS', 'KEY_CLOCK_JUMPS', 'KEY_LEARNER_TYPE', 'KEY_MODE', 'KEY_PAIRS', 'KEY_PHASE',
+    'KEY_POSES_DROPPED', 'KEY_PREDICTIONS', 'KEY_RATE_HZ', 'KEY_REJECTED',
+    'KEY_SAMPLES_LEARNED', 'KEY_SAMPLES_REJECTED', 'KEY_STALE_POSES',
+    'KEY_TIME_OFFSET_ESTIMATED', 'KEY_TIME_OFFSET_LAST_MS', 'KEY_TIME_OFFSET_MS',
+    'LEARNER_NODE', 'LEARNER_PREDICTED_POSE', 'LEARNER_SAMPLE_PREDICTION', 'LEARNER_STATUS',
+    'LEVEL_NAMES', 'METRIC_KEYS', 'N_TEST', 'ONLINE_STATUS', 'PHASES', 'PHASE_IDLE',
+    'PHASE_OFFLINE', 'PHASE_ONLINE', 'PREDICTED_POSE', 'RECORDER_NODE', 'SAMPLE_PREDICTION',
+    'SAVE_MODEL', 'SIM_ARM_NODE', 'START_OFFLINE_PHASE', 'STATUS_LEARNER', 'STATUS_ONLINE',
+    'STATUS_TEST_SET', 'TEST_SET_STATUS', 'dropped_key', 'rejected_key', 'status_name',
+    'status_what',
 ]
 
 # -- topics and services (relative names resolve in the node's namespace) -----------------
 JOINT_STATES = 'joint_states'
 END_EFFECTOR_POSE = 'end_effector_pose'
 JOINT_COMMAND = 'joint_command'
+JOINT_TRAJECTORY = 'joint_trajectory'               # a joint_trajectory_controller's input
 DIAGNOSTICS = '/diagnostics'
 PREDICTED_POSE = '~/predicted_pose'
 LEARNER_PREDICTED_POSE = 'learner/predicted_pose'   # PREDICTED_POSE seen from outside
+# The prediction of every pair used online, made before learning it, with the pose's stamp.
+SAMPLE_PREDICTION = '~/sample_prediction'
+LEARNER_SAMPLE_PREDICTION = 'learner/sample_prediction'
 FK_QUERY = 'fk_query'                               # `~/fk_query` of sim_arm and learner
 FK_ANSWER = 'fk_answer'                             # the sibling answer topic
 IK_GOAL = '~/ik_goal'
@@ -54,6 +63,11 @@ PHASE_OFFLINE = 'offline'    # Algorithms 1-2 running; observations go to the ar
 PHASE_ONLINE = 'online'      # trained; pairs are learned in `mode`
 PHASES: Tuple[str, ...] = (PHASE_IDLE, PHASE_OFFLINE, PHASE_ONLINE)
 
+# -- how the learner commands the arm in the offline phase (parameter command_type) ------
+COMMAND_JOINT_STATE = 'joint_state'            # sensor_msgs/JointState on JOINT_COMMAND
+COMMAND_JOINT_TRAJECTORY = 'joint_trajectory'  # one-point JointTrajectory on JOINT_TRAJECTORY
+COMMAND_TYPES: Tuple[str, ...] = (COMMAND_JOINT_STATE, COMMAND_JOINT_TRAJECTORY)
+
 # -- value keys of the learner status ----------------------------------------------------
 KEY_MODE = 'mode'
 KEY_PHASE = 'phase'
@@ -64,7 +78,18 @@ KEY_PREDICTIONS = 'predictions'
 KEY_SAMPLES_REJECTED = 'samples_rejected'
 KEY_RATE_HZ = 'rate_hz'
 KEY_CLOCK_JUMPS = 'clock_jumps'
+KEY_PAIRS = 'pairs'                          # poses paired with interpolated joints
+KEY_POSES_DROPPED = 'poses_dropped'          # accepted poses never paired (all reasons)
+KEY_STALE_POSES = 'stale_poses'              # bit-identical poses while the joints moved
+KEY_TIME_OFFSET_MS = 'time_offset_ms'        # pose stamp minus capture time in use, ms
+KEY_TIME_OFFSET_ESTIMATED = 'time_offset_estimated'   # the value in use is a sure estimate
+KEY_TIME_OFFSET_LAST_MS = 'time_offset_last_ms'       # the newest estimate, sure or not
 _REJECTED_PREFIX = 'rejected_'
+_DROPPED_PREFIX = 'dropped_'
+# Conditions the learner status WARNs about, by name (the message starts with the name).
+CONDITION_CLOCK_MISMATCH = 'clock_mismatch'
+CONDITION_TRACKER_FROZEN = 'tracker_frozen'
+CONDITION_TRACKER_SILENT = 'tracker_silent'
 
 # -- value keys of the evaluator statuses (and of every error summary) ------------------
 # The keys of an error summary (core.metrics.summarize), in mm and degrees.
@@ -93,3 +118,8 @@ ONLINE_STATUS = status_name(EVALUATOR_NODE, STATUS_ONLINE)
 def rejected_key(reason: str) -> str:
     """Return the learner status key counting the rejections of one `reason`."""
     return f'{_REJECTED_PREFIX}{reason}'
+
+
+def dropped_key(reason: str) -> str:
+    """Return the learner status key counting the poses dropped unpaired for one `reason`."""
+    return f'{_DROPPED_PREFIX}{reason}'

@@ -2,11 +2,8 @@
 
 import math
 from pathlib import Path
-import threading
-import time
 
 from geometry_msgs.msg import PoseStamped
-from kdecomp_ros.calibration.offline_phase import ArmTimeout, CommandedArm
 from kdecomp_ros.calibration.stamp_sync import StampSync
 from kdecomp_ros.calibration.validation import check_pose, InvalidMessage, JointMap
 from kdecomp_ros.core.robot import load_robot
@@ -129,34 +126,3 @@ def test_yaml_defaults_match_code(module):
         assert spec.convert(values[spec.name]) == spec.convert(spec.default), spec.name
         assert spec.description.endswith('.'), spec.name
         Parameter(spec.name, value=spec.default)      # a value rclpy can declare
-
-
-def test_commanded_arm_waits_for_a_settled_observation():
-    commands = []
-    arm = CommandedArm(commands.append, settle_tolerance=1e-3, settle_timeout=5.0)
-    targets = np.array([[0.1, 0.2], [0.3, 0.4]])
-
-    def robot():
-        while len(commands) < 2 or arm._target is None or not np.allclose(arm._target,
-                                                                          targets[1]):
-            time.sleep(0.01)
-            if commands:
-                arm.offer(commands[-1] + 0.5, np.eye(4))     # not there yet: ignored
-                arm.offer(commands[-1], np.eye(4) * len(commands))
-        arm.offer(targets[1], np.eye(4) * 7)
-
-    thread = threading.Thread(target=robot)
-    thread.start()
-    poses = arm.observe(targets)
-    thread.join()
-    assert arm.samples == 2 and poses.shape == (2, 4, 4)
-    np.testing.assert_array_equal(commands[0], targets[0])
-
-
-def test_commanded_arm_timeouts_say_why():
-    arm = CommandedArm(lambda q: None, settle_tolerance=1e-3, settle_timeout=0.2)
-    with pytest.raises(ArmTimeout, match='no synchronised'):
-        arm.observe(np.zeros((1, 2)))
-    arm = CommandedArm(lambda q: arm.offer(q + 1.0, np.eye(4)), 1e-3, 0.2, resend_period=0.05)
-    with pytest.raises(ArmTimeout, match='did not settle'):
-        arm.observe(np.zeros((1, 2)))

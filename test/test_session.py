@@ -23,7 +23,9 @@ TOOL[:3, 3] = [0.0, 0.0, 0.05]      # a deformation: 5 cm more tool
 
 def make_config(**changes) -> SessionConfig:
     values = {'joint_names': tuple(ROBOT.joint_names), 'joint_lower': tuple(ROBOT.lower),
-              'joint_upper': tuple(ROBOT.upper)}
+              'joint_upper': tuple(ROBOT.upper), 'settle_time': 0.02, 'settle_poses': 3,
+              # The feeder's arm is at each target at once: no joint speed limit.
+              'max_joint_speed': (1e6,)}
     values.update(changes)
     return SessionConfig(**values)
 
@@ -47,11 +49,16 @@ class Feeder:
     def pair(self, q: np.ndarray) -> None:
         self.pose(q, self.joint_state(q))
 
+    def settle(self, q: np.ndarray, count: int = 25) -> None:
+        """Report the arm at rest at q: `count` joint states and poses, 1 ms apart."""
+        for _ in range(count):
+            self.pair(q)
+
 
 def train(session: CalibrationSession) -> str:
-    """Run the offline phase on the intact robot, the arm answering every command at once."""
+    """Run the offline phase on the intact robot, the arm at each target at once."""
     feeder = Feeder(session, np.eye(4))
-    phase = session.begin_offline_phase(feeder.pair)
+    phase = session.begin_offline_phase(feeder.settle)
     assert session.phase == contract.PHASE_OFFLINE
     ok, message = session.end_offline_phase(phase.run())
     assert ok, message
@@ -80,7 +87,8 @@ def test_offline_phase_gives_the_model_fit_offline_gives():
     direct = make_config().new_decomposition()
     fit_offline(direct, SimulatedArm(ROBOT))
     q = ROBOT.random_configurations(50, np.random.default_rng(0))
-    np.testing.assert_allclose(session.fk(q), direct.predict(q), atol=1e-12)
+    # The settled window's mean pose is the pose (the arm at rest, no noise).
+    np.testing.assert_allclose(session.fk(q), direct.predict(q), atol=1e-9)
     assert session.learned == 0          # observations of the phase are not learned online
 
 
@@ -91,7 +99,8 @@ def test_a_failing_offline_phase_keeps_the_old_state():
     with pytest.raises(ArmTimeout) as info:
         phase.run()
     ok, message = session.end_offline_phase(None, info.value)
-    assert not ok and 'no synchronised' in message and '0 observations' in message
+    assert not ok and 'no joint_states arrived' in message and '0 observations' in message
+    assert 'no observation of configuration [' in message
     assert session.phase == contract.PHASE_IDLE and not session.trained
     assert session.begin_offline_phase(lambda target: None) is not None
 
@@ -107,8 +116,8 @@ def test_offline_phase_in_a_worker_thread_with_samples_from_another():
     feeder = Feeder(session, np.eye(4))
     while worker.is_alive():
         if targets:
-            feeder.pair(targets[-1])          # the robot reports the newest command
-        worker.join(0.001)
+            feeder.settle(targets[-1], 1)     # the robot reports the newest command
+        worker.join(0.0001)
     ok, _ = session.end_offline_phase(result['report'])
     assert ok and session.trained and result['report'].samples == 150
 
@@ -133,31 +142,75 @@ def test_nothing_is_learned_before_training():
     assert session.learned == 0 and session.predictions == 1
 
 
-def test_prediction_comes_before_learning_and_its_outputs_are_reused(model_file):
-    session = trained(model_file)
+def test_each_pair_is_predicted_before_it_is_learned(model_file):
+    predictions = []
+    session = CalibrationSession(make_config(model_path=str(model_file)),
+                                 sample_prediction=lambda *x: predictions.append(x))
     reference = trained(model_file).decomp
     q = ROBOT.random_configurations(1, np.random.default_rng(2))[0]
-    calls = []
-    chain_outputs = session.decomp.chain_outputs
-    session.decomp.chain_outputs = lambda x: calls.append(len(x)) or chain_outputs(x)
     feeder = Feeder(session)
     feeder.pair(q)
-    assert calls == [1]                  # the prediction's outputs served the learning step
+    stamp, T = predictions[0]
+    assert stamp == feeder.stamp                         # the pose's stamp
+    np.testing.assert_allclose(T, reference.predict(q[None])[0], atol=1e-12)
     np.testing.assert_allclose(feeder.published[0], reference.predict(q[None]), atol=1e-12)
     learn_sample(reference, q, ROBOT.fk(q[None])[0] @ TOOL, 'concurrent')
     np.testing.assert_allclose(session.fk(q[None]), reference.predict(q[None]), atol=1e-12)
 
 
-def test_a_cached_prediction_is_not_reused_for_another_stamp(model_file):
-    session = trained(model_file)
-    q1, q2 = ROBOT.random_configurations(2, np.random.default_rng(3))
-    feeder = Feeder(session)
-    first = feeder.joint_state(q1)
-    feeder.joint_state(q2)               # the cache now holds q2's outputs
+def test_a_pose_is_learned_at_the_joints_interpolated_at_its_capture(model_file):
+    """Pose stamped 8 ms after capture (pose_time_offset), between two joint states."""
+    session = trained(model_file, pose_time_offset=0.008)
     reference = trained(model_file).decomp
-    feeder.pose(q1, first)
-    learn_sample(reference, q1, ROBOT.fk(q1[None])[0] @ TOOL, 'concurrent')
-    np.testing.assert_allclose(session.fk(q1[None]), reference.predict(q1[None]), atol=1e-12)
+    q1, q2 = np.zeros(5), np.full(5, 0.01)
+    feeder = Feeder(session)
+    feeder.joint_state(q1, stamp=100 * MS)
+    feeder.pose((q1 + q2) / 2, 106 * MS + 8 * MS)        # captured at 106 ms: waits
+    assert session.learned == 0 and session.pairing.pending == 1
+    feeder.joint_state(q2, stamp=112 * MS)
+    assert session.learned == 1
+    q = q1 + (q2 - q1) * 0.5
+    learn_sample(reference, q, ROBOT.fk(q[None])[0] @ TOOL, 'concurrent')
+    np.testing.assert_allclose(session.fk(q[None]), reference.predict(q[None]), atol=1e-12)
+
+
+def test_other_devices_and_a_stray_publisher_are_not_learned(model_file):
+    """A joint state far from the stream (another publisher) is refused; nothing around it."""
+    session = trained(model_file, max_joint_speed=(10.0,))
+    feeder = Feeder(session)
+    feeder.pair(np.zeros(5))
+    feeder.joint_state(np.full(5, 0.5))                  # 0.5 rad in 1 ms: refused
+    feeder.pose(np.zeros(5), feeder.stamp)               # its stamp: no bracket by it
+    feeder.pair(np.zeros(5))
+    values = session.status(feeder.stamp).values
+    assert values[contract.rejected_key('joint_speed')] == 1
+    # The pose at the stray's stamp is learned between the real states around it (q = 0).
+    assert session.learned == 3
+
+
+def test_stale_and_silent_tracker_and_clock_mismatch_are_named(model_file):
+    session = trained(model_file)
+    feeder = Feeder(session)
+    q = np.zeros(5)
+    feeder.pair(q)
+    frozen = ROBOT.fk(q[None])[0] @ TOOL
+    for k in range(1, 4):
+        stamp = feeder.joint_state(np.full(5, 0.002 * k))     # the arm moves
+        session.on_pose(stamp, frozen, stamp)                 # the tracker holds its frame
+    status = session.status(feeder.stamp)
+    assert status.warning and status.message.startswith(contract.CONDITION_TRACKER_FROZEN)
+    assert status.values[contract.KEY_STALE_POSES] == 3 and session.learned == 1
+    feeder.pair(np.full(5, 0.01))                             # a fresh frame ...
+    later = feeder.joint_state(np.full(5, 0.01), stamp=feeder.stamp + 1500 * MS)
+    assert contract.CONDITION_TRACKER_SILENT in session.status(later).message
+    skewed = trained(model_file)
+    feeder = Feeder(skewed)
+    for _ in range(6):
+        stamp = feeder.joint_state(q)
+        feeder.pose(q, stamp - 5_000 * MS)                    # a tracker clock 5 s behind
+    status = skewed.status(feeder.stamp)
+    assert status.warning and contract.CONDITION_CLOCK_MISMATCH in status.message
+    assert '-5.000 s' in status.message and skewed.learned == 0
 
 
 def test_mode_rules():
@@ -220,20 +273,24 @@ def test_rejections_and_status_counters(model_file):
     feeder.pair(np.zeros(5))
     feeder.joint_state(np.zeros(5), stamp=feeder.stamp)  # the stamp of the last one again
     feeder.joint_state(np.full(5, 2.0))                  # out of range: neither predicted
-    feeder.joint_state(np.zeros(5))                      # never gets its pose
-    feeder.pair(np.zeros(5))                             # ... dropped when this pairs
-    status = session.status()
+    feeder.joint_state(np.zeros(5))                      # without a pose: normal traffic
+    feeder.pair(np.zeros(5))
+    feeder.pose(np.zeros(5), feeder.stamp + MS)          # never bracketed ...
+    session.tick(feeder.stamp + 600 * MS)                # ... dropped after pair_timeout
+    status = session.status(feeder.stamp)
     assert status.trained and status.message == 'online, mode concurrent'
     values = status.values
     assert values[contract.KEY_SAMPLES_LEARNED] == 2
     assert values[contract.KEY_PREDICTIONS] == 3
-    assert values[contract.KEY_SAMPLES_REJECTED] == 3
+    assert values[contract.KEY_SAMPLES_REJECTED] == 2
     assert values[contract.rejected_key('out_of_range')] == 1
     assert values[contract.rejected_key('duplicate_stamp')] == 1
-    assert values[contract.rejected_key('joint_state_without_pose')] == 1
+    assert values[contract.KEY_POSES_DROPPED] == 1
+    assert values[contract.dropped_key('pair_timeout')] == 1
+    assert values[contract.KEY_PAIRS] == 2 and values[contract.KEY_TIME_OFFSET_MS] == 0
     assert values[contract.KEY_PHASE] == contract.PHASE_ONLINE
     assert values[contract.KEY_CLOCK_JUMPS] == 0
-    assert len(warned) == 3 and 'duplicate_stamp: 1 so far' in warned[0]
+    assert len(warned) == 2 and 'duplicate_stamp: 1 so far' in warned[0]
 
 
 def test_a_clock_jump_is_counted_and_no_pair_straddles_it(model_file):
@@ -244,7 +301,7 @@ def test_a_clock_jump_is_counted_and_no_pair_straddles_it(model_file):
     q = np.zeros(5)
     feeder.pair(q)
     feeder.joint_state(q, stamp=feeder.stamp - 5_000 * MS)     # the clock restarted
-    assert session.status().values[contract.KEY_CLOCK_JUMPS] == 1
+    assert session.status(feeder.stamp).values[contract.KEY_CLOCK_JUMPS] == 1
     assert 'clock jumped back on joint_states' in warned[0]
     feeder.pose(q, 10_000 * MS + MS)                           # a pose of the old epoch
     assert session.learned == 1

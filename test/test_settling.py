@@ -1,9 +1,9 @@
 """Settled observations, the stale-tracker conditions and the grid's visiting order."""
 
-from kdecomp_ros.calibration.grid_order import serpentine_order
 from kdecomp_ros.calibration.settling import (correct_to_node, mean_pose, SettleConfig,
                                               SettleDetector)
 from kdecomp_ros.calibration.stale_tracker import StaleTracker
+from kdecomp_ros.core.grid_order import serpentine_order
 from kdecomp_ros.core.metrics import pose_errors
 from kdecomp_ros.core.psom import PSOM
 from kdecomp_ros.core.robot import load_robot

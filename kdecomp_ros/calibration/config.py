@@ -11,11 +11,13 @@ from typing import Any, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
+from .pairing import PairingConfig
+from .settling import SettleConfig
 from ..core.decomposition import Decomposition
 from ..core.factory import make_decomposition
 from ..errors import UserInputError
 
-__all__ = ['ConfigError', 'SessionConfig']
+__all__ = ['ConfigError', 'SessionConfig', 'pairing_config']
 
 
 class ConfigError(UserInputError):
@@ -38,10 +40,17 @@ class SessionConfig:
     learning_rate: Tuple[float, ...] = ()    # empty: core.training.default_rates
     joint_range_margin: float = 0.1
     model_path: str = ''
-    sync_tolerance: float = 1e-4
+    pose_time_offset: float = 0.0            # s, tracker stamp minus capture time
+    estimate_time_offset: bool = True
+    max_joint_state_gap: float = 0.2
+    pair_timeout: float = 0.5
+    max_joint_speed: Tuple[float, ...] = (10.0,)   # one for all joints or one per joint
     max_future_stamp: float = 1.0
     clock_jump_threshold: float = 1.0
+    tracker_timeout: float = 1.0
     settle_tolerance: float = 1e-4
+    settle_time: float = 0.3
+    settle_poses: int = 5
     settle_timeout: float = 5.0
     seed: int = 0                            # random configurations of an offline recipe
     ik_restarts: int = 8
@@ -81,6 +90,43 @@ class SessionConfig:
         except ValueError as exc:
             raise ConfigError(f'parameters chains/grid: {exc}') from None
 
+    def pairing(self) -> PairingConfig:
+        """Return the pairing's parameters; ConfigError naming the one it cannot work with."""
+        return pairing_config(self, len(self.joint_names))
+
+    def settling(self) -> SettleConfig:
+        """Return when an offline-phase target counts as reached; ConfigError if invalid."""
+        try:
+            return SettleConfig(self.settle_tolerance, self.settle_time, self.settle_poses)
+        except ValueError as exc:
+            raise ConfigError(f'parameter {exc}') from None
+
     def rates(self) -> Optional[Sequence[float]]:
         """Return the online rates per chain, or None for the core defaults."""
         return list(self.learning_rate) or None
+
+
+def pairing_config(params: Any, n_joints: int) -> PairingConfig:
+    """
+    Return the TimePairing parameters of a node's (learner, evaluator) stream parameters.
+
+    `params` has the attributes or keys pose_time_offset, max_joint_state_gap, pair_timeout,
+    max_joint_speed, max_future_stamp and clock_jump_threshold; ConfigError names the one
+    the pairing cannot work with.
+    """
+    def get(name: str):
+        return params[name] if isinstance(params, Mapping) else getattr(params, name)
+
+    speed = tuple(get('max_joint_speed'))
+    if len(speed) not in (1, n_joints):
+        raise ConfigError(f'parameter max_joint_speed: needs 1 or {n_joints} values, got '
+                          f'{len(speed)}')
+    try:
+        return PairingConfig(time_offset=get('pose_time_offset'),
+                             max_joint_state_gap=get('max_joint_state_gap'),
+                             pair_timeout=get('pair_timeout'),
+                             max_future=get('max_future_stamp'),
+                             jump=get('clock_jump_threshold'),
+                             max_joint_speed=speed[0] if len(speed) == 1 else speed)
+    except ValueError as exc:
+        raise ConfigError(f'parameter {exc}') from None

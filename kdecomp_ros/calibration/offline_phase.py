@@ -3,11 +3,21 @@ The offline phase over streams: command a configuration, wait for a settled obse
 
 `CommandedArm` is a core `Arm` for a real (or simulated) robot seen only through its
 streams.  `observe` sends each target through the command callable it is given (the learner
-node publishes it on `joint_command`) and waits until a paired (joints, pose) sample arrives
-whose reported joints are within `settle_tolerance` of the target; the pose of that pair is
-the observation.  The calibration session feeds every pair it receives to `offer`.  A
-missing arm or one that never settles raises `ArmTimeout` with the reason, so the offline
-phase can fail cleanly.  ROS-free: the node supplies the publisher and the worker thread.
+node publishes it as a joint command or a one-point trajectory) and waits until the joints
+have settled at it (settling.SettleDetector: within `settle_tolerance` for `settle_time`,
+with at least `settle_poses` tracker poses captured meanwhile); the observation is the
+average of those poses.  The calibration session feeds every accepted joint state and pose
+to `add_joint_state` / `add_pose`.
+
+The settled joints miss the node by the controller's residual.  The pose is moved to the
+node to first order (settling.correct_to_node) with the derivative of a kinematic model
+when the session has one (a model trained before, or loaded); without one the residual is
+not hidden: `uncorrected` counts the observations attributed to their node as measured and
+`largest_residual` says by how much (rad), for the phase's report.
+
+A target whose observation does not come (occlusion, a lost command) is commanded once
+more; when the retry fails too, `ArmTimeout` names the configuration and the reason, so the
+offline phase fails cleanly.  ROS-free: the node supplies the publisher and the thread.
 """
 
 import threading
@@ -16,7 +26,14 @@ from typing import Callable, Optional
 
 import numpy as np
 
-__all__ = ['ArmTimeout', 'CommandedArm']
+from .settling import correct_to_node, Observation, SettleConfig, SettleDetector
+
+__all__ = ['ArmTimeout', 'CommandedArm', 'Derivative']
+
+# q (n,) -> dT/dq_j (n, 4, 4) of a kinematic model at q
+Derivative = Callable[[np.ndarray], np.ndarray]
+
+_ATTEMPTS = 2                  # a target is commanded once and retried once
 
 
 class ArmTimeout(RuntimeError):
@@ -24,59 +41,81 @@ class ArmTimeout(RuntimeError):
 
 
 class CommandedArm:
-    """An `Arm` (core.arm) whose moves are joint commands and observations are stream pairs."""
+    """An `Arm` (core.arm) whose moves are joint commands and observations settled windows."""
 
-    def __init__(self, command: Callable[[np.ndarray], None], settle_tolerance: float,
-                 settle_timeout: float, resend_period: float = 0.5):
+    def __init__(self, command: Callable[[np.ndarray], None], settle: SettleConfig,
+                 settle_timeout: float, time_offset_ns: Callable[[], int] = lambda: 0,
+                 derivative: Optional[Derivative] = None, resend_period: float = 0.5):
         self._command = command
-        self.settle_tolerance = float(settle_tolerance)
+        self.settle = settle
         self.settle_timeout = float(settle_timeout)
+        self._time_offset_ns = time_offset_ns
+        self.derivative = derivative
         self.resend_period = float(resend_period)
         self._cond = threading.Condition()
-        self._target: Optional[np.ndarray] = None
-        self._pose: Optional[np.ndarray] = None
-        self._seen = 0                # pairs offered since the current target was set
-        self._last_q: Optional[np.ndarray] = None
-        self._last_offer = 0.0          # time.monotonic() of the newest pair
+        self._detector = SettleDetector(settle)
+        self._observation: Optional[Observation] = None
+        self._joint_states = 0          # since the current target was set
+        self._poses = 0
+        self._last_joint = 0.0          # time.monotonic() of the newest joint state
         self.samples = 0
+        self.uncorrected = 0
+        self.largest_residual = 0.0
+        self.target_times = []          # s from command to observation, per target
 
-    def offer(self, q: np.ndarray, T: np.ndarray) -> None:
-        """Take a synchronised pair from the robot; kept if it is the awaited observation."""
+    def add_joint_state(self, stamp_ns: int, q: np.ndarray) -> None:
+        """Take an accepted joint state (the node's joints, stamps increasing)."""
         with self._cond:
-            self._seen += 1
-            self._last_q = q
-            self._last_offer = time.monotonic()
-            if (self._target is not None and self._pose is None
-                    and np.max(np.abs(q - self._target)) <= self.settle_tolerance):
-                self._pose = np.array(T, dtype=float)
+            self._joint_states += 1
+            self._last_joint = time.monotonic()
+            self._detector.add_joint_state(stamp_ns, q)
+            self._check()
+
+    def add_pose(self, stamp_ns: int, T: np.ndarray) -> None:
+        """Take an accepted, fresh tracker pose (stamps increasing)."""
+        with self._cond:
+            self._poses += 1
+            self._detector.add_pose(stamp_ns, T)
+            self._check()
+
+    def _check(self) -> None:
+        if self._detector.target is not None and self._observation is None:
+            self._observation = self._detector.observation()
+            if self._observation is not None:
                 self._cond.notify_all()
 
-    def _observe_one(self, target: np.ndarray) -> np.ndarray:
+    def _failure(self, target: np.ndarray) -> str:
+        """Say why no observation of `target` came (with the lock held)."""
+        if self._joint_states == 0:
+            return 'no joint_states arrived'
+        if self._poses == 0:
+            return 'no end_effector_pose arrived (tracker silent or occluded)'
+        silent = time.monotonic() - self._last_joint
+        if silent > min(1.0, self.settle_timeout / 2):
+            # Not a slow arm: one that vanished (killed, unplugged) mid-move.
+            return f'the arm stopped publishing joint_states {silent:.1f} s ago'
+        if not self._detector.settled:
+            return (f'the joints did not settle within {self.settle.tolerance:g} rad for '
+                    f'{self.settle.settle_time:g} s (last reported '
+                    f'{np.round(self._detector.last_q, 4).tolist()})')
+        return (f'fewer than {self.settle.settle_poses} end_effector_pose frames while '
+                'settled (tracker occluded or dropping frames)')
+
+    def _attempt(self, target: np.ndarray) -> Optional[Observation]:
+        """Command target and wait for its observation; None after settle_timeout."""
         with self._cond:
-            self._target = target
-            self._pose = None
-            self._seen = 0
+            self._detector = SettleDetector(self.settle, self._time_offset_ns())
+            self._detector.start(target)
+            self._observation = None
+            self._joint_states = self._poses = 0
         deadline = time.monotonic() + self.settle_timeout
         self._command(target)
         next_send = time.monotonic() + self.resend_period
         with self._cond:
-            while self._pose is None:
+            while self._observation is None:
                 now = time.monotonic()
                 if now >= deadline:
-                    self._target = None
-                    if self._seen == 0:
-                        raise ArmTimeout('no synchronised joint_states/end_effector_pose pair '
-                                         f'arrived within {self.settle_timeout:g} s')
-                    silent = now - self._last_offer
-                    if silent > min(1.0, self.settle_timeout / 2):
-                        # Not a slow arm: one that vanished (killed, unplugged) mid-move.
-                        raise ArmTimeout('the arm stopped publishing: no synchronised '
-                                         'joint_states/end_effector_pose pair for the last '
-                                         f'{silent:.1f} s')
-                    raise ArmTimeout(f'arm did not settle within {self.settle_tolerance:g} rad '
-                                     f'of {np.round(target, 4).tolist()} within '
-                                     f'{self.settle_timeout:g} s (last reported '
-                                     f'{np.round(self._last_q, 4).tolist()})')
+                    return None
                 if now >= next_send:
                     # A command sent before the robot's subscription was matched is lost.
                     self._cond.release()
@@ -86,11 +125,44 @@ class CommandedArm:
                         self._cond.acquire()
                     next_send = now + self.resend_period
                 self._cond.wait(min(deadline, next_send) - now)
-            pose, self._target = self._pose, None
+            return self._observation
+
+    def _observe_one(self, target: np.ndarray) -> np.ndarray:
+        started = time.monotonic()
+        for _ in range(_ATTEMPTS):
+            observation = self._attempt(target)
+            if observation is not None:
+                break
+        else:
+            with self._cond:
+                reason = self._failure(target)
+            raise ArmTimeout(f'no observation of configuration {np.round(target, 4).tolist()} '
+                             f'in {_ATTEMPTS} attempts of {self.settle_timeout:g} s: {reason}')
+        self.target_times.append(time.monotonic() - started)
         self.samples += 1
-        return pose
+        return self._at_node(observation, target)
+
+    def _at_node(self, observation: Observation, target: np.ndarray) -> np.ndarray:
+        """Return the observed pose at the node: corrected to first order, or counted."""
+        if self.derivative is not None:
+            return correct_to_node(observation, target, self.derivative(observation.q))
+        residual = float(np.max(np.abs(observation.q - target)))
+        if residual > 0:
+            self.uncorrected += 1
+            self.largest_residual = max(self.largest_residual, residual)
+        return observation.T
 
     def observe(self, q: np.ndarray) -> np.ndarray:
         """Move to each configuration of q (N, n) in turn; return the observed poses (N, 4, 4)."""
         q = np.atleast_2d(np.asarray(q, dtype=float))
         return np.stack([self._observe_one(row) for row in q])
+
+    def report(self) -> str:
+        """Say how the observations were taken: time per target, residuals attributed."""
+        times = np.array(self.target_times) if self.target_times else np.zeros(1)
+        text = f'{np.mean(times):.2f} s per target (max {np.max(times):.2f} s)'
+        if self.uncorrected:
+            text += (f'; {self.uncorrected} observations attributed to their node without a '
+                     f'first-order correction (no model yet), residual up to '
+                     f'{self.largest_residual:.2g} rad')
+        return text

@@ -3,15 +3,18 @@ The calibration session: one decomposition learned from two streams, ROS-free.
 
 What the learner node does, without rclpy.  A session owns the decomposition (Section III)
 and its trained state, the phase (idle -> offline -> online, contract.PHASES) and the mode
-rules, the pairing of joint states with end-effector poses, online learning of every pair
-(Algorithm 3 or its restrictions, `learn_pair`), the offline phase (Algorithms 1-2) driving
-a `CommandedArm`, FK queries and IK on the model, model files with their compatibility
-checks, and the counters the status reports.  The node converts messages into arrays and
-stamps, hands them here, and publishes what comes back.
+rules, the pairing of joint states with end-effector poses by time (pairing.TimePairing:
+joints interpolated at each pose's capture time, the time offset estimated online by
+time_offset.TimeOffsetEstimator), the stale-tracker watch, online learning of every pair
+(Algorithm 3 or its restrictions, `learn_pair`), the offline phase (Algorithms 1-2)
+driving a `CommandedArm` from settled windows of both streams, FK queries and IK on the
+model, model files with their compatibility checks, and the counters the status reports.
+The node converts messages into arrays and stamps, hands them here, and publishes what
+comes back.
 
-Every joint state is predicted with the model as it was before learning from it; the chain
-outputs of that prediction are kept and reused when its pair is learned, unless the model
-changed in between (`_version`).
+Every joint state is answered with the model's pose (`predicted_pose`, its stamp); every
+pair used online is first predicted with the model as it was before learning from it
+(`sample_prediction`, the pose's stamp), which is what the evaluator's online error uses.
 """
 
 from dataclasses import dataclass, replace
@@ -23,7 +26,9 @@ import numpy as np
 
 from .config import ConfigError, SessionConfig
 from .offline_phase import ArmTimeout, CommandedArm
-from .stamp_sync import JointPosePairing, SyncResult
+from .pairing import Pair, TimePairing
+from .stale_tracker import StaleTracker
+from .time_offset import TimeOffsetEstimator
 from .validation import check_range, InvalidMessage, Rejections
 from .. import contract
 from ..core.decomposition import compose, Decomposition
@@ -35,8 +40,8 @@ from ..core.training import learn_sample, MODES, OfflineReport
 
 __all__ = ['CalibrationSession', 'OfflinePhase', 'SessionStatus']
 
-_STREAMS = (contract.JOINT_STATES, contract.END_EFFECTOR_POSE)
-_UNPAIRED = ('joint_state_without_pose', 'pose_without_joint_state')
+# How often the time offset is re-estimated online (a fit over a 30 s window).
+OFFSET_PERIOD_NS = 2 * 10 ** 9
 
 
 @dataclass
@@ -61,6 +66,7 @@ class SessionStatus:
     trained: bool
     message: str
     values: Dict[str, object]
+    warning: bool = False           # a stream condition the message names
 
 
 class CalibrationSession:
@@ -68,7 +74,8 @@ class CalibrationSession:
 
     def __init__(self, config: SessionConfig, rejections: Optional[Rejections] = None,
                  info: Callable[[str], None] = lambda text: None,
-                 warn: Callable[[str], None] = lambda text: None):
+                 warn: Callable[[str], None] = lambda text: None,
+                 sample_prediction: Callable[[int, np.ndarray], None] = lambda stamp, T: None):
         self.config = config
         self.rejections = rejections or Rejections()
         self._info, self._warn = info, warn
@@ -78,15 +85,15 @@ class CalibrationSession:
         self._load_model()
         self.phase = contract.PHASE_ONLINE if self.trained else contract.PHASE_IDLE
         self.offline: Optional[OfflinePhase] = None
-        self.pairing = JointPosePairing(
-            int(config.sync_tolerance * 1e9), int(config.max_future_stamp * 1e9),
-            jump_ns=int(config.clock_jump_threshold * 1e9))
+        self.pairing = TimePairing(config.pairing())
+        self.offset = TimeOffsetEstimator(config.pose_time_offset)
+        self._offset_checked = 0
+        self.stale = StaleTracker(config.tracker_timeout)
+        self._sample_prediction = sample_prediction
         self.learned = 0
         self.predictions = 0
+        self.stale_poses = 0
         self.last_q: Optional[np.ndarray] = None
-        self._version = 0                       # bumped whenever the model changes
-        self._prediction: Tuple[Optional[int], int, Optional[List[np.ndarray]]] = (
-            None, -1, None)                     # (stamp, model version, chain outputs)
         self._learned_at_last_status = (0, time.monotonic())
 
     # -- mode rules ----------------------------------------------------------------------
@@ -177,75 +184,116 @@ class CalibrationSession:
         """
         Take a joint state (n,): `publish` its predicted pose (1, 4, 4), then pair it.
 
-        A refused joint state is counted and neither predicted nor paired.
+        A refused joint state (out of range, a stamp rule, an implied joint speed above
+        max_joint_speed) is counted and neither predicted, paired nor used by the offline
+        phase; the poses it would have bracketed wait for the next accepted one.
         """
+        jumps = self.pairing.jumps
         try:
             check_range(q, self.decomp.lower, self.decomp.upper, self.config.joint_range_margin)
-            self.pairing.check_joint_state(stamp, now)
+            pairs = self.pairing.add_joint_state(stamp, q, now)
         except InvalidMessage as exc:
             self.rejections(contract.JOINT_STATES, exc)
             return
+        self._after_jump(jumps, contract.JOINT_STATES, stamp)
         self.last_q = q
-        publish(self._predict_joint_state(stamp, q))
+        self.stale.add_joint_state(now, q)
+        self.offset.add_joint_state(stamp, q)
+        if self.offline is not None:
+            self.offline.arm.add_joint_state(stamp, q)
+        publish(self.fk(q[None]))
         self.predictions += 1
-        self._paired(0, stamp, lambda: self.pairing.add_joint_state(stamp, q, now))
+        self._use(pairs)
 
     def on_pose(self, stamp: int, T: np.ndarray, now: int) -> None:
-        """Take an end-effector pose (4, 4) and pair it."""
-        self._paired(1, stamp, lambda: self.pairing.add_pose(stamp, T, now))
+        """
+        Take an end-effector pose (4, 4) and pair it.
 
-    def _predict_joint_state(self, stamp: int, q: np.ndarray) -> np.ndarray:
-        if not self.trained:
-            return self.fk(q[None])
-        outputs = self.decomp.chain_outputs(q[None])
-        self._prediction = (stamp, self._version, [o[0] for o in outputs])
-        return compose(outputs)
-
-    def _paired(self, stream: int, stamp: int, add: Callable[[], SyncResult]) -> None:
-        try:
-            result = add()
-        except InvalidMessage as exc:
-            self.rejections(_STREAMS[stream], exc)
+        A stale pose (the tracker holding its last frame while the joints move) is counted
+        and used for nothing.
+        """
+        if self.stale.add_pose(now, T):
+            self.stale_poses += 1
             return
-        if result.clock_jump:
-            self._warn(f'clock jumped back on {_STREAMS[stream]} (stamp {stamp} ns): new '
-                       'epoch, no pair across it')
-        for dropped_stream, dropped_stamp in result.dropped:
-            self.rejections('unpaired message', InvalidMessage(
-                _UNPAIRED[dropped_stream], f'stamp {dropped_stamp} ns'))
-        if result.pair is not None:
-            self.learn_pair(result.pair.stamp, result.pair.first, result.pair.second)
+        jumps = self.pairing.jumps
+        try:
+            pairs = self.pairing.add_pose(stamp, T, now)
+        except InvalidMessage as exc:
+            self.rejections(contract.END_EFFECTOR_POSE, exc)
+            return
+        self._after_jump(jumps, contract.END_EFFECTOR_POSE, stamp)
+        self.offset.add_pose(stamp, T[:3, 3])
+        if self.offline is not None:
+            self.offline.arm.add_pose(stamp, T)
+        self._use(pairs)
+
+    def _after_jump(self, jumps: int, stream: str, stamp: int) -> None:
+        if self.pairing.jumps != jumps:
+            self.offset.clear()
+            self._warn(f'clock jumped back on {stream} (stamp {stamp} ns): new epoch, no '
+                       'pair across it')
+
+    def _use(self, pairs: List[Pair]) -> None:
+        for pair in pairs:
+            self.learn_pair(pair.stamp, pair.q, pair.T)
 
     def learn_pair(self, stamp: int, q: np.ndarray, T: np.ndarray) -> None:
         """
-        Use one pair: an observation for a running offline phase, else one online step.
+        Use one pair online: publish its prediction, then one learning step.
 
-        The one place a pair reaches the model (core.training.learn_sample); nothing is
-        learned while idle or frozen.
+        The prediction (the model before the update, the pose's stamp) goes to
+        `sample_prediction` for every pair while online, frozen included, so the online
+        error is measured on exactly the pairs the learner sees.  This is the one place a
+        pair reaches the model (core.training.learn_sample); nothing is learned while idle,
+        during an offline phase (its observations are settled windows, not pairs) or
+        frozen.
         """
-        if self.offline is not None:
-            self.offline.arm.offer(q, T)
+        if self.offline is not None or self.phase != contract.PHASE_ONLINE:
             return
-        mode = self.config.mode
-        if mode == 'frozen' or self.phase != contract.PHASE_ONLINE:
+        outputs = self.decomp.chain_outputs(q[None])
+        self._sample_prediction(stamp, compose(outputs)[0])
+        if self.config.mode == 'frozen':
             return
-        cached_stamp, version, outputs = self._prediction
-        if cached_stamp != stamp or version != self._version:
-            outputs = None
-        learn_sample(self.decomp, q, T, mode, self.config.rates(), outputs)
-        self._version += 1
+        learn_sample(self.decomp, q, T, self.config.mode, self.config.rates(),
+                     [o[0] for o in outputs])
         self.learned += 1
+
+    def tick(self, now: int) -> None:
+        """
+        Do what no message triggers (call it periodically, e.g. every 0.5 s).
+
+        Drops the poses no joint state bracketed within pair_timeout, and refines the time
+        offset (estimate_time_offset) against the model every OFFSET_PERIOD s once trained:
+        the pairing switches to an estimate only when the estimator is confident.
+        """
+        self.pairing.expire(now)
+        if (not self.config.estimate_time_offset or not self.trained
+                or self.offline is not None or now - self._offset_checked < OFFSET_PERIOD_NS):
+            return
+        self._offset_checked = now
+        decomp = self.decomp
+        if self.offset.update(lambda q: decomp.predict(q)[:, :3, 3]):
+            self.pairing.time_offset_ns = int(round(self.offset.offset * 1e9))
+            self._info(f'time offset now {self.offset.offset_ms:.2f} ms (estimated)')
 
     # -- offline phase -------------------------------------------------------------------
 
     def begin_offline_phase(self, command: Callable[[np.ndarray], None]
                             ) -> Optional[OfflinePhase]:
-        """Start an offline phase sending targets through `command`; None if one runs."""
+        """
+        Start an offline phase sending targets through `command`; None if one runs.
+
+        A trained model (an earlier phase, a model file) gives the first-order correction
+        of each settled observation to its node; without one the residuals are reported.
+        """
         if self.offline is not None:
             return None
         c = self.config
-        self.offline = OfflinePhase(CommandedArm(command, c.settle_tolerance, c.settle_timeout),
-                                    c.new_decomposition(), self.phase, time.monotonic(),
+        model = self.decomp if self.trained else None
+        derivative = None if model is None else (lambda q: model.jacobian(q[None])[0])
+        arm = CommandedArm(command, c.settling(), c.settle_timeout,
+                           lambda: self.pairing.time_offset_ns, derivative)
+        self.offline = OfflinePhase(arm, c.new_decomposition(), self.phase, time.monotonic(),
                                     c.seed)
         self.phase = contract.PHASE_OFFLINE
         return self.offline
@@ -264,34 +312,60 @@ class CalibrationSession:
 
         self.decomp = phase.decomp
         self.trained = True
-        self._version += 1
+        self.offset.clear()             # residuals against the old model say nothing now
         self.phase = contract.PHASE_ONLINE
         message = (f'samples per chain {report.samples_per_chain}, reference samples '
                    f'{report.reference_samples}, total {report.samples}, '
-                   f'{time.monotonic() - phase.started:.2f} s')
+                   f'{time.monotonic() - phase.started:.2f} s, {phase.arm.report()}')
         return True, message
 
     # -- status --------------------------------------------------------------------------
 
-    def status(self) -> SessionStatus:
+    def status(self, now: int) -> SessionStatus:
         """Status values (contract keys); the rate is over the time since the last call."""
         learned, since = self._learned_at_last_status
-        now = time.monotonic()
-        rate = (self.learned - learned) / max(now - since, 1e-9)
-        self._learned_at_last_status = (self.learned, now)
+        wall = time.monotonic()
+        rate = (self.learned - learned) / max(wall - since, 1e-9)
+        self._learned_at_last_status = (self.learned, wall)
+        p = self.pairing
         values = {contract.KEY_MODE: self.config.mode, contract.KEY_PHASE: self.phase,
                   contract.KEY_LEARNER_TYPE: self.decomp.kind,
                   contract.KEY_CHAINS: self.decomp.d,
                   contract.KEY_SAMPLES_LEARNED: self.learned,
                   contract.KEY_PREDICTIONS: self.predictions,
                   contract.KEY_SAMPLES_REJECTED: self.rejections.total,
-                  contract.KEY_RATE_HZ: rate, contract.KEY_CLOCK_JUMPS: self.pairing.jumps}
+                  contract.KEY_RATE_HZ: rate, contract.KEY_CLOCK_JUMPS: p.jumps,
+                  contract.KEY_PAIRS: p.pairs,
+                  contract.KEY_POSES_DROPPED: sum(p.dropped.values()),
+                  contract.KEY_STALE_POSES: self.stale_poses,
+                  contract.KEY_TIME_OFFSET_MS: p.time_offset_ns / 1e6,
+                  contract.KEY_TIME_OFFSET_ESTIMATED: self.offset.confident}
+        if self.offset.last is not None:
+            values[contract.KEY_TIME_OFFSET_LAST_MS] = self.offset.last.offset * 1e3
+        values.update({contract.dropped_key(k): v for k, v in sorted(p.dropped.items())})
         values.update(self.rejections.values())
+        warnings = self._conditions(now)
         if not self.trained:
             message = 'untrained: call ~/start_offline_phase or set model_path'
         else:
             message = f'{self.phase}, mode {self.config.mode}'
-        return SessionStatus(self.trained, message, values)
+        if warnings:
+            message = '; '.join(warnings + [message])
+        return SessionStatus(self.trained, message, values, bool(warnings))
+
+    def _conditions(self, now: int) -> List[str]:
+        """Return what is wrong with the streams, each sentence starting with its name."""
+        found = []
+        skew = self.pairing.clock_mismatch
+        if skew is not None:
+            found.append(f'{contract.CONDITION_CLOCK_MISMATCH}: the end_effector_pose stamps '
+                         f'lie {skew:+.3f} s from the joint_states stamps (tracker clock not '
+                         "synchronised with the driver's? set pose_time_offset or sync the "
+                         'clocks)')
+        condition = self.stale.condition(now)
+        if condition is not None:
+            found.append(f'{condition.key}: {condition.detail}')
+        return found
 
 
 def _mismatches(found: Decomposition, want: Decomposition) -> List[str]:

@@ -1,12 +1,13 @@
 """
 A stamp synchroniser for two message streams (no message_filters needed; ROS-free).
 
-`StampSync` pairs items of stream 0 (e.g. joint states) with items of stream 1 (e.g.
-end-effector poses) whose header stamps agree within a tolerance.  Each stream must come
-with strictly increasing stamps: a repeated stamp, a stamp older than the last accepted one
-or one too far in the future is refused (`InvalidMessage`), so a stray or replayed message
-can never be paired.  Buffers are bounded; items that can no longer be paired are dropped
-and reported, oldest first.
+`StampSync` pairs items of stream 0 with items of stream 1 whose header stamps agree
+within a tolerance: the evaluator pairs the learner's sample predictions with the
+tracker's poses by equal stamps (joint states and poses are paired by time:
+pairing.TimePairing).  Each stream must come with strictly increasing stamps: a repeated
+stamp, a stamp older than the last accepted one or one too far in the future is refused
+(`InvalidMessage`), so a stray or replayed message can never be paired.  Buffers are
+bounded; items that can no longer be paired are dropped and reported, oldest first.
 
 Clock jumps (documented in docs/RELIABILITY.md): a stamp more than `jump_ns` before the last
 accepted one of its stream is not an out-of-order message but a clock that restarted (a
@@ -24,7 +25,7 @@ from typing import Any, List, Optional, Tuple
 
 from .validation import InvalidMessage
 
-__all__ = ['JointPosePairing', 'Pair', 'StampSync', 'SyncResult']
+__all__ = ['Pair', 'StampSync', 'SyncResult']
 
 
 @dataclass
@@ -126,24 +127,3 @@ class StampSync:
         """Forget buffered items (stamp order is kept)."""
         for buffer in self._buffers:
             buffer.clear()
-
-
-class JointPosePairing(StampSync):
-    """
-    The learner's pairing: joint states (stream 0) with end-effector poses (stream 1).
-
-    The small interface the calibration session pairs through, so another pairing (one
-    that interpolates between joint states, say) can replace this one.
-    """
-
-    def check_joint_state(self, stamp: int, now: int) -> None:
-        """Refuse a joint-state stamp before anything is predicted from it."""
-        self.check_stamp(0, stamp, now)
-
-    def add_joint_state(self, stamp: int, q, now: int) -> SyncResult:
-        """Add a joint state (n,); returns the pair it completes, if any."""
-        return self.add(0, stamp, q, now)
-
-    def add_pose(self, stamp: int, T, now: int) -> SyncResult:
-        """Add an end-effector pose (4, 4); returns the pair it completes, if any."""
-        return self.add(1, stamp, T, now)

@@ -4,7 +4,8 @@ Training schemes of Section IV, generalised to d chains.
 * `fit_offline`: Algorithms 1 and 2.  Each chain in turn is swept over its training inputs
   while every other joint stays at the reference configuration; the poses observed are
   turned into that chain's targets.  One pose at the reference is needed and is reused
-  from a sweep when the reference is one of its inputs.
+  from a sweep when the reference is one of its inputs.  A sweep is visited in serpentine
+  order (core.grid_order), so a real arm never crosses a whole joint range between poses.
 * `learn_sample`: one step of Algorithm 3 (concurrent learning) or of its N2-only / N1-only
   restrictions, from a single (q, pose) sample of a stream.
 
@@ -18,6 +19,7 @@ import numpy as np
 
 from .arm import Arm
 from .decomposition import compose, Decomposition
+from .grid_order import serpentine_order
 from .se3 import invert
 
 __all__ = ['MODES', 'OfflineReport', 'chain_targets', 'default_rates', 'fit_offline',
@@ -70,7 +72,10 @@ def fit_offline(decomp: Decomposition, arm: Arm,
             start = decomp.slices[j].start
             q = q.copy()
             q[:, :start] = np.atleast_2d(rest_sampler(len(q)))[:, :start]
-        T = arm.observe(q)
+        # Serpentine visiting order (short moves on a real arm); poses back in q's order.
+        visit = serpentine_order(q[:, decomp.slices[j]])
+        T = np.empty((len(q), 4, 4))
+        T[visit] = arm.observe(q[visit])
         report.samples_per_chain.append(len(q))
         if not varied:
             at_ref = np.flatnonzero(np.all(q == decomp.reference, axis=1))

@@ -6,9 +6,11 @@ Every `period` seconds it sends the same test configurations to `ground_truth_qu
 `<node name>: test set` on /diagnostics with the errors of the model's answer against the
 ground truth (core.metrics).  A round whose answers are not both in by the next tick is
 reported STALE.  With `test_set_bag`, test configurations and ground truth come from a
-recorded bag and only the model is asked.  It also pairs `learner/predicted_pose` with
-`end_effector_pose` by stamp and reports the prequential error over the last
-`online_window` pairs as `<node name>: online`.
+recorded bag (paired by time, as the learner pairs them) and only the model is asked.  It
+also pairs `learner/sample_prediction` (the learner's prediction of each pair it uses,
+before learning it, with the pose's stamp) with `end_effector_pose` by equal stamps and
+reports the prequential error over the last `online_window` pairs as `<node name>:
+online`.
 """
 
 from collections import deque
@@ -22,6 +24,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from .. import contract
 from ..calibration.bag_test_set import read_test_set
+from ..calibration.config import pairing_config
 from ..calibration.stamp_sync import StampSync
 from ..calibration.validation import check_pose, InvalidMessage, Rejections
 from ..core.metrics import summarize
@@ -58,12 +61,12 @@ SPECS = [
               as_float(0.0)),
     ParamSpec('error_deg', 5.0, 'Mean orientation error from which the level is ERROR, deg.',
               as_float(0.0)),
-    *stream_specs('predicted/observed pose pair (and of bag pairs)',
+    *stream_specs('test_set_bag joint_states / end_effector_pose pair',
                   'Expected frame_id of end_effector_pose and of the bag poses.'),
 ]
 
 # The prequential pairs: the learner's prediction (stream 0) and the observation (stream 1).
-_ONLINE_STREAMS = (contract.LEARNER_PREDICTED_POSE, contract.END_EFFECTOR_POSE)
+_ONLINE_STREAMS = (contract.LEARNER_SAMPLE_PREDICTION, contract.END_EFFECTOR_POSE)
 
 
 class Evaluator(Node):
@@ -84,7 +87,7 @@ class Evaluator(Node):
         if p['test_set_bag']:
             self.q_test, self.truth, skipped = read_test_set(
                 p['test_set_bag'], p['joint_names'], p['base_frame'],
-                p['quaternion_tolerance'], int(p['sync_tolerance'] * 1e9))
+                p['quaternion_tolerance'], pairing_config(p, n))
             self.get_logger().info(f'test set of {len(self.q_test)} pairs from '
                                    f'{p["test_set_bag"]} (skipped {skipped or "none"})')
         else:
@@ -96,7 +99,8 @@ class Evaluator(Node):
         log = self.get_logger()
         self.rejections = Rejections(lambda text: log.warning(text, throttle_duration_sec=1.0))
         self.online = deque(maxlen=p['online_window'])
-        self.sync = StampSync(int(p['sync_tolerance'] * 1e9), int(p['max_future_stamp'] * 1e9),
+        # The learner's sample predictions carry their pose's stamp: pairs by equal stamps.
+        self.sync = StampSync(0, int(p['max_future_stamp'] * 1e9),
                               jump_ns=int(p['clock_jump_threshold'] * 1e9))
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
                                               qos.DIAGNOSTICS)
@@ -110,7 +114,8 @@ class Evaluator(Node):
                                      lambda msg, key=key: self._on_answer(key, msg), qos.QUERY)
         for stream, topic in enumerate(_ONLINE_STREAMS):
             self.create_subscription(PoseStamped, topic,
-                                     lambda msg, s=stream: self._on_online(s, msg), qos.SAMPLES)
+                                     lambda msg, s=stream: self._on_online(s, msg),
+                                     qos.SAMPLE_SUBSCRIPTION)
         self.create_timer(p['period'], self._tick)
 
     def _status_name(self, what: str) -> str:
@@ -170,7 +175,8 @@ class Evaluator(Node):
     def _publish_online(self) -> None:
         if not self.online:
             self._publish(make_status(self._status_name(contract.STATUS_ONLINE), STALE,
-                                      'no learner/predicted_pose + end_effector_pose pairs yet',
+                                      'no learner/sample_prediction + end_effector_pose pairs '
+                                      'yet',
                                       {contract.N_TEST: 0,
                                        contract.KEY_REJECTED: self.rejections.total}))
             return

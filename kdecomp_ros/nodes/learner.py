@@ -1,13 +1,15 @@
 """
 learner: learns the forward kinematics from joint_states + end_effector_pose only.
 
-It knows joint names and ranges, never the DH parameters.  Pairs of the two streams, matched
-by stamp, are learned online in `mode` (Algorithm 3 or its N2-only / N1-only restrictions,
-or not at all when `frozen`); every joint state is first answered on `~/predicted_pose`
-with the model as it was before learning from it.  `~/start_offline_phase` runs Algorithms
-1-2 (core.training.fit_offline) through a CommandedArm that commands `joint_command` and
-waits for settled observations; online learning pauses meanwhile, and the new model
-replaces the old one only when the phase succeeds.  All of that is the ROS-free
+It knows joint names and ranges, never the DH parameters.  Its joints are taken by name
+from any joint_states message (others ignored); each pose is paired with the joints
+interpolated at its capture time and learned online in `mode` (Algorithm 3 or its N2-only
+/ N1-only restrictions, or not at all when `frozen`), its prediction before the update
+published on `~/sample_prediction`; every joint state is answered on `~/predicted_pose`.
+`~/start_offline_phase` runs the learner type's offline recipe through a CommandedArm that
+commands `joint_command` or `joint_trajectory` (command_type) and waits for settled
+observations; online learning pauses meanwhile, and the new model replaces the old one
+only when the phase succeeds.  All of that is the ROS-free
 calibration.session.CalibrationSession: this node converts messages and wires callbacks.
 """
 
@@ -31,10 +33,11 @@ from ..calibration.validation import check_pose, InvalidMessage, JointMap, Rejec
 from ..core.factory import LEARNER_TYPES
 from ..core.training import MODES
 from ..ros import qos
-from ..ros.conversions import pose_msgs_from_matrices, stamp_ns
+from ..ros.commands import command_publisher, OFFLINE_SPECS
+from ..ros.conversions import pose_msgs_from_matrices, stamp_from_ns, stamp_ns
 from ..ros.diagnostics import make_status, OK, WARN
 from ..ros.fk_query import serve_fk_queries
-from ..ros.params import (as_float, as_float_list, as_int, as_int_or_list, as_str,
+from ..ros.params import (as_bool, as_float, as_float_list, as_int, as_int_or_list, as_str,
                           declare_parameters, on_set_parameters, ParamSpec)
 from ..ros.spin import run_node
 from ..ros.stream_params import joint_specs, stream_specs
@@ -63,10 +66,11 @@ SPECS = [
               '~/save_model; empty: none.', as_str()),
     *stream_specs('joint_states / end_effector_pose pair', 'Expected frame_id of '
                   'end_effector_pose; frame of predicted_pose and fk_answer.'),
-    ParamSpec('settle_tolerance', 0.0001, 'Offline phase: largest joint deviation from the '
-              'commanded target of an observation that counts, rad.', as_float(0.0)),
-    ParamSpec('settle_timeout', 5.0, 'Offline phase: longest wait for a settled observation '
-              'of one target, s.', as_float(0.0, low_open=True)),
+    ParamSpec('estimate_time_offset', True, 'Refine pose_time_offset online against the '
+              'model once trained; the estimate is used only once it is confident.', as_bool),
+    ParamSpec('tracker_timeout', 1.0, 'No end_effector_pose for this long while joint states '
+              'arrive is a WARN (tracker_silent), s.', as_float(0.0, low_open=True)),
+    *OFFLINE_SPECS,
     ParamSpec('seed', 0, 'Offline phase: seed of the random configurations a training recipe '
               'visits.', as_int(0)),
     ParamSpec('ik_restarts', 8, 'IK on ~/ik_goal: damped-least-squares restarts (the first '
@@ -78,6 +82,10 @@ SPECS = [
     ParamSpec('diagnostics_period', 1.0, 'Period of the /diagnostics status, s.',
               as_float(0.0, low_open=True)),
 ]
+
+
+# s: how often the session drops poses no joint state bracketed and refines the time offset
+_TICK_PERIOD = 0.5
 
 
 def _run_into(future: Future, function) -> None:
@@ -97,20 +105,24 @@ class Learner(Node):
         self.joints = JointMap(p['joint_names'])
         log = self.get_logger()
         self.rejections = Rejections(lambda text: log.warning(text, throttle_duration_sec=1.0))
+        self.sample_pub = self.create_publisher(PoseStamped, contract.SAMPLE_PREDICTION,
+                                                qos.SAMPLES)
         self.session = CalibrationSession(SessionConfig.from_params(p), self.rejections,
-                                          info=log.info, warn=log.warning)
+                                          info=log.info, warn=log.warning,
+                                          sample_prediction=self._publish_sample_prediction)
         self.predicted_pub = self.create_publisher(PoseStamped, contract.PREDICTED_POSE,
                                                    qos.SAMPLES)
-        self.command_pub = self.create_publisher(JointState, contract.JOINT_COMMAND,
-                                                 qos.COMMAND)
+        command = command_publisher(self, p['joint_names'], p['command_type'],
+                                    p['command_speed'])
+        self._command = lambda target: command(target, self.session.last_q)
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
                                               qos.DIAGNOSTICS)
         self.ik_pub = self.create_publisher(JointState, contract.IK_SOLUTION, qos.QUERY)
         self.create_subscription(PoseStamped, contract.IK_GOAL, self._on_ik_goal, qos.QUERY)
         self.create_subscription(JointState, contract.JOINT_STATES, self._on_joints,
-                                 qos.SAMPLES)
+                                 qos.SAMPLE_SUBSCRIPTION)
         self.create_subscription(PoseStamped, contract.END_EFFECTOR_POSE, self._on_pose,
-                                 qos.SAMPLES)
+                                 qos.SAMPLE_SUBSCRIPTION)
         serve_fk_queries(self, self.joints, self.session.fk, p['base_frame'], self.rejections)
         # Reentrant: its pending coroutine must not hold the default (mutually exclusive)
         # group that the samples need, and a second call is answered (refused) at once.
@@ -119,6 +131,7 @@ class Learner(Node):
         self.create_service(Trigger, contract.SAVE_MODEL, self._on_save)
         on_set_parameters(self, SPECS, self._apply)
         self.create_timer(p['diagnostics_period'], self._publish_status)
+        self.create_timer(_TICK_PERIOD, lambda: self.session.tick(self._now()))
         decomp = self.session.decomp
         log.info(f'{decomp.kind} decomposition, chains of {decomp.sizes} joints, phase '
                  f'{self.session.phase}, mode {p["mode"]}')
@@ -128,10 +141,12 @@ class Learner(Node):
 
     def _on_joints(self, msg: JointState) -> None:
         try:
-            q = self.joints.joint_state(msg)
+            q = self.joints.select(msg.name, msg.position)
         except InvalidMessage as exc:
             self.rejections(contract.JOINT_STATES, exc)
             return
+        if q is None:
+            return                     # another device's joints (a gripper, a second arm)
 
         def publish(T: np.ndarray) -> None:
             out = PoseStamped(pose=pose_msgs_from_matrices(T)[0])
@@ -155,10 +170,11 @@ class Learner(Node):
         if T is not None:
             self.session.on_pose(stamp_ns(msg.header.stamp), T, self._now())
 
-    def _publish_command(self, target: np.ndarray) -> None:
-        msg = JointState(name=self.joints.names, position=np.asarray(target).tolist())
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.command_pub.publish(msg)
+    def _publish_sample_prediction(self, stamp: int, T: np.ndarray) -> None:
+        out = PoseStamped(pose=pose_msgs_from_matrices(T[None])[0])
+        out.header.stamp = stamp_from_ns(stamp)
+        out.header.frame_id = self.params['base_frame']
+        self.sample_pub.publish(out)
 
     async def _on_start_offline(self, request, response):
         """
@@ -169,7 +185,7 @@ class Learner(Node):
         a second call at once.  (A MultiThreadedExecutor would do the same at ~10x the CPU
         per message in rclpy.)
         """
-        phase = self.session.begin_offline_phase(self._publish_command)
+        phase = self.session.begin_offline_phase(self._command)
         if phase is None:
             response.success, response.message = False, 'offline phase already running'
             return response
@@ -215,10 +231,11 @@ class Learner(Node):
         return None
 
     def _publish_status(self) -> None:
-        status = self.session.status()
+        status = self.session.status(self._now())
         msg = DiagnosticArray(status=[make_status(
             contract.status_name(self.get_name(), contract.STATUS_LEARNER),
-            OK if status.trained else WARN, status.message, status.values)])
+            OK if status.trained and not status.warning else WARN, status.message,
+            status.values)])
         msg.header.stamp = self.get_clock().now().to_msg()
         self.diag_pub.publish(msg)
 

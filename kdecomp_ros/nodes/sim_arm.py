@@ -42,7 +42,7 @@ SPECS = [
               'file.', as_str()),
     ParamSpec('joint_state_rate_hz', 500.0, 'joint_states published per second (the '
               "driver's rate).", as_float(0.0, 10000.0, low_open=True)),
-    ParamSpec('tracker_rate_hz', 0.0, 'end_effector_pose frames captured per second; 0: one '
+    ParamSpec('tracker_rate_hz', 120.0, 'end_effector_pose frames captured per second; 0: one '
               'pose with every joint state, with its stamp (no delay, no dropout).',
               as_float(0.0, 10000.0)),
     ParamSpec('tracker_delay', 0.008, 'Delay from capture to delivery of a tracker frame, s.',
