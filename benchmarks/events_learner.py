@@ -1,5 +1,5 @@
 """
-Today's learner node spun by rclpy's EventsExecutor instead of the SingleThreadedExecutor.
+The learner node spun by rclpy's EventsExecutor instead of the SingleThreadedExecutor.
 
 For the executor comparison of benchmarks/throughput.py (`--executor events`): the same
 node class and parameters, only the executor differs.  Benchmark use only: the node's

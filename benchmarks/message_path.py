@@ -1,16 +1,18 @@
 """
 Where the learner's time per message goes: its per-message path taken apart, in us.
 
-Builds today's learner node in this process (real rclpy objects, a trained paper5 grid-5
+Builds the learner node in this process (real rclpy objects, a trained paper5 grid-5
 model, mode concurrent) without spinning it, and times each step of its joint-state and
 pose callbacks on the messages the driver load sends (benchmarks/driver_load.py): CDR
 deserialisation (what the executor's take does), validation, the throttled logger's call
-(rclpy inspects the caller's frame on every call, even when it prints nothing), numpy on
-one-row arrays, the prediction, building and publishing the answer, the stream pairing,
-one learning step, and the whole callbacks.  Then the executors' own cost per message:
-a no-op subscription on a loopback publisher, drained by SingleThreadedExecutor.spin_once
-and by EventsExecutor.  Fastest of five rounds of `--messages` calls; ROS-free except for the rclpy
-objects.  Also writes a cProfile of the joint-state callback to --profile (optional).
+(rclpy inspects the caller's frame on every call, even when it prints nothing; the
+learner now only counts, calibration.validation.Rejections), numpy on one-row arrays, the
+prediction, building and publishing the answer, one learning step, and the whole
+callbacks, one message at a time and as a drained batch of 10 (one answer).  Then the
+executors' own cost per message: a no-op subscription on a loopback publisher, drained by
+SingleThreadedExecutor.spin_once and by EventsExecutor.  Median of five rounds of
+`--messages` calls.  Also writes a cProfile of the joint-state callback to --profile
+(optional).
 
     .venv/bin/python benchmarks/message_path.py [--messages 3000] [--profile out.prof]
 """
@@ -26,7 +28,7 @@ from typing import Callable, List
 
 from driver_load import trajectory
 from geometry_msgs.msg import PoseStamped
-from kdecomp_ros.calibration.validation import check_pose, check_range
+from kdecomp_ros.calibration.validation import check_pose, check_range, InvalidMessage
 from kdecomp_ros.core.arm import SimulatedArm
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.model_io import save_model
@@ -48,9 +50,9 @@ from sensor_msgs.msg import JointState
 
 def per_call_us(fn: Callable[[int], object], count: int) -> float:
     """
-    Return the time per call of fn(i), i = 0..count-1, in us: the fastest of five rounds.
+    Return the time per call of fn(i), i = 0..count-1, in us: the median of five rounds.
 
-    The fastest round is the one least stretched by other processes on a shared machine.
+    The median is less stretched by other processes on a shared machine than the mean.
     """
     rounds = []
     for _ in range(5):
@@ -97,42 +99,53 @@ def message_path(count: int, profile: str) -> List[tuple]:
     wire = [serialize_message(m) for m in joints]
     wire_pose = [serialize_message(m) for m in poses]
     T = robot.fk(q)
-    lower, upper = node._decomp.lower, node._decomp.upper
+    session = node.session
+    lower, upper = session.decomp.lower, session.decomp.upper
     margin = node.params['joint_range_margin']
     logger = node.get_logger()
-    outputs = node._decomp.chain_outputs(q[:1])
+    answer = session.fk(q[:1])
+    refused = InvalidMessage('out_of_range', 'joint positions ...')
     rows = [
         ('deserialise JointState (CDR -> Python)',
          per_call_us(lambda i: deserialize_message(wire[i], JointState), count)),
         ('deserialise PoseStamped', per_call_us(
             lambda i: deserialize_message(wire_pose[i], PoseStamped), count)),
-        ('validate joint state (names, range, stamp)', per_call_us(
-            lambda i: (check_range(node.joints.joint_state(joints[i]), lower, upper, margin),
-                       node.sync.check_stamp(0, stamp_ns(joints[i].header.stamp),
-                                             node._now())), count)),
+        ('validate joint state (names, range)', per_call_us(
+            lambda i: check_range(node.joints.select(joints[i].name, joints[i].position),
+                                  lower, upper, margin), count)),
         ('node clock now()', per_call_us(lambda i: node._now(), count)),
-        ('throttled logger call (suppressed)', per_call_us(
+        ('throttled logger call (suppressed): no longer on the path', per_call_us(
             lambda i: logger.warning('x', throttle_duration_sec=1.0), count)),
+        ('count a rejection (Rejections)', per_call_us(
+            lambda i: node.rejections('joint_states', refused), count)),
         ('plain logger call below its level (debug)', per_call_us(
             lambda i: logger.debug('x'), count)),
         ('numpy: q[None], asarray, atleast_2d on one row', per_call_us(
             lambda i: np.atleast_2d(np.asarray(q[i][None], dtype=float)), count)),
-        ('prediction: chain outputs + compose (1 configuration)', per_call_us(
-            lambda i: node._predict_joint_state(i, q[i]), count)),
+        ('prediction: session.fk (1 configuration)', per_call_us(
+            lambda i: session.fk(q[i][None]), count)),
         ('answer: matrix -> Pose msg -> PoseStamped', per_call_us(
-            lambda i: PoseStamped(pose=pose_msgs_from_matrices(outputs[0])[0]), count)),
-        ('publish predicted_pose (no subscriber)', per_call_us(
-            lambda i: node.predicted_pub.publish(poses[i]), count)),
+            lambda i: PoseStamped(pose=pose_msgs_from_matrices(answer)[0]), count)),
+        ('answer + publish predicted_pose (no subscriber)', per_call_us(
+            lambda i: node._publish_prediction(i, answer), count)),
         ('validate pose (check_pose)', per_call_us(
             lambda i: check_pose(poses[i], 'base', 1e-3), count)),
         ('one learning step (learn_sample, concurrent)', per_call_us(
-            lambda i: learn_sample(node._decomp, q[i], T[i], 'concurrent'), count // 3)),
+            lambda i: learn_sample(session.decomp, q[i], T[i], 'concurrent'), count // 3)),
     ]
     node.destroy_node()
-    # Whole callbacks on a fresh node (the sync state of the steps above is spent).
+    # Whole callbacks on a fresh node (the pairing state of the steps above is spent); the
+    # drain finds nothing waiting (its one take_message is part of the figure).
     node = _learner(model)
     rows.append(('whole _on_joints (joint state callback)', per_call_us(
         lambda i: node._on_joints(joints[i]), count)))
+    node.destroy_node()
+    node = _learner(model)
+    batches = [[(stamp_ns(m.header.stamp), q[k]) for k, m in enumerate(joints[i:i + 10], i)]
+               for i in range(0, count, 10)]
+    rows.append(('session.on_joint_states, drained batch of 10 (one answer), per joint state',
+                 per_call_us(lambda i: node.session.on_joint_states(
+                     batches[i], node._now(), node._publish_prediction), len(batches)) / 10))
     node.destroy_node()
     node = _learner(model)
     rows.append(('whole _on_joints + _on_pose, 4 joint states per pose', per_call_us(

@@ -1,12 +1,13 @@
 """
 Echo each joint state's stamp at once: the raw rclpy baseline of the rate benchmarks.
 
-A node with the learner's subscriptions (joint_states, end_effector_pose; qos.SAMPLES) and
-nothing else: every joint state is answered on `raw_echo/predicted_pose` by a PoseStamped
-carrying its stamp, poses are only received.  What the learner adds on top of this
-(validation, prediction, pairing, learning, logging) is what benchmarks/throughput.py
-reports as the ratio learner / raw.  `--executor events` spins it with rclpy's
-EventsExecutor instead of the SingleThreadedExecutor the nodes use (ros/spin.py).
+A node with the learner's subscriptions (joint_states, end_effector_pose;
+qos.SAMPLE_SUBSCRIPTION) and nothing else: every joint state is answered on
+`raw_echo/predicted_pose` by a PoseStamped carrying its stamp, poses are only received.
+What the learner adds on top of this (validation, prediction, pairing, learning, logging)
+is what benchmarks/throughput.py reports as the ratio learner / raw.  `--executor events`
+spins it with rclpy's EventsExecutor instead of the SingleThreadedExecutor the nodes use
+(ros/spin.py).
 
     .venv/bin/python benchmarks/raw_probe.py [--executor single|events] [--ros-args ...]
 """
@@ -34,8 +35,10 @@ class RawEcho(Node):
         super().__init__('raw_echo')
         self.poses = 0
         self.echo_pub = self.create_publisher(PoseStamped, '~/predicted_pose', qos.SAMPLES)
-        self.create_subscription(JointState, 'joint_states', self._on_joints, qos.SAMPLES)
-        self.create_subscription(PoseStamped, 'end_effector_pose', self._on_pose, qos.SAMPLES)
+        self.create_subscription(JointState, 'joint_states', self._on_joints,
+                                 qos.SAMPLE_SUBSCRIPTION)
+        self.create_subscription(PoseStamped, 'end_effector_pose', self._on_pose,
+                                 qos.SAMPLE_SUBSCRIPTION)
 
     def _on_joints(self, msg: JointState) -> None:
         out = PoseStamped()

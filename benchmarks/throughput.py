@@ -1,5 +1,5 @@
 """
-Driver rates: today's learner on a driver + tracker load, beside raw rclpy on the same load.
+Driver rates: the learner on a driver + tracker load, beside raw rclpy on the same load.
 
 The load is benchmarks/driver_load.py (joint_states and end_effector_pose on their own
 schedules and stamps, the poses a few ms behind; paper5 on a smooth trajectory).  Each row
@@ -8,11 +8,12 @@ learner (a model trained offline by the core, mode concurrent) and the evaluator
 recorder running.  A third process (this one) receives the answers on `predicted_pose`.
 
 Reported per target: joint states answered (% of those sent in the window), latency from
-a joint state's stamp to the reception of its answer (p50 / p99), poses learned (% of the
-poses sent: with async stamps and today's identical-stamp pairing that is 0; it becomes
-meaningful with pairing by time), CPU of the answering processes and of the evaluator +
-recorder (% of one core), and the ratio learner / raw.  The driver's own lateness (p99) is
-printed too: it is part of every latency.  Not a test: numbers depend on the machine and its load.
+a joint state's stamp to the reception of its answer (p50 / p99), poses learned (of the
+pairs the learner formed, and of the poses sent), what it shed (predictions_skipped /
+poses_skipped of its status, summed over the robots), CPU of the answering processes and
+of the evaluator + recorder (% of one core), and the ratio learner / raw.  The driver's own
+lateness (p99) is printed too: it is part of every latency.  Not a test: numbers depend on
+the machine and its load.
 
     .venv/bin/python benchmarks/throughput.py [--loads 1k,4k,8robots] [--seconds 10]
         [--executor single|events] [--targets raw,learner]
@@ -29,22 +30,21 @@ import time
 from typing import Dict, List
 
 from geometry_msgs.msg import PoseStamped
+from kdecomp_ros import contract
+from kdecomp_ros.core.arm import SimulatedArm
+from kdecomp_ros.core.factory import make_decomposition
+from kdecomp_ros.core.model_io import save_model
+from kdecomp_ros.core.robot import load_robot
+from kdecomp_ros.core.training import fit_offline
+from kdecomp_ros.graph.client import GraphClient
+from kdecomp_ros.graph.processes import allocate_domain_id, ProcessGroup
+from kdecomp_ros.ros import qos
+from kdecomp_ros.ros.diagnostics import values_of as status_values
 import numpy as np
 import psutil
 import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / 'test'))
-from graph_helpers import (allocate_domain_id, GraphClient, NodeGroup, PYTHON,  # noqa: E402, I100
-                           status_values)
-from kdecomp_ros.core.arm import SimulatedArm  # noqa: E402
-from kdecomp_ros.core.factory import make_decomposition  # noqa: E402
-from kdecomp_ros.core.model_io import save_model  # noqa: E402
-from kdecomp_ros.core.robot import load_robot  # noqa: E402
-from kdecomp_ros.core.training import fit_offline  # noqa: E402
-from kdecomp_ros.ros import qos  # noqa: E402
 
 BENCH = Path(__file__).resolve().parent
 WARMUP = 3.0            # s of load before the measured window (discovery, first samples)
@@ -125,63 +125,78 @@ class AnswerProbe:
         rclpy.try_shutdown(context=self.context)
 
 
-class _Sampler:
-    """CPU seconds of some processes and the learner's status, sampled every 0.25 s."""
+# Learner status counters summed over the robots (contract keys).
+COUNTERS = (contract.KEY_SAMPLES_LEARNED, contract.KEY_PAIRS,
+            contract.KEY_PREDICTIONS_SKIPPED, contract.KEY_POSES_SKIPPED)
 
-    def __init__(self, pids: List[int], client: GraphClient, status: str):
+
+class _Sampler:
+    """CPU seconds of some processes and the learners' counters, sampled every 0.25 s."""
+
+    def __init__(self, pids: List[int], client: GraphClient, statuses: List[str]):
         self.procs = [psutil.Process(pid) for pid in pids]
-        self.client, self.status = client, status
-        self.samples = []                 # (time ns, cpu s, samples_learned or None)
+        self.client, self.statuses = client, statuses
+        self.samples = []                 # (time ns, cpu s, {counter: sum} or None)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
 
+    def _counters(self):
+        latest = [self.client.latest(name) for name in self.statuses]
+        if not latest or any(status is None for status in latest):
+            return None
+        values = [status_values(status) for status in latest]
+        return {key: sum(int(v.get(key, 0)) for v in values) for key in COUNTERS}
+
     def _run(self) -> None:
         while not self._stop.wait(0.25):
             cpu = sum(p.cpu_times().user + p.cpu_times().system for p in self.procs)
-            latest = self.client.latest(self.status) if self.status else None
-            learned = int(status_values(latest)['samples_learned']) if latest else None
-            self.samples.append((time.time_ns(), cpu, learned))
+            self.samples.append((time.time_ns(), cpu, self._counters()))
 
     def stop(self) -> None:
         self._stop.set()
         self._thread.join()
 
     def between(self, start: int, end: int):
-        """Return (CPU % of one core, samples learned) between two times (ns)."""
+        """Return (CPU % of one core, {counter: increase} or None) between two times (ns)."""
         inside = [s for s in self.samples if start <= s[0] <= end]
         if len(inside) < 2:
             return float('nan'), None
         first, last = inside[0], inside[-1]
         cpu = 100 * (last[1] - first[1]) / ((last[0] - first[0]) / 1e9)
-        learned = (last[2] - first[2]) if first[2] is not None and last[2] is not None \
-            else None
-        return cpu, learned
+        if first[2] is None or last[2] is None:
+            return cpu, None
+        return cpu, {key: last[2][key] - first[2][key] for key in COUNTERS}
 
 
-def _start_target(group: NodeGroup, target: str, executor: str, ns: str, tmp: Path,
+def _start_target(group: ProcessGroup, target: str, executor: str, ns: str, tmp: Path,
                   model: Path) -> list:
     """Start one robot's processes; return (the answering one, evaluator and recorder)."""
-    remap = {'__ns': f'/{ns}'} if ns else {}
+    namespace = f'/{ns}' if ns else None
     if target == 'raw':
-        return [group.start(PYTHON, remap=remap, extra_args=[
-            str(BENCH / 'raw_probe.py'), '--executor', executor])], []
+        return [group.start('raw_echo', namespace=namespace, executable=sys.executable,
+                            args=[str(BENCH / 'raw_probe.py'), '--executor', executor])], []
     params = {'model_path': str(model), 'mode': 'concurrent'}
     if executor == 'events':
-        learner = group.start(PYTHON, params, remap=remap,
-                              extra_args=[str(BENCH / 'events_learner.py')])
+        learner = group.start('learner', params, namespace=namespace,
+                              executable=sys.executable,
+                              args=[str(BENCH / 'events_learner.py')])
     else:
-        learner = group.start('kdecomp_ros.nodes.learner', params, remap=remap)
-    support = [group.start('kdecomp_ros.nodes.evaluator', remap=remap),
-               group.start('kdecomp_ros.nodes.recorder',
-                           {'output': str(tmp / f'bag_{ns or "root"}')}, remap=remap)]
+        learner = group.start('learner', params, namespace=namespace)
+    support = [group.start('evaluator', namespace=namespace),
+               group.start('recorder', {'output': str(tmp / f'bag_{ns or "root"}')},
+                           namespace=namespace)]
     return [learner], support
+
+
+def _learner_status(ns: str) -> str:
+    return contract.status_name(contract.LEARNER_NODE, contract.STATUS_LEARNER, ns)
 
 
 def run_once(load: Load, target: str, executor: str, seconds: float, model: Path) -> dict:
     """Run one load against one target; return its row."""
     tmp = Path(tempfile.mkdtemp(prefix=f'kdecomp_rates_{target}_'))
-    group = NodeGroup(allocate_domain_id(), tmp)
+    group = ProcessGroup(allocate_domain_id(), tmp)
     spaces = namespaces(load)
     answer = 'raw_echo/predicted_pose' if target == 'raw' else 'learner/predicted_pose'
     client = GraphClient(group.domain_id, 'rates_client')
@@ -191,24 +206,23 @@ def run_once(load: Load, target: str, executor: str, seconds: float, model: Path
         started = [_start_target(group, target, executor, ns, tmp, model) for ns in spaces]
         handles = [h for answering, _ in started for h in answering]
         support = [h for _, others in started for h in others]
-        if target == 'learner':
-            client.wait_for_status('learner: learner', timeout=60)
-        else:
+        statuses = [_learner_status(ns) for ns in spaces] if target == 'learner' else []
+        for status in statuses:
+            client.wait_for_status(status, timeout=60)
+        if not statuses:
             time.sleep(3.0)
-        sampler = _Sampler([h.proc.pid for h in handles], client,
-                           'learner: learner' if target == 'learner' and load.robots == 1
-                           else '')
-        support_sampler = _Sampler([h.proc.pid for h in support], client, '')
+        sampler = _Sampler([h.popen.pid for h in handles], client, statuses)
+        support_sampler = _Sampler([h.popen.pid for h in support], client, [])
         stamps = tmp / 'stamps.npz'
-        driver = group.start(PYTHON, name='driver_load', extra_args=[
+        driver = group.start('driver_load', executable=sys.executable, args=[
             str(BENCH / 'driver_load.py'), '--joint-rate', str(load.joint_rate),
             '--pose-rate', str(load.pose_rate), '--seconds', str(WARMUP + seconds),
             '--namespaces', ','.join(spaces), '--stamps', str(stamps)])
-        driver.proc.wait(timeout=WARMUP + seconds + 120)
+        driver.popen.wait(timeout=WARMUP + seconds + 120)
         time.sleep(DRAIN)
         sampler.stop()
         support_sampler.stop()
-        if driver.proc.returncode != 0 or not stamps.exists():
+        if driver.popen.returncode != 0 or not stamps.exists():
             raise RuntimeError(f'driver_load failed:\n{driver.log()}')
         sent = np.load(stamps)
     finally:
@@ -243,13 +257,13 @@ def _row(load, target, spaces, sent, received, sampler, seconds) -> dict:
         hits = np.isin(in_window, np.fromiter(answers, dtype=np.int64, count=len(answers)))
         answered += int(hits.sum())
         latency.extend((answers[s] - s) / 1e6 for s in in_window[hits])
-    cpu, learned = sampler.between(start, end)
+    cpu, counters = sampler.between(start, end)
     lat = np.array(latency)
     return {'load': load.name, 'target': target, 'sent_hz': published / seconds,
             'answered_pct': 100 * answered / max(published, 1),
             'p50_ms': np.percentile(lat, 50) if len(lat) else float('nan'),
             'p99_ms': np.percentile(lat, 99) if len(lat) else float('nan'),
-            'poses': poses, 'learned': learned,
+            'poses': poses, 'counters': counters,
             'cpu_pct': cpu, 'driver_late_p99_ms': float(np.percentile(late, 99)),
             'start': start, 'end': end}
 
@@ -260,19 +274,35 @@ def _fmt(value, spec: str) -> str:
     return format(value, spec)
 
 
+def _learned(r: dict) -> str:
+    """Return `learned of pairs (%), of poses sent (%)`, '-' without counters (raw)."""
+    c = r['counters']
+    if c is None:
+        return '-'
+    learned, pairs = c[contract.KEY_SAMPLES_LEARNED], c[contract.KEY_PAIRS]
+    return (f'{learned} of {pairs} pairs ({100 * learned / max(pairs, 1):.1f} %), '
+            f'{100 * learned / max(r["poses"], 1):.0f} % of poses')
+
+
+def _skipped(r: dict) -> str:
+    c = r['counters']
+    if c is None:
+        return '-'
+    return f'{c[contract.KEY_PREDICTIONS_SKIPPED]} / {c[contract.KEY_POSES_SKIPPED]}'
+
+
 def table(rows: List[dict]) -> str:
     """Format the rows as Markdown, each learner row followed by its ratio to raw."""
     lines = ['| load | target | sent (joint states/s) | answered | latency p50 / p99 (ms) '
-             '| poses learned | CPU (% of a core) | evaluator + recorder CPU | '
-             'driver late p99 (ms) |',
-             '|---|---|---:|---:|---:|---:|---:|---:|---:|']
+             '| poses learned | skipped: predictions / poses | CPU (% of a core) | '
+             'evaluator + recorder CPU | driver late p99 (ms) |',
+             '|---|---|---:|---:|---:|---:|---:|---:|---:|---:|']
     raw = {}
     for r in rows:
-        learned = '-' if r['learned'] is None else (
-            f'{r["learned"]} of {r["poses"]} ({100 * r["learned"] / max(r["poses"], 1):.0f} %)')
         lines.append(f'| {r["load"]} | {r["target"]} | {r["sent_hz"]:.0f} | '
                      f'{r["answered_pct"]:.1f} % | {_fmt(r["p50_ms"], ".2f")} / '
-                     f'{_fmt(r["p99_ms"], ".2f")} | {learned} | {_fmt(r["cpu_pct"], ".0f")} | '
+                     f'{_fmt(r["p99_ms"], ".2f")} | {_learned(r)} | {_skipped(r)} | '
+                     f'{_fmt(r["cpu_pct"], ".0f")} | '
                      f'{_fmt(r.get("support_cpu_pct"), ".0f")} | '
                      f'{r["driver_late_p99_ms"]:.2f} |')
         if r['target'].startswith('raw'):
@@ -282,7 +312,7 @@ def table(rows: List[dict]) -> str:
             answered = r['answered_pct'] / max(b['answered_pct'], 1e-9)
             lines.append(f'| | ratio to raw | | {answered:.3f} | '
                          f'{r["p50_ms"] / b["p50_ms"]:.1f}x / {r["p99_ms"] / b["p99_ms"]:.1f}x '
-                         f'| | {r["cpu_pct"] / b["cpu_pct"]:.1f}x | | |')
+                         f'| | | {r["cpu_pct"] / b["cpu_pct"]:.1f}x | | |')
     return '\n'.join(lines)
 
 

@@ -54,6 +54,12 @@ learner:
     # Refine pose_time_offset online against the model once trained; the estimate is used only once
     # it is confident.
     estimate_time_offset: true
+    # Most predicted_pose answers per second (0: every joint state; the newest of those that
+    # arrived together when behind).
+    predicted_pose_rate_hz: 0.0
+    # Pairs waiting to be learned, at most: when more complete at once (the learner was behind)
+    # the oldest are skipped (poses_skipped).
+    learn_buffer: 50
     # No end_effector_pose for this long while joint states arrive is a WARN (tracker_silent), s.
     tracker_timeout: 1.0
     # Offline phase: a target is reached when every joint stays this close to it for settle_time,

@@ -14,7 +14,8 @@ __all__ = [
     'DIAGNOSTICS', 'END_EFFECTOR_POSE', 'ERROR_KEYS', 'EVALUATOR_NODE', 'FK_ANSWER',
     'FK_QUERY', 'IK_GOAL', 'IK_SOLUTION', 'JOINT_COMMAND', 'JOINT_STATES', 'JOINT_TRAJECTORY',
     'KEY_CHAINS', 'KEY_CLOCK_JUMPS', 'KEY_LEARNER_TYPE', 'KEY_MODE', 'KEY_PAIRS', 'KEY_PHASE',
-    'KEY_POSES_DROPPED', 'KEY_PREDICTIONS', 'KEY_RATE_HZ', 'KEY_REJECTED',
+    'KEY_POSES_DROPPED', 'KEY_POSES_SKIPPED', 'KEY_PREDICTIONS', 'KEY_PREDICTIONS_SKIPPED',
+    'KEY_RATE_HZ', 'KEY_REJECTED',
     'KEY_SAMPLES_LEARNED', 'KEY_SAMPLES_REJECTED', 'KEY_STALE_POSES',
     'KEY_TIME_OFFSET_ESTIMATED', 'KEY_TIME_OFFSET_LAST_MS', 'KEY_TIME_OFFSET_MS',
     'LEARNER_NODE', 'LEARNER_PREDICTED_POSE', 'LEARNER_SAMPLE_PREDICTION', 'LEARNER_STATUS',
@@ -78,6 +79,8 @@ KEY_PREDICTIONS = 'predictions'
 KEY_SAMPLES_REJECTED = 'samples_rejected'
 KEY_RATE_HZ = 'rate_hz'
 KEY_CLOCK_JUMPS = 'clock_jumps'
+KEY_PREDICTIONS_SKIPPED = 'predictions_skipped'  # joint states shed (not the newest)
+KEY_POSES_SKIPPED = 'poses_skipped'          # pairs shed: the learner was behind
 KEY_PAIRS = 'pairs'                          # poses paired with interpolated joints
 KEY_POSES_DROPPED = 'poses_dropped'          # accepted poses never paired (all reasons)
 KEY_STALE_POSES = 'stale_poses'              # bit-identical poses while the joints moved
@@ -99,9 +102,15 @@ METRIC_KEYS: Tuple[str, ...] = ERROR_KEYS + (N_TEST,)
 KEY_REJECTED = 'rejected'    # evaluator: messages it refused, all reasons
 
 
-def status_name(node_name: str, what: str) -> str:
-    """Return the diagnostics status name `<node name>: <what>`."""
-    return f'{node_name}: {what}'
+def status_name(node_name: str, what: str, namespace: str = '/') -> str:
+    """
+    Return the diagnostics status name `<node name>: <what>`, its namespace first.
+
+    In the root namespace `learner: learner`; in `/robot3` `robot3/learner: learner`, so
+    that the statuses of robots in their own namespaces (one /diagnostics) stay apart.
+    """
+    prefix = namespace.strip('/')
+    return f'{prefix}/{node_name}: {what}' if prefix else f'{node_name}: {what}'
 
 
 def status_what(name: str) -> str:

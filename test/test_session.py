@@ -266,9 +266,8 @@ def test_a_missing_model_file_starts_untrained(tmp_path):
 
 
 def test_rejections_and_status_counters(model_file):
-    warned = []
-    session = CalibrationSession(make_config(model_path=str(model_file)),
-                                 Rejections(warned.append))
+    rejections = Rejections()
+    session = CalibrationSession(make_config(model_path=str(model_file)), rejections)
     feeder = Feeder(session)
     feeder.pair(np.zeros(5))
     feeder.joint_state(np.zeros(5), stamp=feeder.stamp)  # the stamp of the last one again
@@ -290,7 +289,12 @@ def test_rejections_and_status_counters(model_file):
     assert values[contract.KEY_PAIRS] == 2 and values[contract.KEY_TIME_OFFSET_MS] == 0
     assert values[contract.KEY_PHASE] == contract.PHASE_ONLINE
     assert values[contract.KEY_CLOCK_JUMPS] == 0
-    assert len(warned) == 2 and 'duplicate_stamp: 1 so far' in warned[0]
+    summary = rejections.summary()               # what the node logs once per period
+    assert summary.startswith('ignored 2 messages: ') and 'duplicate_stamp 1 (1 so far' in summary
+    assert 'out_of_range 1 (1 so far; latest joint_states (joint positions' in summary
+    assert rejections.summary() is None          # nothing new since
+    feeder.joint_state(np.full(5, 2.0))
+    assert rejections.summary().startswith('ignored 1 messages: out_of_range 1 (2 so far')
 
 
 def test_a_clock_jump_is_counted_and_no_pair_straddles_it(model_file):
@@ -315,3 +319,54 @@ def test_ik_on_the_model(model_file):
     far = np.eye(4)
     far[:3, 3] = [10.0, 0.0, 0.0]
     assert 'mm' in session.solve_ik(far)[1]
+
+
+def test_a_drained_batch_is_paired_whole_and_only_its_newest_answered(model_file):
+    session = CalibrationSession(make_config(model_path=str(model_file)))
+    rng = np.random.default_rng(3)
+    q = rng.uniform(ROBOT.lower, ROBOT.upper, size=(2, 5))
+    # A backlog: 10 joint states 1 ms apart moving from q[0] to q[1], then poses between them.
+    path = q[0] + np.linspace(0, 1, 10)[:, None] * (q[1] - q[0])
+    batch = [(k * MS, path[k]) for k in range(10)]
+    answered = []
+    session.on_joint_states(batch, 10 * MS, lambda stamp, T: answered.append((stamp, T)))
+    assert [stamp for stamp, _ in answered] == [9 * MS]
+    np.testing.assert_allclose(answered[0][1], session.fk(path[-1][None]))
+    values = session.status(10 * MS).values
+    assert values[contract.KEY_PREDICTIONS] == 1
+    assert values[contract.KEY_PREDICTIONS_SKIPPED] == 9
+    # Every joint state of the batch is in the pairing: a pose at 2.5 ms is bracketed.
+    session.on_poses([(int(2.5 * MS), ROBOT.fk(path[2:3])[0])], 10 * MS)
+    assert session.status(10 * MS).values[contract.KEY_SAMPLES_LEARNED] == 1
+
+
+def test_pairs_beyond_the_learn_buffer_are_skipped_and_counted(model_file):
+    session = CalibrationSession(make_config(model_path=str(model_file), learn_buffer=3))
+    q = np.zeros(5)
+    poses = [(k * MS + MS // 2, ROBOT.fk(q[None])[0]) for k in range(8)]
+    session.on_joint_state(0, q, 0, lambda T: None)
+    session.on_poses(poses, 0)                   # nothing brackets them yet
+    session.on_joint_state(9 * MS, q, 9 * MS, lambda T: None)   # completes 8 pairs at once
+    values = session.status(9 * MS).values
+    assert values[contract.KEY_PAIRS] == 8
+    assert values[contract.KEY_SAMPLES_LEARNED] == 3             # the newest 3
+    assert values[contract.KEY_POSES_SKIPPED] == 5
+
+
+def test_predicted_pose_rate_caps_the_answers(model_file):
+    session = CalibrationSession(make_config(model_path=str(model_file),
+                                             predicted_pose_rate_hz=100.0))
+    answered = []
+    for k in range(50):                          # 1 kHz for 50 ms: 5 answers at 100 Hz
+        session.on_joint_state(k * MS, np.zeros(5), k * MS, answered.append)
+    values = session.status(50 * MS).values
+    assert len(answered) == values[contract.KEY_PREDICTIONS] == 5
+    assert values[contract.KEY_PREDICTIONS_SKIPPED] == 45
+
+
+@pytest.mark.parametrize('change, match', [
+    ({'predicted_pose_rate_hz': -1.0}, 'predicted_pose_rate_hz'),
+    ({'learn_buffer': 0}, 'learn_buffer')])
+def test_bad_shedding_settings_are_config_errors(change, match):
+    with pytest.raises(ConfigError, match=match):
+        CalibrationSession(make_config(**change))

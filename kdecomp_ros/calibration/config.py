@@ -13,6 +13,7 @@ import numpy as np
 
 from .pairing import PairingConfig
 from .settling import SettleConfig
+from .shedding import PairBuffer, PredictionThrottle
 from ..core.decomposition import Decomposition
 from ..core.factory import make_decomposition
 from ..errors import UserInputError
@@ -48,6 +49,8 @@ class SessionConfig:
     max_future_stamp: float = 1.0
     clock_jump_threshold: float = 1.0
     tracker_timeout: float = 1.0
+    predicted_pose_rate_hz: float = 0.0      # 0: answer the newest of every batch
+    learn_buffer: int = 50                   # pairs waiting to be learned, at most
     settle_tolerance: float = 1e-4
     settle_time: float = 0.3
     settle_poses: int = 5
@@ -98,6 +101,13 @@ class SessionConfig:
         """Return when an offline-phase target counts as reached; ConfigError if invalid."""
         try:
             return SettleConfig(self.settle_tolerance, self.settle_time, self.settle_poses)
+        except ValueError as exc:
+            raise ConfigError(f'parameter {exc}') from None
+
+    def shedding(self) -> Tuple[PredictionThrottle, PairBuffer]:
+        """Return the load shedding of a session's samples; ConfigError if invalid."""
+        try:
+            return PredictionThrottle(self.predicted_pose_rate_hz), PairBuffer(self.learn_buffer)
         except ValueError as exc:
             raise ConfigError(f'parameter {exc}') from None
 

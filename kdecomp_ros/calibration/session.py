@@ -20,13 +20,13 @@ pair used online is first predicted with the model as it was before learning fro
 from dataclasses import dataclass, replace
 from pathlib import Path
 import time
-from typing import Callable, Dict, List, Optional, Tuple
+from typing import Callable, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 
 from .config import ConfigError, SessionConfig
 from .offline_phase import ArmTimeout, CommandedArm
-from .pairing import Pair, TimePairing
+from .pairing import TimePairing
 from .stale_tracker import StaleTracker
 from .time_offset import TimeOffsetEstimator
 from .validation import check_range, InvalidMessage, Rejections
@@ -90,6 +90,7 @@ class CalibrationSession:
         self._offset_checked = 0
         self.stale = StaleTracker(config.tracker_timeout)
         self._sample_prediction = sample_prediction
+        self.throttle, self.waiting = config.shedding()
         self.learned = 0
         self.predictions = 0
         self.stale_poses = 0
@@ -181,37 +182,66 @@ class CalibrationSession:
 
     def on_joint_state(self, stamp: int, q: np.ndarray, now: int,
                        publish: Callable[[np.ndarray], None]) -> None:
-        """
-        Take a joint state (n,): `publish` its predicted pose (1, 4, 4), then pair it.
+        """Take one joint state (n,): a batch of one (`on_joint_states`)."""
+        self.on_joint_states([(stamp, q)], now, lambda _, T: publish(T))
 
-        A refused joint state (out of range, a stamp rule, an implied joint speed above
-        max_joint_speed) is counted and neither predicted, paired nor used by the offline
-        phase; the poses it would have bracketed wait for the next accepted one.
+    def on_joint_states(self, batch: Sequence[Tuple[int, np.ndarray]], now: int,
+                        publish: Callable[[int, np.ndarray], None]) -> None:
         """
+        Take joint states (stamp, q (n,)), oldest first, that arrived together; answer one.
+
+        Every accepted joint state is paired (and observed by a running offline phase);
+        only the newest is answered, `publish(stamp, T (1, 4, 4))`, unless
+        predicted_pose_rate_hz holds it back: the others are counted as skipped predictions
+        (shedding, calibration.shedding).  A refused joint state (out of range, a stamp
+        rule, an implied joint speed above max_joint_speed) is counted and neither
+        predicted, paired nor used by the offline phase; the poses it would have bracketed
+        wait for the next accepted one.  The pairs completed are then learned.
+        """
+        newest = None
+        accepted = 0
+        for stamp, q in batch:
+            if self._accept_joint_state(stamp, q, now):
+                newest = (stamp, q)
+                accepted += 1
+        if self.throttle.take(accepted, now):
+            publish(newest[0], self.fk(newest[1][None]))
+            self.predictions += 1
+        self._learn_waiting()
+
+    def _accept_joint_state(self, stamp: int, q: np.ndarray, now: int) -> bool:
         jumps = self.pairing.jumps
         try:
             check_range(q, self.decomp.lower, self.decomp.upper, self.config.joint_range_margin)
             pairs = self.pairing.add_joint_state(stamp, q, now)
         except InvalidMessage as exc:
             self.rejections(contract.JOINT_STATES, exc)
-            return
+            return False
         self._after_jump(jumps, contract.JOINT_STATES, stamp)
         self.last_q = q
         self.stale.add_joint_state(now, q)
         self.offset.add_joint_state(stamp, q)
         if self.offline is not None:
             self.offline.arm.add_joint_state(stamp, q)
-        publish(self.fk(q[None]))
-        self.predictions += 1
-        self._use(pairs)
+        self.waiting.extend(pairs)
+        return True
 
     def on_pose(self, stamp: int, T: np.ndarray, now: int) -> None:
-        """
-        Take an end-effector pose (4, 4) and pair it.
+        """Take one end-effector pose (4, 4): a batch of one (`on_poses`)."""
+        self.on_poses([(stamp, T)], now)
 
-        A stale pose (the tracker holding its last frame while the joints move) is counted
-        and used for nothing.
+    def on_poses(self, batch: Sequence[Tuple[int, np.ndarray]], now: int) -> None:
         """
+        Take end-effector poses (stamp, T (4, 4)), oldest first, that arrived together.
+
+        Each is paired; the pairs completed are then learned.  A stale pose (the tracker
+        holding its last frame while the joints move) is counted and used for nothing.
+        """
+        for stamp, T in batch:
+            self._accept_pose(stamp, T, now)
+        self._learn_waiting()
+
+    def _accept_pose(self, stamp: int, T: np.ndarray, now: int) -> None:
         if self.stale.add_pose(now, T):
             self.stale_poses += 1
             return
@@ -225,7 +255,7 @@ class CalibrationSession:
         self.offset.add_pose(stamp, T[:3, 3])
         if self.offline is not None:
             self.offline.arm.add_pose(stamp, T)
-        self._use(pairs)
+        self.waiting.extend(pairs)
 
     def _after_jump(self, jumps: int, stream: str, stamp: int) -> None:
         if self.pairing.jumps != jumps:
@@ -233,8 +263,9 @@ class CalibrationSession:
             self._warn(f'clock jumped back on {stream} (stamp {stamp} ns): new epoch, no '
                        'pair across it')
 
-    def _use(self, pairs: List[Pair]) -> None:
-        for pair in pairs:
+    def _learn_waiting(self) -> None:
+        """Learn the waiting pairs: the newest learn_buffer of a batch, the rest skipped."""
+        for pair in self.waiting.drain():
             self.learn_pair(pair.stamp, pair.q, pair.T)
 
     def learn_pair(self, stamp: int, q: np.ndarray, T: np.ndarray) -> None:
@@ -333,6 +364,8 @@ class CalibrationSession:
                   contract.KEY_CHAINS: self.decomp.d,
                   contract.KEY_SAMPLES_LEARNED: self.learned,
                   contract.KEY_PREDICTIONS: self.predictions,
+                  contract.KEY_PREDICTIONS_SKIPPED: self.throttle.skipped,
+                  contract.KEY_POSES_SKIPPED: self.waiting.skipped,
                   contract.KEY_SAMPLES_REJECTED: self.rejections.total,
                   contract.KEY_RATE_HZ: rate, contract.KEY_CLOCK_JUMPS: p.jumps,
                   contract.KEY_PAIRS: p.pairs,

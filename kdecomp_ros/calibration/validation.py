@@ -8,7 +8,7 @@ Messages are read by field name only (calibration.fields), so live rclpy message
 messages deserialised from a bag are checked alike.
 """
 
-from typing import Callable, Dict, Optional, Sequence
+from typing import Dict, Optional, Sequence
 
 import numpy as np
 
@@ -121,21 +121,24 @@ def check_pose(msg, frame_id: str, quaternion_tolerance: float) -> np.ndarray:
 
 class Rejections:
     """
-    Counts of refused messages by reason, each refusal reported through `warn`.
+    Counts of refused messages by reason, summarised once per status period.
 
     One counter per node, so the status reports the same keys whatever refused the message
-    (a check, the pairing, a query); `warn` is the node's (throttled) logger.
+    (a check, the pairing, a query).  Counting is all a refusal costs: nothing is logged per
+    message (rclpy's throttled logger inspects the caller's frame on every call, ~170 us even
+    when it stays silent, more than the rest of a joint state's path); the node logs
+    `summary()` from its status timer instead.
     """
 
-    def __init__(self, warn: Callable[[str], None] = lambda text: None):
+    def __init__(self):
         self.by_reason: Dict[str, int] = {}
-        self._warn = warn
+        self._summarised: Dict[str, int] = {}
+        self._latest: Dict[str, str] = {}
 
     def __call__(self, what: str, exc: InvalidMessage) -> None:
-        """Count `exc` (a refused `what`) and report it."""
-        count = self.by_reason.get(exc.reason, 0) + 1
-        self.by_reason[exc.reason] = count
-        self._warn(f'ignored {what} ({exc.detail}); {exc.reason}: {count} so far')
+        """Count `exc` (a refused `what`); keep it as the latest example of its reason."""
+        self.by_reason[exc.reason] = self.by_reason.get(exc.reason, 0) + 1
+        self._latest[exc.reason] = f'{what} ({exc.detail})'
 
     @property
     def total(self) -> int:
@@ -145,3 +148,19 @@ class Rejections:
     def values(self) -> Dict[str, int]:
         """Status values: one `rejected_<reason>` key per reason seen, sorted."""
         return {rejected_key(k): v for k, v in sorted(self.by_reason.items())}
+
+    def summary(self) -> Optional[str]:
+        """
+        Return one line on the refusals since the last call, or None when there were none.
+
+        Each reason with its new count, its total and its latest example, e.g. `ignored 3
+        messages: out_of_range 3 (5 so far; latest joint_states (joint positions ...))`.
+        """
+        new = {k: v - self._summarised.get(k, 0) for k, v in sorted(self.by_reason.items())}
+        new = {k: v for k, v in new.items() if v}
+        if not new:
+            return None
+        self._summarised = dict(self.by_reason)
+        parts = [f'{k} {v} ({self.by_reason[k]} so far; latest {self._latest[k]})'
+                 for k, v in new.items()]
+        return f'ignored {sum(new.values())} messages: ' + ', '.join(parts)

@@ -120,12 +120,14 @@ class ProcessGroup:
     def start(self, node: str, params: Optional[dict] = None, name: Optional[str] = None,
               module: Optional[str] = None, namespace: Optional[str] = None,
               executable: Optional[str] = None, remap: Optional[Dict[str, str]] = None,
-              ros_args: Sequence[str] = (), env: Optional[Dict[str, str]] = None
-              ) -> NodeProcess:
+              ros_args: Sequence[str] = (), env: Optional[Dict[str, str]] = None,
+              args: Sequence[str] = ()) -> NodeProcess:
         """
         Start `kdecomp_ros.nodes.<node>` (or `module`, or the program `executable`).
 
-        `remap` maps topic names to others; `ros_args` go right after `--ros-args` (e.g. a
+        `args` are the program's own arguments, before `--ros-args` (e.g. the script and the
+        options of a benchmark process run by `executable` sys.executable); `remap` maps
+        topic names to others; `ros_args` go right after `--ros-args` (e.g. a
         `--params-file` of defaults, which `params` then override); `env` adds variables.
         """
         name = name or node
@@ -133,7 +135,7 @@ class ProcessGroup:
                             if namespace else name)
         program = [executable] if executable else [
             sys.executable, '-m', module or f'kdecomp_ros.nodes.{node}']
-        cmd = program + ['--ros-args', *ros_args, '-r', f'__node:={name}']
+        cmd = program + list(args) + ['--ros-args', *ros_args, '-r', f'__node:={name}']
         if namespace:
             cmd += ['-r', f'__ns:={namespace}']
         for source, target in (remap or {}).items():

@@ -96,8 +96,7 @@ class Evaluator(Node):
         self.answers = {}
         self.round_stamp = None
         self.last_stamp = 0
-        log = self.get_logger()
-        self.rejections = Rejections(lambda text: log.warning(text, throttle_duration_sec=1.0))
+        self.rejections = Rejections()
         self.online = deque(maxlen=p['online_window'])
         # The learner's sample predictions carry their pose's stamp: pairs by equal stamps.
         self.sync = StampSync(0, int(p['max_future_stamp'] * 1e9),
@@ -119,7 +118,7 @@ class Evaluator(Node):
         self.create_timer(p['period'], self._tick)
 
     def _status_name(self, what: str) -> str:
-        return contract.status_name(self.get_name(), what)
+        return contract.status_name(self.get_name(), what, self.get_namespace())
 
     def _thresholds(self):
         p = self.params
@@ -173,6 +172,9 @@ class Evaluator(Node):
         return make_status(self._status_name(what), level, message, values)
 
     def _publish_online(self) -> None:
+        summary = self.rejections.summary()      # once per period, never per message
+        if summary is not None:
+            self.get_logger().warning(summary)
         if not self.online:
             self._publish(make_status(self._status_name(contract.STATUS_ONLINE), STALE,
                                       'no learner/sample_prediction + end_effector_pose pairs '

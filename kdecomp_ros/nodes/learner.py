@@ -5,7 +5,8 @@ It knows joint names and ranges, never the DH parameters.  Its joints are taken 
 from any joint_states message (others ignored); each pose is paired with the joints
 interpolated at its capture time and learned online in `mode` (Algorithm 3 or its N2-only
 / N1-only restrictions, or not at all when `frozen`), its prediction before the update
-published on `~/sample_prediction`; every joint state is answered on `~/predicted_pose`.
+published on `~/sample_prediction`; joint states are answered on `~/predicted_pose` (when
+behind, the newest of a drained batch: ros/drain.py, calibration/shedding.py).
 `~/start_offline_phase` runs the learner type's offline recipe through a CommandedArm that
 commands `joint_command` or `joint_trajectory` (command_type) and waits for settled
 observations; online learning pauses meanwhile, and the new model replaces the old one
@@ -14,14 +15,12 @@ calibration.session.CalibrationSession: this node converts messages and wires ca
 """
 
 import sys
-import threading
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
-from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
@@ -36,10 +35,11 @@ from ..ros import qos
 from ..ros.commands import command_publisher, OFFLINE_SPECS
 from ..ros.conversions import pose_msgs_from_matrices, stamp_from_ns, stamp_ns
 from ..ros.diagnostics import make_status, OK, WARN
+from ..ros.drain import drain, SHEDDING_SPECS
 from ..ros.fk_query import serve_fk_queries
 from ..ros.params import (as_bool, as_float, as_float_list, as_int, as_int_or_list, as_str,
                           declare_parameters, on_set_parameters, ParamSpec)
-from ..ros.spin import run_node
+from ..ros.spin import run_in_thread, run_node
 from ..ros.stream_params import joint_specs, stream_specs
 
 __all__ = ['Learner', 'SPECS', 'main']
@@ -68,6 +68,7 @@ SPECS = [
                   'end_effector_pose; frame of predicted_pose and fk_answer.'),
     ParamSpec('estimate_time_offset', True, 'Refine pose_time_offset online against the '
               'model once trained; the estimate is used only once it is confident.', as_bool),
+    *SHEDDING_SPECS,
     ParamSpec('tracker_timeout', 1.0, 'No end_effector_pose for this long while joint states '
               'arrive is a WARN (tracker_silent), s.', as_float(0.0, low_open=True)),
     *OFFLINE_SPECS,
@@ -88,14 +89,6 @@ SPECS = [
 _TICK_PERIOD = 0.5
 
 
-def _run_into(future: Future, function) -> None:
-    """Call function() and put its result, or its ArmTimeout, into `future`."""
-    try:
-        future.set_result(function())
-    except ArmTimeout as exc:
-        future.set_exception(exc)
-
-
 class Learner(Node):
     """The learner node: messages in and out of one CalibrationSession."""
 
@@ -104,14 +97,15 @@ class Learner(Node):
         self.params = p = declare_parameters(self, SPECS)
         self.joints = JointMap(p['joint_names'])
         log = self.get_logger()
-        self.rejections = Rejections(lambda text: log.warning(text, throttle_duration_sec=1.0))
-        self.sample_pub = self.create_publisher(PoseStamped, contract.SAMPLE_PREDICTION,
-                                                qos.SAMPLES)
-        self.session = CalibrationSession(SessionConfig.from_params(p), self.rejections,
-                                          info=log.info, warn=log.warning,
-                                          sample_prediction=self._publish_sample_prediction)
-        self.predicted_pub = self.create_publisher(PoseStamped, contract.PREDICTED_POSE,
-                                                   qos.SAMPLES)
+        self.rejections = Rejections()
+        sample_pub, predicted_pub = (self.create_publisher(PoseStamped, topic, qos.SAMPLES)
+                                     for topic in (contract.SAMPLE_PREDICTION,
+                                                   contract.PREDICTED_POSE))
+        self._publish_prediction = lambda stamp, T: self._publish_pose(predicted_pub, stamp,
+                                                                       T[0])
+        self.session = CalibrationSession(
+            SessionConfig.from_params(p), self.rejections, info=log.info, warn=log.warning,
+            sample_prediction=lambda stamp, T: self._publish_pose(sample_pub, stamp, T))
         command = command_publisher(self, p['joint_names'], p['command_type'],
                                     p['command_speed'])
         self._command = lambda target: command(target, self.session.last_q)
@@ -119,10 +113,10 @@ class Learner(Node):
                                               qos.DIAGNOSTICS)
         self.ik_pub = self.create_publisher(JointState, contract.IK_SOLUTION, qos.QUERY)
         self.create_subscription(PoseStamped, contract.IK_GOAL, self._on_ik_goal, qos.QUERY)
-        self.create_subscription(JointState, contract.JOINT_STATES, self._on_joints,
-                                 qos.SAMPLE_SUBSCRIPTION)
-        self.create_subscription(PoseStamped, contract.END_EFFECTOR_POSE, self._on_pose,
-                                 qos.SAMPLE_SUBSCRIPTION)
+        self.joint_sub = self.create_subscription(JointState, contract.JOINT_STATES,
+                                                  self._on_joints, qos.SAMPLE_SUBSCRIPTION)
+        self.pose_sub = self.create_subscription(PoseStamped, contract.END_EFFECTOR_POSE,
+                                                 self._on_pose, qos.SAMPLE_SUBSCRIPTION)
         serve_fk_queries(self, self.joints, self.session.fk, p['base_frame'], self.rejections)
         # Reentrant: its pending coroutine must not hold the default (mutually exclusive)
         # group that the samples need, and a second call is answered (refused) at once.
@@ -140,21 +134,17 @@ class Learner(Node):
         return self.get_clock().now().nanoseconds
 
     def _on_joints(self, msg: JointState) -> None:
-        try:
-            q = self.joints.select(msg.name, msg.position)
-        except InvalidMessage as exc:
-            self.rejections(contract.JOINT_STATES, exc)
-            return
-        if q is None:
-            return                     # another device's joints (a gripper, a second arm)
-
-        def publish(T: np.ndarray) -> None:
-            out = PoseStamped(pose=pose_msgs_from_matrices(T)[0])
-            out.header.stamp = msg.header.stamp
-            out.header.frame_id = self.params['base_frame']
-            self.predicted_pub.publish(out)
-
-        self.session.on_joint_state(stamp_ns(msg.header.stamp), q, self._now(), publish)
+        """Take this joint state and every one waiting (drained): the newest is answered."""
+        batch = []
+        for m in drain(self.joint_sub, msg):
+            try:
+                q = self.joints.select(m.name, m.position)
+            except InvalidMessage as exc:
+                self.rejections(contract.JOINT_STATES, exc)
+                continue
+            if q is not None:          # else another device's joints (a gripper, an arm)
+                batch.append((stamp_ns(m.header.stamp), q))
+        self.session.on_joint_states(batch, self._now(), self._publish_prediction)
 
     def _pose_of(self, msg: PoseStamped, what: str):
         """Return the checked (4, 4) pose of msg, or None (counted) when it is refused."""
@@ -166,34 +156,35 @@ class Learner(Node):
             return None
 
     def _on_pose(self, msg: PoseStamped) -> None:
-        T = self._pose_of(msg, contract.END_EFFECTOR_POSE)
-        if T is not None:
-            self.session.on_pose(stamp_ns(msg.header.stamp), T, self._now())
+        """Take this pose and every one waiting (drained), then learn the pairs completed."""
+        batch = []
+        for m in drain(self.pose_sub, msg):
+            T = self._pose_of(m, contract.END_EFFECTOR_POSE)
+            if T is not None:
+                batch.append((stamp_ns(m.header.stamp), T))
+        self.session.on_poses(batch, self._now())
 
-    def _publish_sample_prediction(self, stamp: int, T: np.ndarray) -> None:
+    def _publish_pose(self, publisher, stamp: int, T: np.ndarray) -> None:
+        """Publish the model pose T (4, 4) for the sample stamped `stamp` (ns)."""
         out = PoseStamped(pose=pose_msgs_from_matrices(T[None])[0])
         out.header.stamp = stamp_from_ns(stamp)
         out.header.frame_id = self.params['base_frame']
-        self.sample_pub.publish(out)
+        publisher.publish(out)
 
     async def _on_start_offline(self, request, response):
         """
         Run Algorithms 1-2 in a worker thread and answer when it is done.
 
-        The callback is a coroutine: while it awaits the worker, the single-threaded
-        executor goes on delivering the samples the worker waits for, and answers (refuses)
-        a second call at once.  (A MultiThreadedExecutor would do the same at ~10x the CPU
-        per message in rclpy.)
+        A coroutine: while it awaits the worker, the single-threaded executor goes on
+        delivering the samples the worker waits for, and refuses a second call at once.
         """
         phase = self.session.begin_offline_phase(self._command)
         if phase is None:
             response.success, response.message = False, 'offline phase already running'
             return response
         self.get_logger().info('offline phase started')
-        done = Future()
-        threading.Thread(target=_run_into, args=(done, phase.run), daemon=True).start()
         try:
-            report = await done
+            report = await run_in_thread(phase.run, ArmTimeout)
         except ArmTimeout as exc:
             response.success, response.message = self.session.end_offline_phase(None, exc)
             self.get_logger().error(response.message)
@@ -231,9 +222,13 @@ class Learner(Node):
         return None
 
     def _publish_status(self) -> None:
+        summary = self.rejections.summary()      # once per period, never per message
+        if summary is not None:
+            self.get_logger().warning(summary)
         status = self.session.status(self._now())
         msg = DiagnosticArray(status=[make_status(
-            contract.status_name(self.get_name(), contract.STATUS_LEARNER),
+            contract.status_name(self.get_name(), contract.STATUS_LEARNER,
+                                 self.get_namespace()),
             OK if status.trained and not status.warning else WARN, status.message,
             status.values)])
         msg.header.stamp = self.get_clock().now().to_msg()

@@ -19,19 +19,41 @@ callback it runs, which grows without bound in a long-running node.)
 import os
 import signal
 import threading
-from typing import Callable, Optional
+from typing import Callable, Optional, Tuple, Type, Union
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.logging import get_logger
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
 from ..errors import UserInputError
 
-__all__ = ['run_node', 'STOP_SIGNALS']
+__all__ = ['run_in_thread', 'run_node', 'STOP_SIGNALS']
 
 STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 _DRAIN = 2.0            # s: how long running callbacks may take to finish at a stop
+
+
+def run_in_thread(function: Callable[[], object],
+                  errors: Union[Type[Exception], Tuple[Type[Exception], ...]]) -> Future:
+    """
+    Run function() in a daemon thread; return the Future of its result.
+
+    An exception of type `errors` becomes the Future's exception (awaiting it raises it);
+    any other propagates in the thread with its traceback.  A coroutine callback awaits the
+    Future, so the executor goes on spinning meanwhile (the learner's offline phase).
+    """
+    future = Future()
+
+    def run() -> None:
+        try:
+            future.set_result(function())
+        except errors as exc:
+            future.set_exception(exc)
+
+    threading.Thread(target=run, daemon=True).start()
+    return future
 
 
 def run_node(make_node: Callable[[], object], name: str, args=None,

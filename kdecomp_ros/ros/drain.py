@@ -1,0 +1,46 @@
+"""
+Draining a subscription: take every message waiting, so a backlog is not served oldest-first.
+
+When a node falls behind a fast stream (joint_states at 1 kHz on a loaded machine), the
+executor would hand it the subscription's history one message per callback, oldest first:
+the answers' latency grows to the history depth.  Inside the callback of the first message,
+`drain` takes the others waiting right away (`take_message`, under SingleThreadedExecutor
+and EventsExecutor alike: the executor then has no callback left to call for them), so the
+node handles one batch and answers its newest message.
+"""
+
+from typing import List
+
+from rclpy.subscription import Subscription
+
+from .params import as_float, as_int, ParamSpec
+
+__all__ = ['drain', 'SHEDDING_SPECS']
+
+# The learner's knobs of what it does with a drained batch (calibration/shedding.py).
+SHEDDING_SPECS = [
+    ParamSpec('predicted_pose_rate_hz', 0.0, 'Most predicted_pose answers per second (0: '
+              'every joint state; the newest of those that arrived together when behind).',
+              as_float(0.0)),
+    ParamSpec('learn_buffer', 50, 'Pairs waiting to be learned, at most: when more complete '
+              'at once (the learner was behind) the oldest are skipped (poses_skipped).',
+              as_int(1)),
+]
+
+
+def drain(subscription: Subscription, first, limit: int = 10_000) -> List:
+    """
+    Return [first] + the messages waiting on `subscription`, oldest first, at most `limit`.
+
+    `limit` only bounds one batch when a publisher outruns even the taking (a history
+    holds far fewer messages).
+    """
+    batch = [first]
+    handle = subscription.handle
+    with handle:
+        while len(batch) < limit:
+            taken = handle.take_message(subscription.msg_type, subscription.raw)
+            if taken is None:
+                break
+            batch.append(taken[0])
+    return batch
