@@ -47,6 +47,8 @@ from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
+ROUNDS = 5              # of per_call_us
+
 
 def per_call_us(fn: Callable[[int], object], count: int) -> float:
     """
@@ -55,12 +57,18 @@ def per_call_us(fn: Callable[[int], object], count: int) -> float:
     The median is less stretched by other processes on a shared machine than the mean.
     """
     rounds = []
-    for _ in range(5):
+    for _ in range(ROUNDS):
         start = time.perf_counter()
         for i in range(count):
             fn(i)
         rounds.append((time.perf_counter() - start) / count * 1e6)
     return float(np.median(rounds))
+
+
+def _fresh(fn: Callable[[int], object]) -> Callable[[int], object]:
+    """Return a function of i that calls fn(k) with k counting on across all rounds."""
+    counter = iter(range(sys.maxsize))
+    return lambda i: fn(next(counter))
 
 
 def _messages(robot, count: int):
@@ -134,22 +142,25 @@ def message_path(count: int, profile: str) -> List[tuple]:
             lambda i: learn_sample(session.decomp, q[i], T[i], 'concurrent'), count // 3)),
     ]
     node.destroy_node()
-    # Whole callbacks on a fresh node (the pairing state of the steps above is spent); the
-    # drain finds nothing waiting (its one take_message is part of the figure).
+    # Whole callbacks on a fresh node (the pairing state of the steps above is spent), each
+    # round on new stamps (a repeated stamp would be refused, not predicted); the drain finds
+    # nothing waiting (its one take_message is part of the figure).
+    q, joints, poses = _messages(robot, ROUNDS * count)
     node = _learner(model)
     rows.append(('whole _on_joints (joint state callback)', per_call_us(
-        lambda i: node._on_joints(joints[i]), count)))
+        _fresh(lambda k: node._on_joints(joints[k])), count)))
     node.destroy_node()
     node = _learner(model)
     batches = [[(stamp_ns(m.header.stamp), q[k]) for k, m in enumerate(joints[i:i + 10], i)]
-               for i in range(0, count, 10)]
+               for i in range(0, ROUNDS * count, 10)]
     rows.append(('session.on_joint_states, drained batch of 10 (one answer), per joint state',
-                 per_call_us(lambda i: node.session.on_joint_states(
-                     batches[i], node._now(), node._publish_prediction), len(batches)) / 10))
+                 per_call_us(_fresh(lambda k: node.session.on_joint_states(
+                     batches[k], node._now(), node._publish_prediction)), count // 10) / 10))
     node.destroy_node()
     node = _learner(model)
     rows.append(('whole _on_joints + _on_pose, 4 joint states per pose', per_call_us(
-        lambda i: (node._on_joints(joints[i]), i % 4 or node._on_pose(poses[i])), count)))
+        _fresh(lambda k: (node._on_joints(joints[k]), k % 4 or node._on_pose(poses[k]))),
+        count)))
     if profile:
         node.destroy_node()
         node = _learner(model)

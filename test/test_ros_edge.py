@@ -25,6 +25,9 @@ ROBOT = load_robot('paper5')
 def test_pose_and_stamp_round_trip():
     T = ROBOT.fk(ROBOT.random_configurations(20, np.random.default_rng(0)))
     np.testing.assert_allclose(matrices_from_poses(pose_msgs_from_matrices(T)), T, atol=1e-12)
+    # One transform (the scalar path) converts as the same one in a batch does.
+    np.testing.assert_allclose(matrices_from_poses(pose_msgs_from_matrices(T[3])), T[3:4],
+                               atol=1e-12)
     assert stamp_ns(stamp_from_ns(1_700_000_000_123_456_789)) == 1_700_000_000_123_456_789
 
 

@@ -25,13 +25,20 @@ def stamp_from_ns(ns: int) -> Time:
 
 
 def pose_msgs_from_matrices(T: np.ndarray) -> list:
-    """Convert transforms (N, 4, 4) to N geometry_msgs/Pose (quaternion x, y, z, w)."""
-    positions, quats = pose_from_matrix(np.asarray(T, dtype=float).reshape(-1, 4, 4))
+    """
+    Convert transforms (N, 4, 4) to N geometry_msgs/Pose (quaternion x, y, z, w).
+
+    One transform (every answer of the learner) takes the scalar quaternion path of
+    core.se3 (Python floats): the batch path's ~20 NumPy calls cost more than the math.
+    """
+    T = np.asarray(T, dtype=float).reshape(-1, 4, 4)
+    pairs = [pose_from_matrix(T[0])] if len(T) == 1 else zip(*pose_from_matrix(T))
     out = []
-    for p, q in zip(positions.tolist(), quats.tolist()):
+    for p, q in pairs:
         pose = Pose()
-        pose.position.x, pose.position.y, pose.position.z = p
-        pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = q
+        pose.position.x, pose.position.y, pose.position.z = p.tolist()
+        (pose.orientation.x, pose.orientation.y, pose.orientation.z,
+         pose.orientation.w) = q.tolist()
         out.append(pose)
     return out
 
