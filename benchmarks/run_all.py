@@ -1,8 +1,10 @@
 """
 Benchmarks of kdecomp_ros (`make bench`): sample efficiency, compute cost and how it grows.
 
-Prints Markdown tables and writes them to docs/BENCHMARKS.md (or --out).  Timings are
-medians of repeated runs on this (shared, 2-core) machine; nothing here is asserted.
+Prints Markdown tables and writes them to docs/BENCHMARKS.md (or --out), keeping the
+file's `## Driver rates` section (benchmarks/throughput.py, written from a live run).
+Timings are medians of repeated runs on this (shared, 2-core) machine; nothing here is
+asserted.
 """
 
 import argparse
@@ -186,6 +188,18 @@ _FMT = {'learned_ms': '.3g', 'analytic_ms': '.3g', 'ratio': '.3g', 'median_us': 
         'decomposition_samples': '.0f'}
 
 
+# The heading of the driver-rate section (benchmarks/throughput.py, a live graph that this
+# script does not run): written by hand from a throughput run, kept when the report is rewritten.
+KEPT = '## Driver rates'
+
+
+def kept_sections(path: Path) -> str:
+    """Return the part of an existing report from the KEPT heading on ('' when none)."""
+    text = path.read_text() if path.exists() else ''
+    at = text.find('\n' + KEPT)
+    return '' if at < 0 else text[at:]
+
+
 def report(efficiency, comp, grow, seconds, quick) -> str:
     """Format all benchmark results as a Markdown report."""
     mem = comp['memory']
@@ -248,8 +262,9 @@ def main() -> int:
     grow = growth(args.quick, args.repeats)
     text = report(efficiency, comp, grow, time.perf_counter() - start, args.quick)
     print(text)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(text)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text + kept_sections(out))
     if args.json:
         Path(args.json).write_text(json.dumps({'efficiency': efficiency, 'compute': comp,
                                                'growth': grow}, indent=2) + '\n')
