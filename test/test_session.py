@@ -5,7 +5,7 @@ import threading
 from kdecomp_ros import contract
 from kdecomp_ros.calibration.config import ConfigError, SessionConfig
 from kdecomp_ros.calibration.offline_phase import ArmTimeout
-from kdecomp_ros.calibration.session import CalibrationSession
+from kdecomp_ros.calibration.session import CalibrationSession, LEARN_PER_BATCH
 from kdecomp_ros.calibration.validation import Rejections
 from kdecomp_ros.core.arm import SimulatedArm
 from kdecomp_ros.core.model_io import ModelFileError
@@ -351,6 +351,23 @@ def test_pairs_beyond_the_learn_buffer_are_skipped_and_counted(model_file):
     assert values[contract.KEY_PAIRS] == 8
     assert values[contract.KEY_SAMPLES_LEARNED] == 3             # the newest 3
     assert values[contract.KEY_POSES_SKIPPED] == 5
+
+
+def test_a_batch_learns_a_few_pairs_and_the_rest_follow(model_file):
+    session = CalibrationSession(make_config(model_path=str(model_file)))
+    q = np.zeros(5)
+    count = 3 * LEARN_PER_BATCH
+    session.on_joint_state(0, q, 0, lambda T: None)
+    session.on_poses([(k * MS + MS // 2, ROBOT.fk(q[None])[0]) for k in range(count)], 0)
+    session.on_joint_state(count * MS, q, count * MS, lambda T: None)
+    learned = [session.status(0).values[contract.KEY_SAMPLES_LEARNED]]
+    session.on_joint_state((count + 1) * MS, q, (count + 1) * MS, lambda T: None)
+    learned.append(session.status(0).values[contract.KEY_SAMPLES_LEARNED])
+    session.tick((count + 1) * MS)
+    values = session.status(0).values
+    assert learned + [values[contract.KEY_SAMPLES_LEARNED]] == [
+        LEARN_PER_BATCH, 2 * LEARN_PER_BATCH, count]
+    assert values[contract.KEY_POSES_SKIPPED] == 0
 
 
 def test_predicted_pose_rate_caps_the_answers(model_file):

@@ -42,6 +42,10 @@ __all__ = ['CalibrationSession', 'OfflinePhase', 'SessionStatus']
 
 # How often the time offset is re-estimated online (a fit over a 30 s window).
 OFFSET_PERIOD_NS = 2 * 10 ** 9
+# Most pairs learned per batch of messages: bounds the work between two answers when the
+# learner is behind (the rest wait in the bounded buffer, the oldest shed).  At 1 kHz joint
+# states + 250 Hz poses a batch completes ~0.25 pairs, so a learner keeping up learns all.
+LEARN_PER_BATCH = 4
 
 
 @dataclass
@@ -263,9 +267,9 @@ class CalibrationSession:
             self._warn(f'clock jumped back on {stream} (stamp {stamp} ns): new epoch, no '
                        'pair across it')
 
-    def _learn_waiting(self) -> None:
-        """Learn the waiting pairs: the newest learn_buffer of a batch, the rest skipped."""
-        for pair in self.waiting.drain():
+    def _learn_waiting(self, limit: int = LEARN_PER_BATCH) -> None:
+        """Learn up to `limit` waiting pairs, oldest first (at most learn_buffer wait)."""
+        for pair in self.waiting.take(limit):
             self.learn_pair(pair.stamp, pair.q, pair.T)
 
     def learn_pair(self, stamp: int, q: np.ndarray, T: np.ndarray) -> None:
@@ -293,11 +297,13 @@ class CalibrationSession:
         """
         Do what no message triggers (call it periodically, e.g. every 0.5 s).
 
-        Drops the poses no joint state bracketed within pair_timeout, and refines the time
-        offset (estimate_time_offset) against the model every OFFSET_PERIOD s once trained:
-        the pairing switches to an estimate only when the estimator is confident.
+        Drops the poses no joint state bracketed within pair_timeout, learns the pairs still
+        waiting (the streams may have stopped), and refines the time offset
+        (estimate_time_offset) against the model every OFFSET_PERIOD s once trained: the
+        pairing switches to an estimate only when the estimator is confident.
         """
         self.pairing.expire(now)
+        self._learn_waiting(self.config.learn_buffer)
         if (not self.config.estimate_time_offset or not self.trained
                 or self.offline is not None or now - self._offset_checked < OFFSET_PERIOD_NS):
             return

@@ -5,7 +5,8 @@ A driver at 1 kHz or more can outrun the learner on a loaded machine.  Then the 
 every joint state and pose waiting at once (ros/drain.py) and hands them here as one
 batch: every one of them still reaches the pairing (interpolation needs them all), but only
 the newest joint state is answered, at most `predicted_pose_rate_hz` times a second, and
-of the pairs waiting to be learned only the newest `learn_buffer` are kept.  What was
+of the pairs waiting to be learned only the newest `learn_buffer` are kept (a batch learns a
+few of them, the session's LEARN_PER_BATCH, so that the next answer is not held back).  What was
 skipped is counted (`predictions_skipped`, `poses_skipped` in the status) rather than
 queued, so the latency of an answer stays bounded by one batch, not by the history depth.
 """
@@ -66,7 +67,7 @@ class PairBuffer(Generic[T]):
             self._pairs.popleft()
             self.skipped += 1
 
-    def drain(self) -> Iterator[T]:
-        """Yield the waiting pairs oldest first, removing each before it is yielded."""
-        while self._pairs:
+    def take(self, limit: int) -> Iterator[T]:
+        """Yield up to `limit` waiting pairs, oldest first, removing each before it is yielded."""
+        for _ in range(min(limit, len(self._pairs))):
             yield self._pairs.popleft()
