@@ -25,6 +25,11 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>urdfdom_py</exec_depend>
+  <!-- PyPI only (requirements.txt pins them): rosdep pip keys; docs/REAL_ROBOT.md says how
+       to install them where a rosdep source lacks the key. -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
+  <exec_depend>python3-gmr-pip</exec_depend>
+  <exec_depend>python3-mcap-pip</exec_depend>
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

@@ -42,8 +42,11 @@ def graph(tmp_path_factory):
     group.start('sim_arm', {'joint_state_rate_hz': 20.0},
                 remap={'joint_states': 'sim/joint_states',
                        'end_effector_pose': 'sim/end_effector_pose'})
+    # About bad input, not timing: a 1 ns max_joint_state_gap pairs a pose only with a
+    # joint state of its own stamp, so a pose sent with a refused joint state is not learned
+    # between its neighbours (test_real_streams.py pairs real streams).
     group.start('learner', {'model_path': str(tmp / 'model.npz'),
-                            'diagnostics_period': 0.5})
+                            'diagnostics_period': 0.5, 'max_joint_state_gap': 1e-9})
     group.start('evaluator', {'period': 0.5})
     client = GraphClient(group.domain_id)
     yield group, client, load_model(tmp / 'model.npz')
@@ -176,11 +179,16 @@ def test_bad_input_is_counted_and_never_learned(graph):
     expected = {'non_finite': 9, 'length_mismatch': 3, 'unknown_names': 0,
                 'duplicate_names': 3, 'missing_names': 6, 'non_unit_quaternion': 6,
                 'wrong_frame': 3, 'stamp_out_of_order': 2, 'duplicate_stamp': 2,
-                'future_stamp': 2, 'pose_without_joint_state': 18 + 1,
-                'joint_state_without_pose': 12 + 1}
+                'future_stamp': 2}
+    # Poses without a joint state of their stamp are dropped, not refused: the 18 sent with
+    # a bad joint state, the lone one, and the last one (after pair_timeout).  Joint states
+    # without a pose are normal traffic.
+    dropped = 18 + 1 + 1
 
     def counted(values):
-        return all(int(values.get(contract.rejected_key(k), 0)) == n for k, n in expected.items())
+        return (all(int(values.get(contract.rejected_key(k), 0)) == n
+                    for k, n in expected.items())
+                and int(values[contract.KEY_POSES_DROPPED]) == dropped)
 
     learner = wait_values(client, contract.LEARNER_STATUS, counted)
     assert learner[contract.KEY_SAMPLES_LEARNED] == '1', learner

@@ -8,6 +8,7 @@ file that is always complete, a bag that is readable up to the last flush, a lea
 keeps learning after a clock restart.  docs/RELIABILITY.md tabulates the outcomes.
 """
 
+import re
 import signal
 import subprocess
 import sys
@@ -41,7 +42,10 @@ EVALUATOR = 'evaluator'
 RECORDER = 'recorder'
 ROBOT = load_robot('paper5')
 TEST_SIZE = 200
-SIM_PARAMS = {'joint_state_rate_hz': 50.0, 'max_joint_velocity': 0.0}   # an offline phase of ~5 s
+# About faults, not timing: an idealised arm that jumps to each target (an offline phase of
+# ~5 s) with a pose of every joint state at its stamp, and a learner that takes such jumps.
+SIM_PARAMS = {'joint_state_rate_hz': 50.0, 'max_joint_velocity': 0.0, 'tracker_rate_hz': 0.0}
+JUMPING = {'max_joint_speed': [1e4]}
 SETTLE_TIMEOUT = 2.0
 
 
@@ -127,7 +131,7 @@ def start_learner(graph, **params):
     """Start the learner of the module graph with its model file."""
     graph['learner'] = graph['group'].start(LEARNER, {
         'model_path': graph['model_path'], 'settle_timeout': SETTLE_TIMEOUT,
-        'diagnostics_period': 0.5, **params})
+        'diagnostics_period': 0.5, **JUMPING, **params})
     return graph['learner']
 
 
@@ -165,7 +169,8 @@ def test_sim_arm_killed_mid_offline_phase_fails_cleanly_then_recovers(graph):
     assert not answer.success
     assert 'offline phase failed' in answer.message
     # Killed between targets or mid-move: either way the reason names the silent streams.
-    assert 'no synchronised joint_states/end_effector_pose pair' in answer.message
+    assert re.search('no joint_states arrived|stopped publishing joint_states',
+                     answer.message)
     assert 'after 0 observations' not in answer.message           # it was mid-phase
     values = learner_values(client, lambda v: v[contract.KEY_PHASE] != contract.PHASE_OFFLINE)
     assert values[contract.KEY_PHASE] == contract.PHASE_IDLE      # the untrained model is kept
@@ -332,7 +337,7 @@ def sim_time_graph(tmp_path):
     timer = client.node.create_timer(0.005, tick)
     group.start(SIM, {**SIM_PARAMS, 'joint_state_rate_hz': 100.0, 'use_sim_time': True})
     group.start(LEARNER, {'model_path': str(tmp_path / 'model.npz'), 'use_sim_time': True,
-                          'diagnostics_period': 0.5})
+                          'diagnostics_period': 0.5, **JUMPING})
     wander = Wander(client, period=0.05)
     yield group, client, clock, tmp_path
     wander.stop()

@@ -35,7 +35,11 @@ from std_srvs.srv import Trigger
 SIM = 'sim_arm'
 LEARNER = 'learner'
 EVALUATOR = 'evaluator'
-FAST_ARM = {'joint_state_rate_hz': 100.0, 'max_joint_velocity': 0.0}
+# These tests are about learning, not timing: an idealised arm that jumps to each target,
+# with a pose of every joint state at its stamp (test_real_streams.py has the real set-up),
+# and a learner that takes such jumps.
+FAST_ARM = {'joint_state_rate_hz': 100.0, 'max_joint_velocity': 0.0, 'tracker_rate_hz': 0.0}
+JUMPING = {'max_joint_speed': [1e4]}
 
 
 def mean_mm(status) -> float:
@@ -56,7 +60,7 @@ def graph(tmp_path_factory):
     group = ProcessGroup(allocate_domain_id(), tmp)
     model_path = str(tmp / 'model.npz')
     group.start(SIM, FAST_ARM)
-    learner = group.start(LEARNER, {'model_path': model_path})
+    learner = group.start(LEARNER, {'model_path': model_path, **JUMPING})
     group.start(EVALUATOR, {'period': 0.5})
     client = GraphClient(group.domain_id)
     state = {'group': group, 'client': client, 'learner': learner, 'model_path': model_path}
@@ -113,7 +117,7 @@ def test_restarted_learner_with_saved_model_has_the_same_error(graph):
                                    timeout=10)
     assert 'learner/fk_query' in stale.message
     graph['learner'] = group.start(LEARNER, {'model_path': graph['model_path'],
-                                             'mode': 'frozen'})
+                                             'mode': 'frozen', **JUMPING})
     status = client.wait_for_status(contract.TEST_SET_STATUS, lambda s: s.level != s.STALE,
                                     timeout=40)
     print('before restart', before, 'after', mean_mm(status))
@@ -255,7 +259,8 @@ def test_test_set_from_a_recorded_bag(tmp_path):
     client = None
     try:
         group.start(LEARNER, {'model_path': str(tmp_path / 'model.npz'), 'mode': 'frozen'})
-        group.start(EVALUATOR, {'period': 0.5, 'test_set_bag': str(bag)})
+        # The bag holds unrelated configurations, not a trajectory: no joint speed limit.
+        group.start(EVALUATOR, {'period': 0.5, 'test_set_bag': str(bag), **JUMPING})
         client = GraphClient(group.domain_id)
         status = client.wait_for_status(contract.TEST_SET_STATUS, lambda s: s.level != s.STALE,
                                         timeout=40)

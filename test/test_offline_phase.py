@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 MS = 1_000_000                                  # ns
-SETTLE = SettleConfig(tolerance=1e-3, settle_time=0.05, settle_poses=3)
+SETTLE = SettleConfig(tolerance=1e-3, settle_time=0.05, settle_poses=3, latency_guard=0.0)
 
 
 class Streams:

@@ -20,6 +20,10 @@ from ..errors import UserInputError
 __all__ = ['ConfigError', 'SessionConfig', 'pairing_config']
 
 
+# s: the settled window's first part not averaged (settling.SettleConfig.latency_guard)
+_LATENCY_GUARD = 0.05
+
+
 class ConfigError(UserInputError):
     """Session settings that do not fit together; the message names the parameters."""
 
@@ -97,7 +101,8 @@ class SessionConfig:
     def settling(self) -> SettleConfig:
         """Return when an offline-phase target counts as reached; ConfigError if invalid."""
         try:
-            return SettleConfig(self.settle_tolerance, self.settle_time, self.settle_poses)
+            return SettleConfig(self.settle_tolerance, self.settle_time, self.settle_poses,
+                                latency_guard=min(_LATENCY_GUARD, self.settle_time / 2))
         except ValueError as exc:
             raise ConfigError(f'parameter {exc}') from None
 

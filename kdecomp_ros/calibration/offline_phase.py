@@ -62,6 +62,8 @@ class CommandedArm:
         self.uncorrected = 0
         self.largest_residual = 0.0
         self.target_times = []          # s from command to observation, per target
+        self.settle_times = []          # s from the joints reaching it to observation
+        self._reached: Optional[float] = None
 
     def add_joint_state(self, stamp_ns: int, q: np.ndarray) -> None:
         """Take an accepted joint state (the node's joints, stamps increasing)."""
@@ -69,6 +71,8 @@ class CommandedArm:
             self._joint_states += 1
             self._last_joint = time.monotonic()
             self._detector.add_joint_state(stamp_ns, q)
+            if self._reached is None and self._detector.within:
+                self._reached = self._last_joint
             self._check()
 
     def add_pose(self, stamp_ns: int, T: np.ndarray) -> None:
@@ -108,6 +112,7 @@ class CommandedArm:
             self._detector.start(target)
             self._observation = None
             self._joint_states = self._poses = 0
+            self._reached = None
         deadline = time.monotonic() + self.settle_timeout
         self._command(target)
         next_send = time.monotonic() + self.resend_period
@@ -138,7 +143,9 @@ class CommandedArm:
                 reason = self._failure(target)
             raise ArmTimeout(f'no observation of configuration {np.round(target, 4).tolist()} '
                              f'in {_ATTEMPTS} attempts of {self.settle_timeout:g} s: {reason}')
-        self.target_times.append(time.monotonic() - started)
+        done = time.monotonic()
+        self.target_times.append(done - started)
+        self.settle_times.append(done - (self._reached or started))
         self.samples += 1
         return self._at_node(observation, target)
 
@@ -160,7 +167,10 @@ class CommandedArm:
     def report(self) -> str:
         """Say how the observations were taken: time per target, residuals attributed."""
         times = np.array(self.target_times) if self.target_times else np.zeros(1)
-        text = f'{np.mean(times):.2f} s per target (max {np.max(times):.2f} s)'
+        settle = np.array(self.settle_times) if self.settle_times else np.zeros(1)
+        text = (f'{np.mean(times):.2f} s per target (max {np.max(times):.2f} s), of which '
+                f'{np.mean(settle):.2f} s (max {np.max(settle):.2f} s) after the joints '
+                'reached it')
         if self.uncorrected:
             text += (f'; {self.uncorrected} observations attributed to their node without a '
                      f'first-order correction (no model yet), residual up to '

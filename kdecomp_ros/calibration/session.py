@@ -180,9 +180,12 @@ class CalibrationSession:
     # -- samples -------------------------------------------------------------------------
 
     def on_joint_state(self, stamp: int, q: np.ndarray, now: int,
-                       publish: Callable[[np.ndarray], None]) -> None:
+                       publish: Optional[Callable[[np.ndarray], None]]) -> None:
         """
         Take a joint state (n,): `publish` its predicted pose (1, 4, 4), then pair it.
+
+        `publish` None: nobody listens, no prediction is made (at 500 Hz and more the
+        prediction is most of the work of a joint state).
 
         A refused joint state (out of range, a stamp rule, an implied joint speed above
         max_joint_speed) is counted and neither predicted, paired nor used by the offline
@@ -201,8 +204,9 @@ class CalibrationSession:
         self.offset.add_joint_state(stamp, q)
         if self.offline is not None:
             self.offline.arm.add_joint_state(stamp, q)
-        publish(self.fk(q[None]))
-        self.predictions += 1
+        if publish is not None:
+            publish(self.fk(q[None]))
+            self.predictions += 1
         self._use(pairs)
 
     def on_pose(self, stamp: int, T: np.ndarray, now: int) -> None:
@@ -210,11 +214,9 @@ class CalibrationSession:
         Take an end-effector pose (4, 4) and pair it.
 
         A stale pose (the tracker holding its last frame while the joints move) is counted
-        and used for nothing.
+        and not learned (`_use`).
         """
-        if self.stale.add_pose(now, T):
-            self.stale_poses += 1
-            return
+        self.stale.pose_arrived(now)
         jumps = self.pairing.jumps
         try:
             pairs = self.pairing.add_pose(stamp, T, now)
@@ -235,6 +237,9 @@ class CalibrationSession:
 
     def _use(self, pairs: List[Pair]) -> None:
         for pair in pairs:
+            if self.stale.is_frozen(pair.T, pair.q):
+                self.stale_poses += 1
+                continue
             self.learn_pair(pair.stamp, pair.q, pair.T)
 
     def learn_pair(self, stamp: int, q: np.ndarray, T: np.ndarray) -> None:

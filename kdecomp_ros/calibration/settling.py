@@ -30,6 +30,10 @@ class SettleConfig:
     tolerance: float = 0.002
     settle_time: float = 0.3
     settle_poses: int = 5
+    # s: poses captured in the window's first `latency_guard` are not averaged.  A tracker
+    # stamping on arrival with a latency not yet known (time offset 0 before it is
+    # estimated) shows the arm up to that latency earlier, when it may still have moved.
+    latency_guard: float = 0.05
 
     def __post_init__(self):
         """Refuse values the detection cannot work with (ValueError naming the field)."""
@@ -39,6 +43,9 @@ class SettleConfig:
             raise ValueError(f'settle_time must be >= 0, got {self.settle_time!r}')
         if self.settle_poses < 1:
             raise ValueError(f'settle_poses must be >= 1, got {self.settle_poses!r}')
+        if not 0 <= self.latency_guard <= self.settle_time:
+            raise ValueError(f'latency_guard must be in [0, settle_time], got '
+                             f'{self.latency_guard!r}')
 
 
 @dataclass(frozen=True)
@@ -95,6 +102,7 @@ class SettleDetector:
         self.config = config
         self.time_offset_ns = int(time_offset_ns)    # pose stamp - capture time, ns
         self._settle_ns = int(round(config.settle_time * 1e9))
+        self._guard_ns = int(round(config.latency_guard * 1e9))
         self.target: Optional[np.ndarray] = None
         self._since: Optional[int] = None            # first joint stamp of the settled run
         self._joints: List[Tuple[int, np.ndarray]] = []
@@ -141,12 +149,18 @@ class SettleDetector:
         """Return the observation once the target is reached with enough poses, else None."""
         if self._since is None or self._latest - self._since < self._settle_ns:
             return None
-        poses = [T for t, T in self._poses if self._since <= t <= self._latest]
+        poses = [T for t, T in self._poses
+                 if self._since + self._guard_ns <= t <= self._latest]
         if len(poses) < self.config.settle_poses:
             return None
         q = np.mean([q for _, q in self._joints], axis=0)
         return Observation(self.target, q, mean_pose(np.stack(poses)), len(poses),
                            len(self._joints), self._since, self._latest)
+
+    @property
+    def within(self) -> bool:
+        """Tell whether the newest joint state is within tolerance of the target."""
+        return self._since is not None
 
     @property
     def settled(self) -> bool:

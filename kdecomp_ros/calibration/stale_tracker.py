@@ -52,16 +52,28 @@ class StaleTracker:
 
     def add_pose(self, now_ns: int, T: np.ndarray) -> bool:
         """Note a pose's arrival; return True when it is stale (must not be learned)."""
-        data = np.ascontiguousarray(T, dtype=float).tobytes()
+        self.pose_arrived(now_ns)
+        return self.is_frozen(T, self._q)
+
+    def pose_arrived(self, now_ns: int) -> None:
+        """Note that a pose arrived (the tracker is not silent)."""
         self._pose_ns = int(now_ns)
-        if data == self._pose_bytes and self._q is not None and self._q_at_pose is not None:
+
+    def is_frozen(self, T: np.ndarray, q: Optional[np.ndarray]) -> bool:
+        """
+        Return True when T repeats the previous pose bit for bit although the joints moved.
+
+        `q` are the joints at the pose's capture (the pairing's interpolation), so a joint
+        state refused or late around a move does not make a fresh pose look stale.
+        """
+        data = np.ascontiguousarray(T, dtype=float).tobytes()
+        if data == self._pose_bytes and q is not None and self._q_at_pose is not None:
             # The reference stays the joints at the first copy: slow motion adds up.
-            self.holding = bool(np.max(np.abs(self._q - self._q_at_pose))
-                                > self.motion_tolerance)
+            self.holding = bool(np.max(np.abs(q - self._q_at_pose)) > self.motion_tolerance)
             self.frozen += self.holding
             return self.holding
         self._pose_bytes = data
-        self._q_at_pose = None if self._q is None else self._q.copy()
+        self._q_at_pose = None if q is None else np.array(q, dtype=float)
         self.holding = False
         return False
 

@@ -1,12 +1,15 @@
 """
 The live recalibration scenario behind `kdecomp demo`.
 
-sim_arm (paper5, 100 Hz, small pose noise), learner, evaluator and recorder run as separate
-processes on a private ROS_DOMAIN_ID.  The scenario calls `learner/start_offline_phase`
-(Algorithms 1-2), lets the robot work (random joint targets, one per tick), puts a 0.4 m tool
+sim_arm (paper5 on its realistic defaults: joint_states 500 Hz, a tracker at 120 Hz stamped
+on arrival 8 ms late, 3 % frames lost; small pose noise), learner (estimating the time
+offset), evaluator and recorder run as separate processes on a private ROS_DOMAIN_ID.  The
+scenario calls `learner/start_offline_phase` (Algorithms 1-2), lets the robot work (smooth
+trajectories, graph.motion), puts a 0.4 m tool
 on the arm and switches the learner to N2-only adaptation, then removes the tool, shifts
 every encoder by +10 deg and switches to concurrent learning (Algorithm 3).  It prints one
-progress line per second, stops every process, and turns the bag into plots and a report.
+progress line per second, stops every process, and turns the bag into plots and a report;
+the summary ends with the time offset the learner estimated.
 """
 
 from dataclasses import dataclass
@@ -19,13 +22,13 @@ import threading
 import time
 from typing import Optional, TextIO
 
-import numpy as np
-
 from ..analysis.bag_data import read_bag
 from ..analysis.plots import plot_all
 from ..analysis.report import format_table, segment_rows, write_report
+from ..contract import KEY_TIME_OFFSET_ESTIMATED, KEY_TIME_OFFSET_MS, LEARNER_STATUS
 from ..core.robot import load_robot
 from ..graph.client import GraphClient
+from ..graph.motion import smooth_configuration
 from ..graph.processes import allocate_domain_id, ProcessGroup
 from ..ros.diagnostics import level_name, values_of
 
@@ -111,10 +114,10 @@ def _learned(client: GraphClient) -> int:
     return int(values_of(status)['samples_learned']) if status else 0
 
 
-def _work(client: GraphClient, group: ProcessGroup, robot, rng: np.random.Generator,
+def _work(client: GraphClient, group: ProcessGroup, robot, start: float,
           rate: float, seconds: float, samples: int = 0) -> None:
     """
-    Command a new random configuration every tick (the robot's work).
+    Command the next target of a smooth trajectory every tick (the robot's work).
 
     For `seconds`, or, with `samples`, until the learner reports that many more samples
     learned (its 1 Hz status) or `seconds` have passed.
@@ -123,7 +126,8 @@ def _work(client: GraphClient, group: ProcessGroup, robot, rng: np.random.Genera
     target = _learned(client) + samples
     while time.monotonic() < end and not (samples and _learned(client) >= target):
         group.check()
-        client.command(robot.joint_names, robot.random_configurations(1, rng)[0])
+        client.command(robot.joint_names, smooth_configuration(
+            robot.lower, robot.upper, time.monotonic() - start, frequency=(0.1, 0.25)))
         time.sleep(1.0 / rate)
 
 
@@ -147,20 +151,18 @@ def run_demo(out: Path, schedule: Schedule = FULL, domain_id: Optional[int] = No
     bag = out / datetime.now().strftime('bag_%Y%m%d_%H%M%S')
     domain_id = domain_id if domain_id is not None else allocate_domain_id()
     robot = load_robot(ROBOT)
-    rng = np.random.default_rng(0)
     previous = signal.signal(signal.SIGTERM, _terminate)
     start = time.monotonic()
     group = ProcessGroup(domain_id, out / 'logs')
     client = progress = None
     try:
-        group.start('sim_arm', {'robot': ROBOT, 'joint_state_rate_hz': schedule.rate_hz,
-                                'max_joint_velocity': 0.0, 'position_noise_std': 1e-4,
+        group.start('sim_arm', {'robot': ROBOT, 'position_noise_std': 1e-4,
                                 'orientation_noise_std': 2e-4, 'seed': 1})
         group.start('learner', {'mode': 'concurrent'})
         group.start('evaluator', {'period': schedule.evaluator_period})
         group.start('recorder', {'output': str(bag.resolve()),
                                  'topics': ['joint_states', 'end_effector_pose', 'joint_command',
-                                            'learner/predicted_pose', '/diagnostics',
+                                            'learner/sample_prediction', '/diagnostics',
                                             '/parameter_events']})
         client = GraphClient(domain_id)
         progress = _Progress(client, stream, start)
@@ -172,22 +174,23 @@ def run_demo(out: Path, schedule: Schedule = FULL, domain_id: Optional[int] = No
             raise RuntimeError(f'offline phase failed: {message}')
         stream.write(('\n' if progress.live else '') + f'offline phase: {message}\n')
         progress.stage = 'working, intact robot'
-        _work(client, group, robot, rng, schedule.rate_hz, schedule.baseline)
+        _work(client, group, robot, start, schedule.rate_hz, schedule.baseline)
         progress.stage = 'tool 0.4 m, N2-only'
         # The learner switches first: samples of the deformed arm learned concurrently, even a
         # few, bend N1, which N2 alone can then never undo (Appendix B).
         _set(client, 'learner', {'mode': 'n2_only'})
         _set(client, 'sim_arm', {'tool_offset': TOOL})
-        _work(client, group, robot, rng, schedule.rate_hz, schedule.stage_timeout,
+        _work(client, group, robot, start, schedule.rate_hz, schedule.stage_timeout,
               schedule.tool)
         progress.stage = 'encoders +10 deg, concurrent'
         _set(client, 'learner', {'mode': 'concurrent'})
         _set(client, 'sim_arm', {'tool_offset': [0.0, 0.0, 0.0],
                                  'encoder_offset': [math.radians(ENCODER_SHIFT_DEG)] * robot.n})
-        _work(client, group, robot, rng, schedule.rate_hz, schedule.stage_timeout,
+        _work(client, group, robot, start, schedule.rate_hz, schedule.stage_timeout,
               schedule.encoder)
         # Let the evaluator report the final state before the graph stops.
         time.sleep(2.0 * schedule.evaluator_period)
+        offset = values_of(client.wait_for_status(LEARNER_STATUS, timeout=10))
     finally:
         if progress:
             progress.stop()
@@ -201,5 +204,8 @@ def run_demo(out: Path, schedule: Schedule = FULL, domain_id: Optional[int] = No
     report = write_report(data, plots, out)
     stream.write(f'\nSummary (from {bag.name}, {time.monotonic() - start:.0f} s):\n')
     stream.write(format_table(segment_rows(data), markdown=False) + '\n')
+    stream.write(f'time offset {float(offset[KEY_TIME_OFFSET_MS]):.2f} ms ('
+                 + ('estimated' if offset[KEY_TIME_OFFSET_ESTIMATED] == 'True'
+                    else 'not yet estimated: the starting value') + ')\n')
     stream.write(f'\nwrote {report}, {", ".join(p.name for p in plots)} and the bag {bag}\n')
     return bag

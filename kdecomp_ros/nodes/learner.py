@@ -154,7 +154,9 @@ class Learner(Node):
             out.header.frame_id = self.params['base_frame']
             self.predicted_pub.publish(out)
 
-        self.session.on_joint_state(stamp_ns(msg.header.stamp), q, self._now(), publish)
+        listened = self.predicted_pub.get_subscription_count() > 0
+        self.session.on_joint_state(stamp_ns(msg.header.stamp), q, self._now(),
+                                    publish if listened else None)
 
     def _pose_of(self, msg: PoseStamped, what: str):
         """Return the checked (4, 4) pose of msg, or None (counted) when it is refused."""

@@ -1,0 +1,153 @@
+"""
+The learner on a real set-up's streams: an outside driver and tracker, not sim_arm.
+
+kdecomp_ros.graph.outside_rig stands in for a 6-DoF arm (puma560): joint_states at 500 Hz
+in the driver's own name order with a gripper joint among them, a best-effort tracker at
+120 Hz stamped on arrival, 8 ms after capture, 3 % of its frames lost.  The learner is told
+none of that timing (pose_time_offset 0).  The tracker is noise-free here: online learning
+of noisy poses degrades a model by itself (the issue "Online learning that survives real
+robot motion"), which would hide what step 3 measures; the offset estimate with 0.2 mm
+noise is measured without a graph (test_time_offset.py).  One graph, in order:
+
+1. the offline phase (trig, grid 3, commanded by joint_trajectory) succeeds and the model
+   is below 0.5 mm mean on the evaluator's test set;
+2. with the arm moving along a smooth trajectory, the learner's time-offset estimate is
+   within 1 ms of the 8 ms delay, and the evaluator's online error pairs
+   learner/sample_prediction with the poses;
+3. a second joint_states source (valid-looking states at one fixed configuration, 100 Hz)
+   while the learner learns online leaves the test-set error within 1.5x.
+
+Timing assertions are loose (a loaded 2-core machine): only results are checked.
+"""
+
+import re
+import time
+
+from kdecomp_ros import contract
+from kdecomp_ros.core.robot import load_robot
+from kdecomp_ros.graph.client import GraphClient
+from kdecomp_ros.graph.motion import smooth_configuration
+from kdecomp_ros.graph.processes import allocate_domain_id, ProcessGroup
+from kdecomp_ros.ros import qos
+from kdecomp_ros.ros.diagnostics import values_of
+import pytest
+from sensor_msgs.msg import JointState
+
+RIG = 'kdecomp_ros.graph.outside_rig'
+ROBOT = load_robot('puma560')
+DELAY = 0.008
+# The workspace calibrated: +-0.6 rad around the middle of every joint range.
+MIDDLE = (ROBOT.lower + ROBOT.upper) / 2
+LOWER, UPPER = MIDDLE - 0.6, MIDDLE + 0.6
+JOINTS = {'joint_names': ROBOT.joint_names, 'joint_lower': LOWER.tolist(),
+          'joint_upper': UPPER.tolist()}
+
+
+def mean_mm(status) -> float:
+    """Return the mean_mm value of an evaluator status."""
+    return float(values_of(status)['mean_mm'])
+
+
+def test_error(client, since: float) -> float:
+    """Return the mean error of the first fresh, complete test-set status after `since`."""
+    status = client.wait_for_status(contract.TEST_SET_STATUS, lambda s: s.level != s.STALE,
+                                    timeout=30, since=since)
+    return mean_mm(status)
+
+
+test_error.__test__ = False          # a helper, not a test
+
+
+class Wander:
+    """Command the arm along a smooth trajectory inside the workspace (targets at 50 Hz)."""
+
+    def __init__(self, client: GraphClient, seed: int = 0):
+        self.pub = client.node.create_publisher(JointState, contract.JOINT_COMMAND,
+                                                qos.COMMAND)
+        self.client, self.seed, self.start = client, seed, time.monotonic()
+        self.timer = client.node.create_timer(0.02, self._tick)
+
+    def _tick(self) -> None:
+        q = smooth_configuration(LOWER, UPPER, time.monotonic() - self.start, self.seed,
+                                 frequency=(0.1, 0.25))
+        self.pub.publish(JointState(name=ROBOT.joint_names, position=q.tolist()))
+
+    def stop(self) -> None:
+        self.client.node.destroy_timer(self.timer)
+        self.client.node.destroy_publisher(self.pub)
+
+
+@pytest.fixture(scope='module')
+def rig(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp('real_streams')
+    group = ProcessGroup(allocate_domain_id(), tmp)
+    group.start('outside_rig', {'robot': 'puma560', 'tracker_stamp': 'receive',
+                                'tracker_delay': DELAY, 'joint_speed': 1.5,
+                                'position_noise_std': 0.0}, module=RIG)
+    group.start('learner', {**JOINTS, 'learner_type': 'trig', 'grid': [3], 'mode': 'frozen',
+                            'command_type': 'joint_trajectory', 'command_speed': 1.5,
+                            'settle_timeout': 10.0})
+    group.start('evaluator', {**JOINTS, 'period': 1.0, 'test_size': 300})
+    client = GraphClient(group.domain_id)
+    yield {'group': group, 'client': client, 'tmp': tmp}
+    client.close()
+    statuses = group.stop_all()
+    print(group.logs())      # pytest shows it only when something failed
+    assert all(code == 0 for code in statuses.values()), statuses
+
+
+def test_offline_phase_on_real_streams(rig):
+    client = rig['client']
+    client.wait_for_node('/learner')
+    ok, message = client.trigger('/learner/start_offline_phase', timeout=400)
+    assert ok, message
+    per_target = float(re.search(r'([0-9.]+) s per target', message).group(1))
+    error = test_error(client, time.monotonic())
+    print(f'offline phase: {message}; test set {error:.3f} mm; {per_target:.2f} s per target')
+    assert error < 0.5
+    values = values_of(client.wait_for_status(contract.LEARNER_STATUS, timeout=10))
+    # The gripper joint is ignored, not refused; the best-effort tracker is received.
+    assert not any(k.startswith(contract.rejected_key('')) and 'names' in k for k in values)
+    assert int(values[contract.KEY_PAIRS]) > 0
+
+
+def test_time_offset_is_estimated_on_a_moving_arm(rig):
+    client = rig['client']
+    wander = Wander(client)
+    try:
+        status = client.wait_for_status(
+            contract.LEARNER_STATUS,
+            lambda s: values_of(s).get(contract.KEY_TIME_OFFSET_ESTIMATED) == 'True',
+            timeout=120)
+        offset = float(values_of(status)[contract.KEY_TIME_OFFSET_MS])
+        online = client.wait_for_status(contract.ONLINE_STATUS, lambda s: s.level != s.STALE,
+                                        timeout=30, since=time.monotonic() + 3.0)
+        print(f'time offset {offset:.3f} ms (tracker delay {DELAY * 1e3:g} ms); online '
+              f'{mean_mm(online):.3f} mm over {values_of(online)[contract.N_TEST]} pairs')
+        assert abs(offset - DELAY * 1e3) < 1.0
+        assert mean_mm(online) < 2.0
+    finally:
+        wander.stop()
+
+
+def test_a_second_joint_states_source_is_harmless(rig):
+    client, group = rig['client'], rig['group']
+    before = test_error(client, time.monotonic())
+    results = client.set_parameters('/learner', {'mode': 'concurrent'})
+    assert results[0].successful, results[0].reason
+    wander = Wander(client, seed=1)
+    stray = group.start('stray', {'robot': 'puma560', 'stray_rate_hz': 100.0,
+                                  'stray_position': (MIDDLE + 0.3).tolist()}, module=RIG)
+    try:
+        time.sleep(12.0)
+        after = test_error(client, time.monotonic())
+    finally:
+        stray.stop()
+        wander.stop()
+        client.set_parameters('/learner', {'mode': 'frozen'})
+    values = values_of(client.wait_for_status(contract.LEARNER_STATUS, timeout=10))
+    refused = int(values.get(contract.rejected_key('joint_speed'), 0))
+    print(f'stray source: {before:.3f} mm -> {after:.3f} mm, {refused} states refused, '
+          f'{values[contract.KEY_SAMPLES_LEARNED]} learned')
+    assert refused > 0
+    assert after < 1.5 * before
