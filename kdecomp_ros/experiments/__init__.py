@@ -1,7 +1,7 @@
 """
-The harness around the core: the fit/adapt experiments and the DH calibration baseline.
+The harness around the core: the fit/adapt experiments, motion models and the DH baseline.
 
 Not part of the numerical library (kdecomp_ros/core/): these modules build test sets,
-simulated arms and deformations, train through core.recipes and score the result; the CLI,
-reproduce and the benchmarks call them.
+simulated arms, robot motion and deformations, train through core.recipes and score the
+result; the CLI, reproduce and the benchmarks call them.
 """
