@@ -30,6 +30,7 @@ from typing import Dict, List, Sequence
 from geometry_msgs.msg import PoseArray, PoseStamped
 from kdecomp_ros.calibration.validation import InvalidMessage, JointMap
 from kdecomp_ros.core.robot import load_robot, Robot
+from kdecomp_ros.graph.motion import smooth_configuration
 from kdecomp_ros.ros import qos
 from kdecomp_ros.ros.conversions import pose_msgs_from_matrices, stamp_from_ns
 from kdecomp_ros.ros.fk_query import answer_msg, parse_query
@@ -45,11 +46,7 @@ __all__ = ['DriverLoad', 'trajectory']
 
 def trajectory(robot: Robot, t: np.ndarray, seed: int = 0) -> np.ndarray:
     """Return a smooth joint trajectory at times t (s): (len(t), n), inside the ranges."""
-    rng = np.random.default_rng(seed)
-    mid, half = (robot.lower + robot.upper) / 2, (robot.upper - robot.lower) / 2
-    frequency = rng.uniform(0.05, 0.15, robot.n)          # Hz: slow, smooth motion
-    phase = rng.uniform(0, 2 * np.pi, robot.n)
-    return mid + 0.8 * half * np.sin(2 * np.pi * frequency * t[:, None] + phase)
+    return smooth_configuration(robot.lower, robot.upper, t, seed)
 
 
 class _Arm:
