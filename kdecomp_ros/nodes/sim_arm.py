@@ -1,18 +1,16 @@
 """
 sim_arm: a simulated serial arm and its end-effector tracker, as a real set-up is two devices.
 
-The arm moves its joints toward the last target (at `max_joint_velocity`), taken from
-`joint_command` (sensor_msgs/JointState) or `joint_trajectory` (trajectory_msgs/
-JointTrajectory, as a joint_trajectory_controller takes it: the last point is the target),
-and its driver publishes `joint_states` at `joint_state_rate_hz`, with `extra_joints` (a
-gripper finger, say) at 0 after the arm's.  The tracker captures `end_effector_pose` at
-`tracker_rate_hz`, loses a fraction `tracker_dropout` of its frames (occlusion) and delivers
-the others `tracker_delay` late, stamped at capture or on arrival (`tracker_stamp`); frame
-`base_frame`.  `tracker_rate_hz` 0 is the idealised set-up: a pose with every joint state,
-with its stamp.  The pose is the true kinematics, deformed by `tool_offset` /
-`encoder_offset` (settable at run time), plus the configured noise.  `~/fk_query` ->
-`~/fk_answer` answers the noise-free deformed kinematics at given joints: ground truth for
-the evaluator only.
+The arm moves toward the last target (at `max_joint_velocity`, for the time that passed) of
+`joint_command` (JointState) or `joint_trajectory` (JointTrajectory: the last point), and its
+driver publishes `joint_states` at `joint_state_rate_hz`, `extra_joints` (a gripper finger,
+say) at 0 after the arm's.  The tracker captures `end_effector_pose` at `tracker_rate_hz`, loses
+a fraction `tracker_dropout` of its frames (occlusion) and delivers the others `tracker_delay`
+late, stamped at capture or on arrival (`tracker_stamp`); frame `base_frame`.  `tracker_rate_hz`
+0 is the idealised set-up: a pose with every joint state, with its stamp.  The pose is the true
+kinematics, deformed by `tool_offset` / `encoder_offset` (settable at run time), plus the
+configured noise.  `~/fk_query` -> `~/fk_answer` answers the noise-free deformed kinematics at
+given joints: ground truth for the evaluator only.
 """
 
 from collections import deque
@@ -126,7 +124,7 @@ class SimArm(Node):
         self.dt = 1.0 / max(p['joint_state_rate_hz'], p['tracker_rate_hz'])
         self.joint_period_ns = int(round(1e9 / p['joint_state_rate_hz']))
         # A tick is due within half a tick of its time: timer jitter must not skip one.
-        self.slack_ns, self._next_joint_ns = int(self.dt * 0.5e9), None
+        self.slack_ns, self._next_joint_ns, self._last_tick_ns = int(self.dt * 0.5e9), None, 0
         self.joint_pub = self.create_publisher(JointState, 'joint_states', qos.SAMPLES)
         self.pose_pub = self.create_publisher(PoseStamped, 'end_effector_pose', qos.SAMPLES)
         self.answer_pub = self.create_publisher(PoseArray, '~/fk_answer', qos.QUERY)
@@ -211,13 +209,16 @@ class SimArm(Node):
         return True
 
     def _tick(self) -> None:
-        step = self.params['max_joint_velocity'] * self.dt
+        """Move for the time that passed (a loaded machine ticks late; 0.1 s at most), publish."""
+        now = self.get_clock().now().nanoseconds
+        elapsed = min(max(now - self._last_tick_ns, 0) / 1e9, 0.1) if self._last_tick_ns else 0
+        self._last_tick_ns = now
+        step = self.params['max_joint_velocity'] * elapsed
         delta = self.target - self.q
-        if step <= 0 or np.all(np.abs(delta) <= step):
+        if self.params['max_joint_velocity'] <= 0 or np.all(np.abs(delta) <= step):
             self.q = self.target.copy()
         else:
             self.q = self.q + np.clip(delta, -step, step)
-        now = self.get_clock().now().nanoseconds
         if self._joint_is_due(now):
             extra = self.params['extra_joints']
             joints = JointState(name=self.robot.joint_names + extra,
