@@ -45,6 +45,11 @@ from sensor_msgs.msg import JointState
 ROBOT = load_robot('paper5')
 ERROR = DiagnosticStatus.ERROR[0]
 
+# Throughput per joint state is measured: sim_arm's idealised tracker, a pose with every
+# joint state at its stamp (its realistic 120 Hz tracker would cap samples learned at the
+# pose rate).  benchmarks/real_streams.py runs the real set-up's streams.
+ONE_POSE_PER_STATE = {'tracker_rate_hz': 0.0}
+
 
 def trained_model(path: Path) -> Path:
     """Write a paper5 model (2 chains, grid 5) trained offline with the core."""
@@ -149,7 +154,7 @@ def soak(args, tmp: Path) -> dict:
     rows = []
     with ProcessGroup(domain, tmp / 'soak_logs') as group:
         group.start('sim_arm', {'joint_state_rate_hz': float(args.rate),
-                                'max_joint_velocity': 1.0})
+                                'max_joint_velocity': 1.0, **ONE_POSE_PER_STATE})
         learner = group.start('learner', {'model_path': str(model)})
         group.start('evaluator', {'period': 1.0, 'test_size': 1000})
         client = GraphClient(domain, 'soak_probe')
@@ -213,7 +218,8 @@ def load(args, tmp: Path) -> list:
             learners = []
             for ns in namespaces:
                 group.start('sim_arm', {'joint_state_rate_hz': float(rate),
-                                        'max_joint_velocity': 1.0}, namespace=ns)
+                                        'max_joint_velocity': 1.0, **ONE_POSE_PER_STATE},
+                            namespace=ns)
                 learners.append(group.start('learner', {'model_path': str(model)},
                                             namespace=ns))
             client = GraphClient(domain, 'load_probe')
