@@ -158,7 +158,8 @@ def run_demo(out: Path, schedule: Schedule = FULL, domain_id: Optional[int] = No
     try:
         group.start('sim_arm', {'robot': ROBOT, 'position_noise_std': 1e-4,
                                 'orientation_noise_std': 2e-4, 'seed': 1})
-        group.start('learner', {'mode': 'concurrent'})
+        # A shared machine delays the streams: a target may take a while to settle.
+        group.start('learner', {'mode': 'concurrent', 'settle_timeout': 15.0})
         group.start('evaluator', {'period': schedule.evaluator_period})
         group.start('recorder', {'output': str(bag.resolve()),
                                  'topics': ['joint_states', 'end_effector_pose', 'joint_command',
