@@ -26,7 +26,7 @@ import numpy as np
 
 from .config import ConfigError, SessionConfig
 from .offline_phase import ArmTimeout, CommandedArm
-from .pairing import TimePairing
+from .pairing import Pair, TimePairing
 from .stale_tracker import StaleTracker
 from .time_offset import TimeOffsetEstimator
 from .validation import check_range, InvalidMessage, Rejections
@@ -185,19 +185,21 @@ class CalibrationSession:
     # -- samples -------------------------------------------------------------------------
 
     def on_joint_state(self, stamp: int, q: np.ndarray, now: int,
-                       publish: Callable[[np.ndarray], None]) -> None:
+                       publish: Optional[Callable[[np.ndarray], None]]) -> None:
         """Take one joint state (n,): a batch of one (`on_joint_states`)."""
-        self.on_joint_states([(stamp, q)], now, lambda _, T: publish(T))
+        self.on_joint_states([(stamp, q)], now,
+                             None if publish is None else lambda _, T: publish(T))
 
     def on_joint_states(self, batch: Sequence[Tuple[int, np.ndarray]], now: int,
-                        publish: Callable[[int, np.ndarray], None]) -> None:
+                        publish: Optional[Callable[[int, np.ndarray], None]]) -> None:
         """
         Take joint states (stamp, q (n,)), oldest first, that arrived together; answer one.
 
         Every accepted joint state is paired (and observed by a running offline phase);
         only the newest is answered, `publish(stamp, T (1, 4, 4))`, unless
         predicted_pose_rate_hz holds it back: the others are counted as skipped predictions
-        (shedding, calibration.shedding).  A refused joint state (out of range, a stamp
+        (shedding, calibration.shedding).  `publish` None: nobody listens, nothing is
+        predicted (nor counted as skipped).  A refused joint state (out of range, a stamp
         rule, an implied joint speed above max_joint_speed) is counted and neither
         predicted, paired nor used by the offline phase; the poses it would have bracketed
         wait for the next accepted one.  The pairs completed are then learned.
@@ -208,7 +210,7 @@ class CalibrationSession:
             if self._accept_joint_state(stamp, q, now):
                 newest = (stamp, q)
                 accepted += 1
-        if self.throttle.take(accepted, now):
+        if publish is not None and self.throttle.take(accepted, now):
             publish(newest[0], self.fk(newest[1][None]))
             self.predictions += 1
         self._learn_waiting()
@@ -227,7 +229,7 @@ class CalibrationSession:
         self.offset.add_joint_state(stamp, q)
         if self.offline is not None:
             self.offline.arm.add_joint_state(stamp, q)
-        self.waiting.extend(pairs)
+        self._queue(pairs)
         return True
 
     def on_pose(self, stamp: int, T: np.ndarray, now: int) -> None:
@@ -239,16 +241,14 @@ class CalibrationSession:
         Take end-effector poses (stamp, T (4, 4)), oldest first, that arrived together.
 
         Each is paired; the pairs completed are then learned.  A stale pose (the tracker
-        holding its last frame while the joints move) is counted and used for nothing.
+        holding its last frame while the joints move) is counted and not learned (`_queue`).
         """
         for stamp, T in batch:
             self._accept_pose(stamp, T, now)
         self._learn_waiting()
 
     def _accept_pose(self, stamp: int, T: np.ndarray, now: int) -> None:
-        if self.stale.add_pose(now, T):
-            self.stale_poses += 1
-            return
+        self.stale.pose_arrived(now)
         jumps = self.pairing.jumps
         try:
             pairs = self.pairing.add_pose(stamp, T, now)
@@ -259,13 +259,21 @@ class CalibrationSession:
         self.offset.add_pose(stamp, T[:3, 3])
         if self.offline is not None:
             self.offline.arm.add_pose(stamp, T)
-        self.waiting.extend(pairs)
+        self._queue(pairs)
 
     def _after_jump(self, jumps: int, stream: str, stamp: int) -> None:
         if self.pairing.jumps != jumps:
             self.offset.clear()
             self._warn(f'clock jumped back on {stream} (stamp {stamp} ns): new epoch, no '
                        'pair across it')
+
+    def _queue(self, pairs: List[Pair]) -> None:
+        """Put completed pairs in the learning buffer; a stale pose's pair is counted only."""
+        for pair in pairs:
+            if self.stale.is_frozen(pair.T, pair.q):
+                self.stale_poses += 1
+            else:
+                self.waiting.extend([pair])
 
     def _learn_waiting(self, limit: int = LEARN_PER_BATCH) -> None:
         """Learn up to `limit` waiting pairs, oldest first (at most learn_buffer wait)."""

@@ -98,11 +98,9 @@ class Learner(Node):
         self.joints = JointMap(p['joint_names'])
         log = self.get_logger()
         self.rejections = Rejections()
-        sample_pub, predicted_pub = (self.create_publisher(PoseStamped, topic, qos.SAMPLES)
-                                     for topic in (contract.SAMPLE_PREDICTION,
-                                                   contract.PREDICTED_POSE))
-        self._publish_prediction = lambda stamp, T: self._publish_pose(predicted_pub, stamp,
-                                                                       T[0])
+        sample_pub, self.predicted_pub = (
+            self.create_publisher(PoseStamped, topic, qos.SAMPLES)
+            for topic in (contract.SAMPLE_PREDICTION, contract.PREDICTED_POSE))
         self.session = CalibrationSession(
             SessionConfig.from_params(p), self.rejections, info=log.info, warn=log.warning,
             sample_prediction=lambda stamp, T: self._publish_pose(sample_pub, stamp, T))
@@ -144,7 +142,12 @@ class Learner(Node):
                 continue
             if q is not None:          # else another device's joints (a gripper, an arm)
                 batch.append((stamp_ns(m.header.stamp), q))
-        self.session.on_joint_states(batch, self._now(), self._publish_prediction)
+        listened = self.predicted_pub.get_subscription_count() > 0
+        self.session.on_joint_states(batch, self._now(),
+                                     self._publish_prediction if listened else None)
+
+    def _publish_prediction(self, stamp: int, T: np.ndarray) -> None:
+        self._publish_pose(self.predicted_pub, stamp, T[0])
 
     def _pose_of(self, msg: PoseStamped, what: str):
         """Return the checked (4, 4) pose of msg, or None (counted) when it is refused."""
