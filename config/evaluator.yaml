@@ -13,12 +13,22 @@ evaluator:
     model_query: learner/fk_query
     # Seconds between test-set evaluations.
     period: 1.0
-    # Joint names, base to tip.
-    joint_names: [j1, j2, j3, j4, j5]
-    # Lower joint limits of the test set, rad.
-    joint_lower: [-0.7853981633974483, -0.7853981633974483, -0.7853981633974483, -0.7853981633974483, -0.7853981633974483]
-    # Upper joint limits of the test set, rad.
-    joint_upper: [0.7853981633974483, 0.7853981633974483, 0.7853981633974483, 0.7853981633974483, 0.7853981633974483]
+    # URDF text of the robot; empty: from the robot_description topic (as robot_state_publisher and
+    # sim_arm publish it), waited for.
+    robot_description: ''
+    # URDF robots: first link of the chain; empty: the URDF root.
+    base_link: ''
+    # URDF robots: last link of the chain; empty: the only tip below base_link reached through
+    # movable joints (fingers make it ambiguous).
+    tip_link: ''
+    # Expected joints of the chain, base to tip (a check); empty: from the description.
+    joint_names: []
+    # Lower ends of the calibration workspace of the test set, rad (m for a prismatic joint),
+    # inside the URDF limits; empty: the URDF limits (a continuous joint needs a workspace).
+    joint_lower: []
+    # Upper ends of the calibration workspace of the test set, rad (m for a prismatic joint),
+    # inside the URDF limits; empty: the URDF limits.
+    joint_upper: []
     # rosbag2 directory whose joint_states/end_effector_pose pairs are the test set and ground truth; empty: random test set and ground_truth_query.
     test_set_bag: ''
     # Pairs of the online (prequential) error window.

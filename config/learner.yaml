@@ -17,13 +17,23 @@ learner:
     learning_rate: []
     # Reference configuration of Algorithms 1-2, rad, one per joint; empty: the middle of every joint range.
     reference: []
-    # Joint names, base to tip.
-    joint_names: [j1, j2, j3, j4, j5]
-    # Lower joint limits, rad.
-    joint_lower: [-0.7853981633974483, -0.7853981633974483, -0.7853981633974483, -0.7853981633974483, -0.7853981633974483]
-    # Upper joint limits, rad.
-    joint_upper: [0.7853981633974483, 0.7853981633974483, 0.7853981633974483, 0.7853981633974483, 0.7853981633974483]
-    # Joint states further than this outside joint_lower/joint_upper are refused (out_of_range),
+    # URDF text of the robot; empty: from the robot_description topic (as robot_state_publisher and
+    # sim_arm publish it), waited for.
+    robot_description: ''
+    # URDF robots: first link of the chain; empty: the URDF root.
+    base_link: ''
+    # URDF robots: last link of the chain; empty: the only tip below base_link reached through
+    # movable joints (fingers make it ambiguous).
+    tip_link: ''
+    # Expected joints of the chain, base to tip (a check); empty: from the description.
+    joint_names: []
+    # Lower ends of the calibration workspace, rad (m for a prismatic joint), inside the URDF
+    # limits; empty: the URDF limits (a continuous joint needs a workspace).
+    joint_lower: []
+    # Upper ends of the calibration workspace, rad (m for a prismatic joint), inside the URDF
+    # limits; empty: the URDF limits.
+    joint_upper: []
+    # Joint states further than this outside the calibration workspace are refused (out_of_range),
     # rad.
     joint_range_margin: 0.1
     # Model file (.npz): loaded at start when it exists, written by ~/save_model; empty: none.

@@ -3,8 +3,13 @@
 # Use: --ros-args --params-file config/sim_arm.yaml
 sim_arm:
   ros__parameters:
-    # Robot preset name (config/robots) or path to a robot YAML file.
+    # Robot: a preset name (config/robots), a DH robot YAML or a URDF file.
     robot: paper5
+    # URDF robots: first link of the chain; empty: the URDF root.
+    base_link: ''
+    # URDF robots: last link of the chain; empty: the only tip below base_link reached through
+    # movable joints (fingers make it ambiguous).
+    tip_link: ''
     # joint_states published per second (the driver's rate).
     joint_state_rate_hz: 500.0
     # end_effector_pose frames captured per second; 0: one pose with every joint state, with its stamp (no delay, no dropout).

@@ -15,15 +15,16 @@ __all__ = [
     'KEY_RATE_HZ', 'KEY_REJECTED', 'KEY_SAMPLES_LEARNED', 'KEY_SAMPLES_REJECTED',
     'LEARNER_NODE', 'LEARNER_PREDICTED_POSE', 'LEARNER_STATUS', 'LEVEL_NAMES', 'METRIC_KEYS',
     'N_TEST', 'ONLINE_STATUS', 'PHASES', 'PHASE_IDLE', 'PHASE_OFFLINE', 'PHASE_ONLINE',
-    'PREDICTED_POSE', 'RECORDER_NODE', 'SAVE_MODEL', 'SIM_ARM_NODE', 'START_OFFLINE_PHASE',
-    'STATUS_LEARNER', 'STATUS_ONLINE', 'STATUS_TEST_SET', 'TEST_SET_STATUS', 'rejected_key',
-    'status_name', 'status_what',
+    'PREDICTED_POSE', 'RECORDER_NODE', 'ROBOT_DESCRIPTION', 'SAVE_MODEL', 'SIM_ARM_NODE',
+    'START_OFFLINE_PHASE', 'STATUS_LEARNER', 'STATUS_ONLINE', 'STATUS_TEST_SET',
+    'TEST_SET_STATUS', 'rejected_key', 'status_name', 'status_what',
 ]
 
 # -- topics and services (relative names resolve in the node's namespace) -----------------
 JOINT_STATES = 'joint_states'
 END_EFFECTOR_POSE = 'end_effector_pose'
 JOINT_COMMAND = 'joint_command'
+ROBOT_DESCRIPTION = 'robot_description'             # URDF text (std_msgs/String), latched
 DIAGNOSTICS = '/diagnostics'
 PREDICTED_POSE = '~/predicted_pose'
 LEARNER_PREDICTED_POSE = 'learner/predicted_pose'   # PREDICTED_POSE seen from outside

@@ -1,6 +1,6 @@
 """The calibration chain from a robot description: joint names, workspace, learner checks."""
 
-from kdecomp_ros.calibration.description import calibration_chain
+from kdecomp_ros.calibration.description import calibration_chain, DescriptionGate
 from kdecomp_ros.core.robot import load_robot, RobotFileError
 import numpy as np
 import pytest
@@ -64,3 +64,34 @@ def test_learners_that_can_learn_prismatic_joints_are_accepted():
         chain = calibration_chain(ARM, tip_link='tcp', lower=WORKSPACE[0], upper=WORKSPACE[1],
                                   learner=learner)
         assert chain.chain.prismatic_joints == ['j3']
+
+
+def test_the_evaluator_checks_no_learner():
+    # learner None (the evaluator learns nothing): a chain no learner would refuse is fine.
+    chain = calibration_chain(_urdf('panda'), learner=None)
+    assert chain.chain.tip_link == 'panda_hand_tcp'
+    with pytest.raises(RobotFileError, match='learner dh'):
+        calibration_chain(_urdf('panda'), learner='dh')
+
+
+def test_the_first_description_decides_and_a_different_one_is_refused():
+    warnings = []
+    gate = DescriptionGate(tip_link='tcp', lower=WORKSPACE[0], upper=WORKSPACE[1],
+                           warn=warnings.append)
+    chain = gate.offer(ARM, '/robot_description')
+    assert chain.joint_names == ['j1', 'j2', 'j3', 'j4', 'j5']
+    assert gate.offer(ARM, '/robot_description') is None and not warnings   # a repeat
+    assert gate.offer(_urdf('panda'), '/robot_description') is None
+    assert gate.offer('not even xml', '/robot_description') is None        # not parsed
+    assert gate.refused == 2 and len(warnings) == 2
+    assert 'a different robot description, refused' in warnings[0]
+    assert 'restart the node to change robots' in warnings[0]
+
+
+def test_a_bad_first_description_raises_and_decides_nothing():
+    gate = DescriptionGate(learner='trig')
+    with pytest.raises(RobotFileError, match='not a valid URDF'):
+        gate.offer('<robot name="x"><link name="a"></robot>', 'parameter robot_description')
+    assert gate.text is None
+    assert gate.offer(_urdf('ur5_urdf'), '/robot_description').joint_names[0] == \
+        'shoulder_pan_joint'

@@ -42,6 +42,8 @@ RECORDER = 'recorder'
 ROBOT = load_robot('paper5')
 TEST_SIZE = 200
 SIM_PARAMS = {'joint_state_rate_hz': 50.0, 'max_joint_velocity': 0.0}   # an offline phase of ~5 s
+# Started before sim_arm, the learner and evaluator get the robot it will publish by parameter.
+DESCRIPTION = {'robot_description': ROBOT.description}
 SETTLE_TIMEOUT = 2.0
 
 
@@ -127,13 +129,13 @@ def start_learner(graph, **params):
     """Start the learner of the module graph with its model file."""
     graph['learner'] = graph['group'].start(LEARNER, {
         'model_path': graph['model_path'], 'settle_timeout': SETTLE_TIMEOUT,
-        'diagnostics_period': 0.5, **params})
+        'diagnostics_period': 0.5, **DESCRIPTION, **params})
     return graph['learner']
 
 
 def test_evaluator_started_first_reports_stale_for_each_silent_oracle(graph):
     group, client = graph['group'], graph['client']
-    evaluator = group.start(EVALUATOR, {'period': 0.5, 'test_size': TEST_SIZE})
+    evaluator = group.start(EVALUATOR, {'period': 0.5, 'test_size': TEST_SIZE, **DESCRIPTION})
     both = client.wait_for_status(contract.TEST_SET_STATUS, timeout=40)
     assert both.level == both.STALE
     assert 'sim_arm/fk_query' in both.message and 'learner/fk_query' in both.message

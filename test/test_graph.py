@@ -36,6 +36,8 @@ SIM = 'sim_arm'
 LEARNER = 'learner'
 EVALUATOR = 'evaluator'
 FAST_ARM = {'joint_state_rate_hz': 100.0, 'max_joint_velocity': 0.0}
+# For a learner or evaluator without sim_arm: what sim_arm would publish on robot_description.
+PAPER5 = {'robot_description': load_robot('paper5').description}
 
 
 def mean_mm(status) -> float:
@@ -226,12 +228,13 @@ def test_startup_failures_exit_non_zero(tmp_path):
     cases = [(SIM, {'joint_state_rate_hz': -1.0}, 'joint_state_rate_hz'),
              (SIM, {'robot': 'no_such_robot'}, 'robot'),
              (LEARNER, {'mode': 'sideways'}, 'mode'),
-             (LEARNER, {'learner_type': 'gmm'}, 'offline only'),
-             (LEARNER, {'model_path': str(torn)}, 'torn.npz'),
-             (LEARNER, {'model_path': str(other)}, 'does not match'),
-             (LEARNER, {'model_path': str(alien)}, 'not a kdecomp_ros model'),
+             (LEARNER, {**PAPER5, 'learner_type': 'gmm'}, 'offline only'),
+             (LEARNER, {**PAPER5, 'model_path': str(torn)}, 'torn.npz'),
+             (LEARNER, {**PAPER5, 'model_path': str(other)}, 'does not match'),
+             (LEARNER, {**PAPER5, 'model_path': str(alien)}, 'not a kdecomp_ros model'),
              (EVALUATOR, {'test_size': 0}, 'test_size'),
-             (EVALUATOR, {'test_set_bag': str(tmp_path / 'missing_bag')}, 'missing_bag')]
+             (EVALUATOR, {**PAPER5, 'test_set_bag': str(tmp_path / 'missing_bag')},
+              'missing_bag')]
     handles = [(group.start(exe, params), why) for exe, params, why in cases]
     try:
         for handle, why in handles:
@@ -254,8 +257,9 @@ def test_test_set_from_a_recorded_bag(tmp_path):
     group = ProcessGroup(allocate_domain_id(), tmp_path)
     client = None
     try:
-        group.start(LEARNER, {'model_path': str(tmp_path / 'model.npz'), 'mode': 'frozen'})
-        group.start(EVALUATOR, {'period': 0.5, 'test_set_bag': str(bag)})
+        group.start(LEARNER, {**PAPER5, 'model_path': str(tmp_path / 'model.npz'),
+                              'mode': 'frozen'})
+        group.start(EVALUATOR, {**PAPER5, 'period': 0.5, 'test_set_bag': str(bag)})
         client = GraphClient(group.domain_id)
         status = client.wait_for_status(contract.TEST_SET_STATUS, lambda s: s.level != s.STALE,
                                         timeout=40)

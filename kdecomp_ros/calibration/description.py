@@ -6,17 +6,22 @@ tip_link and optional joint_names / joint_lower / joint_upper; this module turns
 chain's joint names and ranges, or one clear error.  joint_lower/joint_upper are a calibration
 workspace: the offline phase and the test set stay inside it, so it must lie inside the URDF
 limits, and a continuous joint (no limits) needs one.
+
+The first description a node takes decides its robot for good (`DescriptionGate`): the model,
+the offline phase and the test set are all built for those joints, so a different
+description published later is refused (restart the node to change robots).
 """
 
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Callable, Optional, Sequence
 
 import numpy as np
 
 from ..core.robot import RobotFileError
 from ..core.urdf_chain import chain_from_urdf, UrdfChain
 
-__all__ = ['CalibrationChain', 'calibration_chain', 'check_learner', 'require_ranges']
+__all__ = ['CalibrationChain', 'DescriptionGate', 'calibration_chain', 'check_learner',
+           'require_ranges']
 
 # Learners whose basis has no term for a prismatic joint (trig: 1, cos q, sin q per joint).
 _REVOLUTE_ONLY = ('trig',)
@@ -65,14 +70,15 @@ def require_ranges(chain: UrdfChain) -> None:
 
 def calibration_chain(description: str, base_link: str = '', tip_link: str = '',
                       joint_names: Sequence[str] = (), lower: Sequence[float] = (),
-                      upper: Sequence[float] = (), learner: str = 'psom',
+                      upper: Sequence[float] = (), learner: Optional[str] = 'psom',
                       source: str = 'robot_description') -> CalibrationChain:
     """
     Return the chain to calibrate from a URDF and the node's parameters, or raise.
 
     Empty base_link / tip_link take the URDF defaults (root; the only tip), empty joint_names
     the chain's joints, empty lower/upper the URDF limits.  Given joint_names must be the
-    chain's joints base to tip; given lower and upper must both be given.
+    chain's joints base to tip; given lower and upper must both be given.  `learner` None
+    (the evaluator, which learns nothing) skips the learner check.
     """
     chain = chain_from_urdf(description, base_link or None, tip_link or None, source=source)
     if list(joint_names) and list(joint_names) != chain.joint_names:
@@ -84,5 +90,40 @@ def calibration_chain(description: str, base_link: str = '', tip_link: str = '',
             raise RobotFileError('give both joint_lower and joint_upper (or neither)')
         chain = chain.with_workspace(lower, upper)
     require_ranges(chain)
-    check_learner(chain, learner)
+    if learner is not None:
+        check_learner(chain, learner)
     return CalibrationChain(chain)
+
+
+class DescriptionGate:
+    """
+    The robot of a node: the first description it is offered, checked; later ones compared.
+
+    `offer` returns the CalibrationChain of the first description (or raises RobotFileError:
+    the node cannot start), and None for every later one: a repeat (a restarted
+    robot_state_publisher) silently, a different text with a `warn` saying it is refused.
+    """
+
+    def __init__(self, base_link: str = '', tip_link: str = '', joint_names: Sequence[str] = (),
+                 lower: Sequence[float] = (), upper: Sequence[float] = (),
+                 learner: Optional[str] = 'psom',
+                 warn: Callable[[str], None] = lambda text: None):
+        self._settings = {'base_link': base_link, 'tip_link': tip_link,
+                          'joint_names': joint_names, 'lower': lower, 'upper': upper,
+                          'learner': learner}
+        self._warn = warn
+        self.text: Optional[str] = None       # the description in use
+        self.source = ''
+        self.refused = 0
+
+    def offer(self, text: str, source: str) -> Optional[CalibrationChain]:
+        """Take a description from `source`: its chain if it is the first, else None."""
+        if self.text is None:
+            chain = calibration_chain(text, source=source, **self._settings)
+            self.text, self.source = text, source
+            return chain
+        if text != self.text:
+            self.refused += 1
+            self._warn(f'{source}: a different robot description, refused: still calibrating '
+                       f'the robot of {self.source} (restart the node to change robots)')
+        return None

@@ -19,6 +19,7 @@ import numpy as np
 import yaml
 
 from .chain import SerialChain
+from .dh_urdf import dh_urdf
 from ..errors import UserInputError
 
 __all__ = ['Joint', 'Robot', 'RobotFileError', 'load_robot', 'preset_names', 'robot_from_dict']
@@ -71,6 +72,11 @@ class Robot(SerialChain):
         T[..., 2, 3] = d
         T[..., 3, 3] = 1.0
         return T
+
+    @property
+    def description(self) -> str:
+        """Return the robot as URDF text (core.dh_urdf), as sim_arm publishes it."""
+        return dh_urdf(self)
 
     def with_encoder_offset(self, offsets) -> 'Robot':
         """Shift the encoders: the pose seen at reported joints q becomes K(q + offsets)."""

@@ -8,7 +8,9 @@ ground truth (core.metrics).  A round whose answers are not both in by the next 
 reported STALE.  With `test_set_bag`, test configurations and ground truth come from a
 recorded bag and only the model is asked.  It also pairs `learner/predicted_pose` with
 `end_effector_pose` by stamp and reports the prequential error over the last
-`online_window` pairs as `<node name>: online`.
+`online_window` pairs as `<node name>: online`.  The joints and the workspace the test set
+is drawn from come from the robot description (ros/description.py); the test set is built,
+and the evaluation starts, once it is known.
 """
 
 from collections import deque
@@ -22,11 +24,13 @@ from trajectory_msgs.msg import JointTrajectory
 
 from .. import contract
 from ..calibration.bag_test_set import read_test_set
+from ..calibration.description import CalibrationChain
 from ..calibration.stamp_sync import StampSync
 from ..calibration.validation import check_pose, InvalidMessage, Rejections
 from ..core.metrics import summarize
 from ..ros import qos
 from ..ros.conversions import matrices_from_poses, stamp_from_ns, stamp_ns
+from ..ros.description import DescriptionFollower
 from ..ros.diagnostics import error_level, level_name, make_status, STALE
 from ..ros.fk_query import answer_topic, query_msg
 from ..ros.params import as_float, as_int, as_str, declare_parameters, ParameterError, ParamSpec
@@ -72,24 +76,10 @@ class Evaluator(Node):
     def __init__(self, **kwargs):
         super().__init__(contract.EVALUATOR_NODE, **kwargs)
         self.params = p = declare_parameters(self, SPECS)
-        n = len(p['joint_names'])
-        lower, upper = np.array(p['joint_lower']), np.array(p['joint_upper'])
-        if len(lower) != n or len(upper) != n or np.any(lower >= upper):
-            raise ParameterError('parameters joint_lower/joint_upper: need one value per joint '
-                                 'with lower < upper')
         if p['warn_mm'] > p['error_mm'] or p['warn_deg'] > p['error_deg']:
             raise ParameterError('parameters warn_*/error_*: warn thresholds must not exceed '
                                  'error thresholds')
         self.truth = None
-        if p['test_set_bag']:
-            self.q_test, self.truth, skipped = read_test_set(
-                p['test_set_bag'], p['joint_names'], p['base_frame'],
-                p['quaternion_tolerance'], int(p['sync_tolerance'] * 1e9))
-            self.get_logger().info(f'test set of {len(self.q_test)} pairs from '
-                                   f'{p["test_set_bag"]} (skipped {skipped or "none"})')
-        else:
-            rng = np.random.default_rng(p['seed'])
-            self.q_test = rng.uniform(lower, upper, size=(p['test_size'], n))
         self.answers = {}
         self.round_stamp = None
         self.last_stamp = 0
@@ -100,6 +90,25 @@ class Evaluator(Node):
                               jump_ns=int(p['clock_jump_threshold'] * 1e9))
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
                                               qos.DIAGNOSTICS)
+        for stream, topic in enumerate(_ONLINE_STREAMS):
+            self.create_subscription(PoseStamped, topic,
+                                     lambda msg, s=stream: self._on_online(s, msg), qos.SAMPLES)
+        self.description = DescriptionFollower(self, p, None, self._start)
+
+    def _start(self, chain: CalibrationChain) -> None:
+        """Build the test set in the chain's workspace (or read its bag), then evaluate."""
+        p = self.params
+        self.joint_names = chain.joint_names
+        if p['test_set_bag']:
+            self.q_test, self.truth, skipped = read_test_set(
+                p['test_set_bag'], chain.joint_names, p['base_frame'],
+                p['quaternion_tolerance'], int(p['sync_tolerance'] * 1e9))
+            self.get_logger().info(f'test set of {len(self.q_test)} pairs from '
+                                   f'{p["test_set_bag"]} (skipped {skipped or "none"})')
+        else:
+            rng = np.random.default_rng(p['seed'])
+            self.q_test = rng.uniform(chain.lower, chain.upper,
+                                      size=(p['test_size'], len(chain.joint_names)))
         self.sources = {'model': p['model_query']}
         if self.truth is None:
             self.sources['truth'] = p['ground_truth_query']
@@ -108,9 +117,6 @@ class Evaluator(Node):
             self.query_pubs[key] = self.create_publisher(JointTrajectory, topic, qos.QUERY)
             self.create_subscription(PoseArray, answer_topic(topic),
                                      lambda msg, key=key: self._on_answer(key, msg), qos.QUERY)
-        for stream, topic in enumerate(_ONLINE_STREAMS):
-            self.create_subscription(PoseStamped, topic,
-                                     lambda msg, s=stream: self._on_online(s, msg), qos.SAMPLES)
         self.create_timer(p['period'], self._tick)
 
     def _status_name(self, what: str) -> str:
@@ -136,7 +142,7 @@ class Evaluator(Node):
         self.round_stamp = max(self.get_clock().now().nanoseconds, self.last_stamp + 1)
         self.last_stamp = self.round_stamp
         self.answers = {}
-        query = query_msg(self.params['joint_names'], self.q_test,
+        query = query_msg(self.joint_names, self.q_test,
                           stamp_from_ns(self.round_stamp))
         for pub in self.query_pubs.values():
             pub.publish(query)

@@ -9,6 +9,8 @@ with the model as it was before learning from it.  `~/start_offline_phase` runs 
 waits for settled observations; online learning pauses meanwhile, and the new model
 replaces the old one only when the phase succeeds.  All of that is the ROS-free
 calibration.session.CalibrationSession: this node converts messages and wires callbacks.
+The joints and their workspace come from the robot description (ros/description.py): the
+session is built, and the node serves the graph, once it is known.
 """
 
 import sys
@@ -25,6 +27,7 @@ from std_srvs.srv import Trigger
 
 from .. import contract
 from ..calibration.config import ConfigError, SessionConfig
+from ..calibration.description import CalibrationChain
 from ..calibration.offline_phase import ArmTimeout
 from ..calibration.session import CalibrationSession
 from ..calibration.validation import check_pose, InvalidMessage, JointMap, Rejections
@@ -32,6 +35,7 @@ from ..core.factory import LEARNER_TYPES
 from ..core.training import MODES
 from ..ros import qos
 from ..ros.conversions import pose_msgs_from_matrices, stamp_ns
+from ..ros.description import DescriptionFollower
 from ..ros.diagnostics import make_status, OK, WARN
 from ..ros.fk_query import serve_fk_queries
 from ..ros.params import (as_float, as_float_list, as_int, as_int_or_list, as_str,
@@ -57,8 +61,8 @@ SPECS = [
     ParamSpec('reference', [], 'Reference configuration of Algorithms 1-2, rad, one per '
               'joint; empty: the middle of every joint range.', as_float_list()),
     *joint_specs(),
-    ParamSpec('joint_range_margin', 0.1, 'Joint states further than this outside '
-              'joint_lower/joint_upper are refused (out_of_range), rad.', as_float(0.0)),
+    ParamSpec('joint_range_margin', 0.1, 'Joint states further than this outside the '
+              'calibration workspace are refused (out_of_range), rad.', as_float(0.0)),
     ParamSpec('model_path', '', 'Model file (.npz): loaded at start when it exists, written by '
               '~/save_model; empty: none.', as_str()),
     *stream_specs('joint_states / end_effector_pose pair', 'Expected frame_id of '
@@ -94,11 +98,21 @@ class Learner(Node):
     def __init__(self, **kwargs):
         super().__init__(contract.LEARNER_NODE, **kwargs)
         self.params = p = declare_parameters(self, SPECS)
-        self.joints = JointMap(p['joint_names'])
         log = self.get_logger()
         self.rejections = Rejections(lambda text: log.warning(text, throttle_duration_sec=1.0))
-        self.session = CalibrationSession(SessionConfig.from_params(p), self.rejections,
-                                          info=log.info, warn=log.warning)
+        self.session = None
+        on_set_parameters(self, SPECS, self._apply)
+        self.description = DescriptionFollower(self, p, p['learner_type'], self._start)
+
+    def _start(self, chain: CalibrationChain) -> None:
+        """Build the session for the chain of the robot description; then serve the graph."""
+        p, log = self.params, self.get_logger()
+        self.joints = JointMap(chain.joint_names)
+        config = SessionConfig.from_params({**p, 'joint_names': chain.joint_names,
+                                            'joint_lower': chain.lower.tolist(),
+                                            'joint_upper': chain.upper.tolist()})
+        self.session = CalibrationSession(config, self.rejections, info=log.info,
+                                          warn=log.warning)
         self.predicted_pub = self.create_publisher(PoseStamped, contract.PREDICTED_POSE,
                                                    qos.SAMPLES)
         self.command_pub = self.create_publisher(JointState, contract.JOINT_COMMAND,
@@ -117,7 +131,6 @@ class Learner(Node):
         self.create_service(Trigger, contract.START_OFFLINE_PHASE, self._on_start_offline,
                             callback_group=ReentrantCallbackGroup())
         self.create_service(Trigger, contract.SAVE_MODEL, self._on_save)
-        on_set_parameters(self, SPECS, self._apply)
         self.create_timer(p['diagnostics_period'], self._publish_status)
         decomp = self.session.decomp
         log.info(f'{decomp.kind} decomposition, chains of {decomp.sizes} joints, phase '
@@ -204,6 +217,8 @@ class Learner(Node):
                                       f'{unreachable}', throttle_duration_sec=1.0)
 
     def _apply(self, changes):
+        if self.session is None:
+            return 'waiting for the robot description: nothing to change yet'
         config = self.session.config
         try:
             self.session.set_learning(changes.get('mode', config.mode),

@@ -12,7 +12,8 @@ the others `tracker_delay` late, stamped at capture or on arrival (`tracker_stam
 with its stamp.  The pose is the true kinematics, deformed by `tool_offset` /
 `encoder_offset` (settable at run time), plus the configured noise.  `~/fk_query` ->
 `~/fk_answer` answers the noise-free deformed kinematics at given joints: ground truth for
-the evaluator only.
+the evaluator only.  The robot, undeformed, is published on `robot_description` as
+robot_state_publisher would (a DH robot as its URDF, core.dh_urdf): the learner's joints.
 """
 
 from collections import deque
@@ -28,18 +29,20 @@ from trajectory_msgs.msg import JointTrajectory
 from ..calibration.validation import InvalidMessage, JointMap
 from ..core.arm import add_pose_noise
 from ..core.robot import load_robot
-from ..ros import qos
+from ..ros import description, qos
 from ..ros.conversions import pose_msgs_from_matrices, stamp_from_ns
 from ..ros.fk_query import answer_msg, parse_query
 from ..ros.params import (as_float, as_float_list, as_int, as_str, as_str_list,
                           declare_parameters, on_set_parameters, ParameterError, ParamSpec)
 from ..ros.spin import run_node
+from ..ros.stream_params import link_specs
 
 __all__ = ['DelayedTracker', 'SPECS', 'SimArm', 'main']
 
 SPECS = [
-    ParamSpec('robot', 'paper5', 'Robot preset name (config/robots) or path to a robot YAML '
-              'file.', as_str()),
+    ParamSpec('robot', 'paper5', 'Robot: a preset name (config/robots), a DH robot YAML or '
+              'a URDF file.', as_str()),
+    *link_specs(),
     ParamSpec('joint_state_rate_hz', 500.0, 'joint_states published per second (the '
               "driver's rate).", as_float(0.0, 10000.0, low_open=True)),
     ParamSpec('tracker_rate_hz', 0.0, 'end_effector_pose frames captured per second; 0: one '
@@ -107,7 +110,7 @@ class SimArm(Node):
         super().__init__('sim_arm', **kwargs)
         self.params = p = declare_parameters(self, SPECS)
         try:
-            self.robot = load_robot(p['robot'])
+            self.robot = load_robot(p['robot'], p['base_link'] or None, p['tip_link'] or None)
         except (ValueError, OSError) as exc:
             raise ParameterError(f'parameter robot: {exc}') from None
         clash = sorted(set(p['extra_joints']) & set(self.robot.joint_names))
@@ -116,7 +119,7 @@ class SimArm(Node):
         self.joints = JointMap(self.robot.joint_names)
         self.true_robot = self._deformed(p['tool_offset'], p['encoder_offset'])
         self.rng = np.random.default_rng(p['seed'])
-        self.q = (self.robot.lower + self.robot.upper) / 2.0
+        self.q = np.nan_to_num((self.robot.lower + self.robot.upper) / 2.0)  # continuous: 0
         self.target = self.q.copy()
         self.rejected = {}
         self.tracker = DelayedTracker(p['tracker_rate_hz'], p['tracker_delay'],
@@ -134,6 +137,7 @@ class SimArm(Node):
         self.create_subscription(JointTrajectory, 'joint_trajectory', self._on_trajectory,
                                  qos.COMMAND)
         self.create_subscription(JointTrajectory, '~/fk_query', self._on_query, qos.QUERY)
+        self.description_pub = description.publish_description(self, self.robot.description)
         on_set_parameters(self, SPECS, self._apply)
         self.create_timer(self.dt, self._tick)
         tracker = (f'tracker {p["tracker_rate_hz"]:g} Hz, {p["tracker_delay"] * 1e3:g} ms late'

@@ -17,16 +17,20 @@ The QoS profile of every topic of the graph, in one place (documented in docs/RO
 * QUERY (`~/fk_query`, `~/fk_answer`): reliable, keep last 10: a lost answer would show as a
   stale evaluation.
 * DIAGNOSTICS (`/diagnostics`): reliable, keep last 10, as diagnostic_aggregator expects.
+* DESCRIPTION (`robot_description`, publisher and subscriptions): reliable, transient local,
+  keep last 1, as robot_state_publisher publishes it: a node started later still gets the
+  description published once at the robot's start.
 """
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ['COMMAND', 'DIAGNOSTICS', 'QUERY', 'SAMPLE_SUBSCRIPTION', 'SAMPLES']
+__all__ = ['COMMAND', 'DESCRIPTION', 'DIAGNOSTICS', 'QUERY', 'SAMPLE_SUBSCRIPTION', 'SAMPLES']
 
 
-def _profile(depth: int, reliability: ReliabilityPolicy) -> QoSProfile:
+def _profile(depth: int, reliability: ReliabilityPolicy,
+             durability: DurabilityPolicy = DurabilityPolicy.VOLATILE) -> QoSProfile:
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=reliability,
-                      durability=DurabilityPolicy.VOLATILE)
+                      durability=durability)
 
 
 SAMPLES = _profile(200, ReliabilityPolicy.RELIABLE)
@@ -34,3 +38,4 @@ SAMPLE_SUBSCRIPTION = _profile(1000, ReliabilityPolicy.BEST_EFFORT)
 COMMAND = _profile(10, ReliabilityPolicy.RELIABLE)
 QUERY = _profile(10, ReliabilityPolicy.RELIABLE)
 DIAGNOSTICS = _profile(10, ReliabilityPolicy.RELIABLE)
+DESCRIPTION = _profile(1, ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL)

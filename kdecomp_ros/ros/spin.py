@@ -40,8 +40,9 @@ def run_node(make_node: Callable[[], object], name: str, args=None,
     Run a node until SIGINT/SIGTERM; 0 on a clean stop, 1 when it could not start.
 
     A UserInputError while building the node (a bad parameter, an unloadable model file, an
-    unreadable bag, ...: kdecomp_ros/errors.py) is logged as one line and ends the process
-    with status 1.  Any other exception propagates with its traceback (exit status 1 too):
+    unreadable bag, ...: kdecomp_ros/errors.py), or raised by a callback (a robot
+    description that arrives unusable), is logged as one line and ends the process with
+    status 1.  Any other exception propagates with its traceback (exit status 1 too):
     it is a bug, and a one-line "cannot start" would hide where.  The executor is
     single-threaded: rclpy's MultiThreadedExecutor costs ~10x the CPU per message; a node
     that must wait inside a callback awaits in a coroutine callback instead (the learner's
@@ -78,6 +79,10 @@ def run_node(make_node: Callable[[], object], name: str, args=None,
                 executor.spin_once()
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
+        except UserInputError as exc:
+            # What a node waits for before it can work (its robot description) can be bad.
+            get_logger(name).error(f'cannot start: {exc}')
+            return 1
         finally:
             executor.shutdown(timeout_sec=_DRAIN)
             if finalise is not None:

@@ -1,31 +1,50 @@
 """
 Parameter specs shared by the nodes that read the robot's streams (learner, evaluator).
 
-The joints (names, base to tip, and ranges) and the stream checks (pairing tolerance,
-future and backward stamps, frame, quaternion norm) mean the same in every node, so they
-are declared from one table; only the sentence saying what a node pairs differs.
+The robot description and its chain (base_link, tip_link: also sim_arm's), the joints
+(names, base to tip, and the calibration workspace) and the stream checks (pairing
+tolerance, future and backward stamps, frame, quaternion norm) mean the same in every node,
+so they are declared from one table; only the sentence saying what a node pairs differs.
 """
 
 from typing import List
 
-import numpy as np
-
 from .params import as_float, as_float_list, as_str, as_str_list, ParamSpec
 
-__all__ = ['PAPER5_JOINTS', 'joint_specs', 'stream_specs']
-
-PAPER5_JOINTS = ['j1', 'j2', 'j3', 'j4', 'j5']
-_QUARTER = float(np.pi / 4)
+__all__ = ['joint_specs', 'link_specs', 'stream_specs']
 
 
-def joint_specs(limits_of: str = '') -> List[ParamSpec]:
-    """Return joint_names, joint_lower, joint_upper (paper5 defaults) for `limits_of`."""
+def link_specs() -> List[ParamSpec]:
+    """Return base_link and tip_link: the ends of the chain in a URDF."""
     return [
-        ParamSpec('joint_names', PAPER5_JOINTS, 'Joint names, base to tip.', as_str_list()),
-        ParamSpec('joint_lower', [-_QUARTER] * 5, f'Lower joint limits{limits_of}, rad.',
-                  as_float_list()),
-        ParamSpec('joint_upper', [_QUARTER] * 5, f'Upper joint limits{limits_of}, rad.',
-                  as_float_list()),
+        ParamSpec('base_link', '', 'URDF robots: first link of the chain; empty: the URDF '
+                  'root.', as_str()),
+        ParamSpec('tip_link', '', 'URDF robots: last link of the chain; empty: the only tip '
+                  'below base_link reached through movable joints (fingers make it ambiguous).',
+                  as_str()),
+    ]
+
+
+def joint_specs(workspace_of: str = '') -> List[ParamSpec]:
+    """
+    Return robot_description, base_link, tip_link, joint_names, joint_lower, joint_upper.
+
+    All empty by default: the joints and their ranges come from the description.
+    `workspace_of` says what else lies in the workspace (the evaluator's test set).
+    """
+    return [
+        ParamSpec('robot_description', '', 'URDF text of the robot; empty: from the '
+                  'robot_description topic (as robot_state_publisher and sim_arm publish it), '
+                  'waited for.', as_str()),
+        *link_specs(),
+        ParamSpec('joint_names', [], 'Expected joints of the chain, base to tip (a check); '
+                  'empty: from the description.', as_str_list(non_empty=False)),
+        ParamSpec('joint_lower', [], f'Lower ends of the calibration workspace{workspace_of}, '
+                  'rad (m for a prismatic joint), inside the URDF limits; empty: the URDF '
+                  'limits (a continuous joint needs a workspace).', as_float_list()),
+        ParamSpec('joint_upper', [], f'Upper ends of the calibration workspace{workspace_of}, '
+                  'rad (m for a prismatic joint), inside the URDF limits; empty: the URDF '
+                  'limits.', as_float_list()),
     ]
 
 
