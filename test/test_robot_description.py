@@ -60,6 +60,11 @@ class Topic:
         raise AssertionError(f'no message as wanted within {timeout} s')
 
 
+def mean_mm(status) -> float:
+    """Return the mean_mm value of an evaluator status."""
+    return float(status_values(status)['mean_mm'])
+
+
 def wait_for_log(handle, text, timeout=60.0):
     """Wait until the node's log contains text."""
     deadline = time.monotonic() + timeout
@@ -141,10 +146,10 @@ def test_learner_takes_its_joints_from_robot_description_and_learns_a_narrow_wor
     assert len(targets) >= 54
     assert np.all(targets >= np.array(UR5_LOWER) - 1e-12)
     assert np.all(targets <= np.array(UR5_UPPER) + 1e-12)
-    status = client.wait_for_status(contract.TEST_SET_STATUS, lambda s: s.level != s.STALE,
-                                    timeout=20)
+    # (The round in flight at the swap may still carry the untrained model's answer.)
+    status = client.wait_for_status(contract.TEST_SET_STATUS, lambda s: s.level != s.STALE
+                                    and mean_mm(s) < 0.05, timeout=20)
     print('ur5 trig in the workspace:', status_values(status), answer.message)
-    assert float(status_values(status)['mean_mm']) < 0.05
     assert int(status_values(status)['n_test']) == 500
     # Another robot on the topic: refused with a WARN, the running calibration goes on.
     other = client.node.create_publisher(String, 'robot_description', qos.DESCRIPTION)
@@ -154,7 +159,7 @@ def test_learner_takes_its_joints_from_robot_description_and_learns_a_narrow_wor
         assert handle.alive()
     status = client.wait_for_status(contract.TEST_SET_STATUS, lambda s: s.level != s.STALE,
                                     timeout=20)
-    assert float(status_values(status)['mean_mm']) < 0.05
+    assert mean_mm(status) < 0.05
 
 
 def _replace(old, new, text=ARM):
