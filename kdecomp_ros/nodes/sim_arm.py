@@ -12,8 +12,7 @@ the others `tracker_delay` late, stamped at capture or on arrival (`tracker_stam
 with its stamp.  The pose is the true kinematics, deformed by `tool_offset` /
 `encoder_offset` (settable at run time), plus the configured noise.  `~/fk_query` ->
 `~/fk_answer` answers the noise-free deformed kinematics at given joints: ground truth for
-the evaluator only.  The robot, undeformed, is published on `robot_description` as
-robot_state_publisher would (a DH robot as its URDF, core.dh_urdf): the learner's joints.
+the evaluator only.  The robot, undeformed, is published on `robot_description` (URDF).
 """
 
 from collections import deque
@@ -109,10 +108,8 @@ class SimArm(Node):
     def __init__(self, **kwargs):
         super().__init__('sim_arm', **kwargs)
         self.params = p = declare_parameters(self, SPECS)
-        try:
-            self.robot = load_robot(p['robot'], p['base_link'] or None, p['tip_link'] or None)
-        except (ValueError, OSError) as exc:
-            raise ParameterError(f'parameter robot: {exc}') from None
+        # A RobotFileError (a UserInputError) names the file and what is wrong with it.
+        self.robot = load_robot(p['robot'], p['base_link'] or None, p['tip_link'] or None)
         clash = sorted(set(p['extra_joints']) & set(self.robot.joint_names))
         if clash:
             raise ParameterError(f'parameter extra_joints: {clash} are joints of the arm')
