@@ -12,7 +12,8 @@ NODES = sorted((REPO / 'kdecomp_ros' / 'nodes').glob('[!_]*.py'))
 
 
 @pytest.mark.parametrize('module', ['kdecomp_ros.contract', 'kdecomp_ros.calibration.session',
-                                    'kdecomp_ros.calibration.bag_test_set'])
+                                    'kdecomp_ros.calibration.bag_test_set',
+                                    'kdecomp_ros.calibration.description'])
 def test_ros_free_layers_load_no_ros_module(module):
     code = (f'import sys, {module}\n'
             "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rosidl_parser')"
