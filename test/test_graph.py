@@ -89,6 +89,9 @@ def test_offline_phase_reaches_half_a_millimetre(graph):
     assert answer.success, answer.message
     # paper5 in 3 + 2 joints, grid 5: 125 + 25 poses; the reference is a grid node.
     assert 'samples per chain [125, 25]' in answer.message and 'total 150' in answer.message
+    # The round in flight at the swap may still carry the untrained model's answer: the next
+    # round is asked after the swap.
+    client.wait_for_status(contract.TEST_SET_STATUS, lambda s: s.level != s.STALE, timeout=10)
     status = client.wait_for_status(contract.TEST_SET_STATUS,
                                     lambda s: s.level != s.STALE, timeout=10)
     print('after offline phase:', status_values(status), answer.message)
