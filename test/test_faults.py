@@ -76,13 +76,20 @@ def kill(group, handle) -> None:
     group.nodes.remove(handle)
 
 
-def wait_for_arm(client) -> None:
-    """Wait until sim_arm subscribes joint_command, plus a second for the learner to match."""
-    deadline = time.monotonic() + 20
-    while client.node.count_subscribers('joint_command') == 0:
-        assert time.monotonic() < deadline, 'sim_arm never subscribed joint_command'
+def wait_for_arm(client, sim) -> None:
+    """
+    Wait until the sim_arm process `sim` runs and the learner hears its joint states.
+
+    Not by counting joint_command subscribers: a SIGKILLed sim_arm's stays on the graph
+    until its DDS lease ends, and a restarted one can take seconds to start under load.
+    """
+    deadline = time.monotonic() + 60
+    while 'joints at' not in sim.log():             # its last startup line
+        assert time.monotonic() < deadline and sim.alive(), sim.log()
         time.sleep(0.1)
-    time.sleep(1.0)
+    before = int(learner_values(client)[contract.KEY_PREDICTIONS])
+    learner_values(client, lambda v: int(v[contract.KEY_PREDICTIONS]) > before, timeout=30)
+    time.sleep(0.5)                                 # and the poses, on their own topic
 
 
 def no_tracebacks(group) -> None:
@@ -153,7 +160,7 @@ def test_evaluator_started_first_reports_stale_for_each_silent_oracle(graph):
 
 def test_sim_arm_killed_mid_offline_phase_fails_cleanly_then_recovers(graph):
     group, client = graph['group'], graph['client']
-    wait_for_arm(client)
+    wait_for_arm(client, graph['sim'])
     future = client.call_async(Trigger, '/learner/start_offline_phase')
     learner_values(client, lambda v: v[contract.KEY_PHASE] == contract.PHASE_OFFLINE, timeout=10)
     time.sleep(1.0)
@@ -175,7 +182,7 @@ def test_sim_arm_killed_mid_offline_phase_fails_cleanly_then_recovers(graph):
                                    lambda s: s.level == s.STALE, timeout=10)
     assert 'sim_arm/fk_query' in stale.message
     graph['sim'] = group.start(SIM, SIM_PARAMS)
-    wait_for_arm(client)
+    wait_for_arm(client, graph['sim'])
     answer = client.call(Trigger, '/learner/start_offline_phase', timeout=120)
     assert answer.success, answer.message
     assert 'total 150' in answer.message
