@@ -38,7 +38,8 @@ def main() -> int:
     args = parser.parse_args()
     robot = load_robot(args.robot)
     middle = (robot.lower + robot.upper) / 2
-    joints = {'joint_names': robot.joint_names,
+    # No sim_arm to publish the robot: the learner and evaluator get its description.
+    joints = {'robot_description': robot.description, 'joint_names': robot.joint_names,
               'joint_lower': (middle - args.half_range).tolist(),
               'joint_upper': (middle + args.half_range).tolist()}
     with tempfile.TemporaryDirectory() as tmp, ProcessGroup(allocate_domain_id(),

@@ -49,6 +49,9 @@ from rclpy.node import Node
 BENCH = Path(__file__).resolve().parent
 WARMUP = 3.0            # s of load before the measured window (discovery, first samples)
 DRAIN = 2.0             # s after the load for answers still queued (they count, late)
+ROBOT = 'paper5'        # driver_load's arm
+# No sim_arm to publish the robot: the learner and evaluator get its description by parameter.
+DESCRIPTION = {'robot_description': load_robot(ROBOT).description}
 
 
 @dataclass
@@ -176,14 +179,14 @@ def _start_target(group: ProcessGroup, target: str, executor: str, ns: str, tmp:
     if target == 'raw':
         return [group.start('raw_echo', namespace=namespace, executable=sys.executable,
                             args=[str(BENCH / 'raw_probe.py'), '--executor', executor])], []
-    params = {'model_path': str(model), 'mode': 'concurrent'}
+    params = {'model_path': str(model), 'mode': 'concurrent', **DESCRIPTION}
     if executor == 'events':
         learner = group.start('learner', params, namespace=namespace,
                               executable=sys.executable,
                               args=[str(BENCH / 'events_learner.py')])
     else:
         learner = group.start('learner', params, namespace=namespace)
-    support = [group.start('evaluator', namespace=namespace),
+    support = [group.start('evaluator', DESCRIPTION, namespace=namespace),
                group.start('recorder', {'output': str(tmp / f'bag_{ns or "root"}')},
                            namespace=namespace)]
     return [learner], support
@@ -326,7 +329,7 @@ def main() -> int:
     parser.add_argument('--seconds', type=float, default=10.0, help='measured window')
     args = parser.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix='kdecomp_rates_model_'))
-    robot = load_robot('paper5')
+    robot = load_robot(ROBOT)
     decomp = make_decomposition('psom', robot.joint_names, robot.lower, robot.upper, 5)
     fit_offline(decomp, SimulatedArm(robot))
     save_model(tmp / 'model.npz', decomp)

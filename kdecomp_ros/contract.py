@@ -20,10 +20,10 @@ __all__ = [
     'KEY_TIME_OFFSET_ESTIMATED', 'KEY_TIME_OFFSET_LAST_MS', 'KEY_TIME_OFFSET_MS',
     'LEARNER_NODE', 'LEARNER_PREDICTED_POSE', 'LEARNER_SAMPLE_PREDICTION', 'LEARNER_STATUS',
     'LEVEL_NAMES', 'METRIC_KEYS', 'N_TEST', 'ONLINE_STATUS', 'PHASES', 'PHASE_IDLE',
-    'PHASE_OFFLINE', 'PHASE_ONLINE', 'PREDICTED_POSE', 'RECORDER_NODE', 'SAMPLE_PREDICTION',
-    'SAVE_MODEL', 'SIM_ARM_NODE', 'START_OFFLINE_PHASE', 'STATUS_LEARNER', 'STATUS_ONLINE',
-    'STATUS_TEST_SET', 'TEST_SET_STATUS', 'dropped_key', 'rejected_key', 'status_name',
-    'status_what',
+    'PHASE_OFFLINE', 'PHASE_ONLINE', 'PREDICTED_POSE', 'RECORDER_NODE', 'ROBOT_DESCRIPTION',
+    'SAMPLE_PREDICTION', 'SAVE_MODEL', 'SIM_ARM_NODE', 'START_OFFLINE_PHASE', 'STATUS_LEARNER',
+    'STATUS_ONLINE', 'STATUS_TEST_SET', 'TEST_SET_STATUS', 'dropped_key', 'rejected_key',
+    'status_name', 'status_what',
 ]
 
 # -- topics and services (relative names resolve in the node's namespace) -----------------
@@ -31,6 +31,7 @@ JOINT_STATES = 'joint_states'
 END_EFFECTOR_POSE = 'end_effector_pose'
 JOINT_COMMAND = 'joint_command'
 JOINT_TRAJECTORY = 'joint_trajectory'               # a joint_trajectory_controller's input
+ROBOT_DESCRIPTION = 'robot_description'             # URDF text (std_msgs/String), latched
 DIAGNOSTICS = '/diagnostics'
 PREDICTED_POSE = '~/predicted_pose'
 LEARNER_PREDICTED_POSE = 'learner/predicted_pose'   # PREDICTED_POSE seen from outside

@@ -46,6 +46,8 @@ TEST_SIZE = 200
 # ~5 s) with a pose of every joint state at its stamp, and a learner that takes such jumps.
 SIM_PARAMS = {'joint_state_rate_hz': 50.0, 'max_joint_velocity': 0.0, 'tracker_rate_hz': 0.0}
 JUMPING = {'max_joint_speed': [1e4]}
+# Started before sim_arm, the learner and evaluator get the robot it will publish by parameter.
+DESCRIPTION = {'robot_description': ROBOT.description}
 SETTLE_TIMEOUT = 2.0
 
 
@@ -78,13 +80,20 @@ def kill(group, handle) -> None:
     group.nodes.remove(handle)
 
 
-def wait_for_arm(client) -> None:
-    """Wait until sim_arm subscribes joint_command, plus a second for the learner to match."""
-    deadline = time.monotonic() + 20
-    while client.node.count_subscribers('joint_command') == 0:
-        assert time.monotonic() < deadline, 'sim_arm never subscribed joint_command'
+def wait_for_arm(client, sim) -> None:
+    """
+    Wait until the sim_arm process `sim` runs and the learner hears its joint states.
+
+    Not by counting joint_command subscribers: a SIGKILLed sim_arm's stays on the graph
+    until its DDS lease ends, and a restarted one can take seconds to start under load.
+    """
+    deadline = time.monotonic() + 60
+    while 'joints at' not in sim.log():             # its last startup line
+        assert time.monotonic() < deadline and sim.alive(), sim.log()
         time.sleep(0.1)
-    time.sleep(1.0)
+    before = int(learner_values(client)[contract.KEY_PREDICTIONS])
+    learner_values(client, lambda v: int(v[contract.KEY_PREDICTIONS]) > before, timeout=30)
+    time.sleep(0.5)                                 # and the poses, on their own topic
 
 
 def no_tracebacks(group) -> None:
@@ -131,13 +140,13 @@ def start_learner(graph, **params):
     """Start the learner of the module graph with its model file."""
     graph['learner'] = graph['group'].start(LEARNER, {
         'model_path': graph['model_path'], 'settle_timeout': SETTLE_TIMEOUT,
-        'diagnostics_period': 0.5, **JUMPING, **params})
+        'diagnostics_period': 0.5, **JUMPING, **DESCRIPTION, **params})
     return graph['learner']
 
 
 def test_evaluator_started_first_reports_stale_for_each_silent_oracle(graph):
     group, client = graph['group'], graph['client']
-    evaluator = group.start(EVALUATOR, {'period': 0.5, 'test_size': TEST_SIZE})
+    evaluator = group.start(EVALUATOR, {'period': 0.5, 'test_size': TEST_SIZE, **DESCRIPTION})
     both = client.wait_for_status(contract.TEST_SET_STATUS, timeout=40)
     assert both.level == both.STALE
     assert 'sim_arm/fk_query' in both.message and 'learner/fk_query' in both.message
@@ -155,7 +164,7 @@ def test_evaluator_started_first_reports_stale_for_each_silent_oracle(graph):
 
 def test_sim_arm_killed_mid_offline_phase_fails_cleanly_then_recovers(graph):
     group, client = graph['group'], graph['client']
-    wait_for_arm(client)
+    wait_for_arm(client, graph['sim'])
     future = client.call_async(Trigger, '/learner/start_offline_phase')
     learner_values(client, lambda v: v[contract.KEY_PHASE] == contract.PHASE_OFFLINE, timeout=10)
     time.sleep(1.0)
@@ -178,7 +187,7 @@ def test_sim_arm_killed_mid_offline_phase_fails_cleanly_then_recovers(graph):
                                    lambda s: s.level == s.STALE, timeout=10)
     assert 'sim_arm/fk_query' in stale.message
     graph['sim'] = group.start(SIM, SIM_PARAMS)
-    wait_for_arm(client)
+    wait_for_arm(client, graph['sim'])
     answer = client.call(Trigger, '/learner/start_offline_phase', timeout=120)
     assert answer.success, answer.message
     assert 'total 150' in answer.message

@@ -39,8 +39,9 @@ DELAY = 0.008
 # The workspace calibrated: +-0.6 rad around the middle of every joint range.
 MIDDLE = (ROBOT.lower + ROBOT.upper) / 2
 LOWER, UPPER = MIDDLE - 0.6, MIDDLE + 0.6
-JOINTS = {'joint_names': ROBOT.joint_names, 'joint_lower': LOWER.tolist(),
-          'joint_upper': UPPER.tolist()}
+# No sim_arm to publish the robot: the learner and evaluator get its description by parameter.
+JOINTS = {'robot_description': ROBOT.description, 'joint_names': ROBOT.joint_names,
+          'joint_lower': LOWER.tolist(), 'joint_upper': UPPER.tolist()}
 
 
 def mean_mm(status) -> float:

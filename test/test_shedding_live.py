@@ -49,7 +49,8 @@ def test_overload_is_shed_counted_and_latency_stays_bounded(tmp_path):
     status_name = contract.status_name(contract.LEARNER_NODE, contract.STATUS_LEARNER,
                                        f'/{NAMESPACE}')
     try:
-        learner = group.start('learner', {'model_path': str(tmp_path / 'model.npz')},
+        learner = group.start('learner', {'model_path': str(tmp_path / 'model.npz'),
+                                          'robot_description': robot.description},
                               namespace=f'/{NAMESPACE}')
         client.wait_for_status(status_name, timeout=60)
         driver = group.start('driver_load', executable=sys.executable, args=[

@@ -114,8 +114,10 @@ class CalibrationSession:
             raise ConfigError(f'parameter learning_rate: needs {self.decomp.d} values (one '
                               f'per chain) or none, got {len(rates)}')
 
-    def set_learning(self, mode: str, rates) -> None:
-        """Change mode and rates together, or raise ConfigError and change nothing."""
+    def set_learning(self, mode: Optional[str] = None, rates=None) -> None:
+        """Change mode and rates together (None: unchanged), or raise ConfigError (no change)."""
+        mode = self.config.mode if mode is None else mode
+        rates = self.config.learning_rate if rates is None else rates
         self.check_learning(mode, rates)
         self.config = replace(self.config, mode=mode, learning_rate=tuple(rates))
 

@@ -39,7 +39,7 @@ from ..calibration.validation import InvalidMessage, JointMap
 from ..core.arm import add_pose_noise
 from ..core.robot import load_robot
 from ..ros import qos
-from ..ros.conversions import pose_msgs_from_matrices, stamp_from_ns
+from ..ros.conversions import pose_stamped, stamp_from_ns
 from ..ros.fk_query import answer_msg, parse_query
 from ..ros.params import (as_bool, as_float, as_float_list, as_int, as_str, as_str_list,
                           declare_parameters, ParameterError, ParamSpec)
@@ -189,11 +189,8 @@ class OutsideRig(Node):
                     in_flight.append((due + delay_ns, due, T))
             while in_flight and in_flight[0][0] <= due:
                 delivery, capture, T = in_flight.popleft()
-                msg = PoseStamped(pose=pose_msgs_from_matrices(T[None])[0])
-                msg.header.frame_id = p['base_frame']
-                msg.header.stamp = stamp_from_ns(
-                    capture if p['tracker_stamp'] == 'capture' else delivery)
-                self.pose_pub.publish(msg)
+                stamp = capture if p['tracker_stamp'] == 'capture' else delivery
+                self.pose_pub.publish(pose_stamped(T, stamp, p['base_frame']))
 
     def _stray_loop(self, q: np.ndarray) -> None:
         period = 1.0 / self.params['stray_rate_hz']

@@ -1,16 +1,17 @@
 """
 learner: learns the forward kinematics from joint_states + end_effector_pose only.
 
-It knows joint names and ranges, never the DH parameters.  Its joints are taken by name
-from any joint_states message (others ignored); each pose is paired with the joints
-interpolated at its capture time and learned online in `mode` (Algorithm 3 or its N2-only
-/ N1-only restrictions, or not at all when `frozen`), its prediction before the update
-published on `~/sample_prediction`; joint states are answered on `~/predicted_pose` (when
-behind, the newest of a drained batch: ros/drain.py, calibration/shedding.py).
-`~/start_offline_phase` runs the learner type's offline recipe through a CommandedArm that
-commands `joint_command` or `joint_trajectory` (command_type) and waits for settled
-observations; online learning pauses meanwhile, and the new model replaces the old one
-only when the phase succeeds.  All of that is the ROS-free
+It knows joint names and ranges (from the robot description, ros/description.py: the
+session is built, and the node serves the graph, once it is known), never the DH parameters.
+Its joints are taken by name from any joint_states message (others ignored); each pose is
+paired with the joints interpolated at its capture time and learned online in `mode`
+(Algorithm 3 or its N2-only / N1-only restrictions, or not at all when `frozen`), its
+prediction before the update published on `~/sample_prediction`; joint states are answered
+on `~/predicted_pose` (when behind, the newest of a drained batch: ros/drain.py,
+calibration/shedding.py).  `~/start_offline_phase` runs the learner type's offline recipe
+through a CommandedArm that commands `joint_command` or `joint_trajectory` (command_type)
+and waits for settled observations; online learning pauses meanwhile, and the new model
+replaces the old one only when the phase succeeds.  All of that is the ROS-free
 calibration.session.CalibrationSession: this node converts messages and wires callbacks.
 """
 
@@ -26,6 +27,7 @@ from std_srvs.srv import Trigger
 
 from .. import contract
 from ..calibration.config import ConfigError, SessionConfig
+from ..calibration.description import CalibrationChain
 from ..calibration.offline_phase import ArmTimeout
 from ..calibration.session import CalibrationSession
 from ..calibration.validation import check_pose, InvalidMessage, JointMap, Rejections
@@ -33,7 +35,8 @@ from ..core.factory import LEARNER_TYPES
 from ..core.training import MODES
 from ..ros import qos
 from ..ros.commands import command_publisher, OFFLINE_SPECS
-from ..ros.conversions import pose_msgs_from_matrices, stamp_from_ns, stamp_ns
+from ..ros.conversions import pose_stamped, stamp_ns
+from ..ros.description import DescriptionFollower
 from ..ros.diagnostics import make_status, OK, WARN
 from ..ros.drain import drain, SHEDDING_SPECS
 from ..ros.fk_query import serve_fk_queries
@@ -60,8 +63,8 @@ SPECS = [
     ParamSpec('reference', [], 'Reference configuration of Algorithms 1-2, rad, one per '
               'joint; empty: the middle of every joint range.', as_float_list()),
     *joint_specs(),
-    ParamSpec('joint_range_margin', 0.1, 'Joint states further than this outside '
-              'joint_lower/joint_upper are refused (out_of_range), rad.', as_float(0.0)),
+    ParamSpec('joint_range_margin', 0.1, 'Joint states further than this outside the '
+              'calibration workspace are refused (out_of_range), rad.', as_float(0.0)),
     ParamSpec('model_path', '', 'Model file (.npz): loaded at start when it exists, written by '
               '~/save_model; empty: none.', as_str()),
     *stream_specs('joint_states / end_effector_pose pair', 'Expected frame_id of '
@@ -95,16 +98,23 @@ class Learner(Node):
     def __init__(self, **kwargs):
         super().__init__(contract.LEARNER_NODE, **kwargs)
         self.params = p = declare_parameters(self, SPECS)
-        self.joints = JointMap(p['joint_names'])
-        log = self.get_logger()
         self.rejections = Rejections()
+        self.session = None
+        on_set_parameters(self, SPECS, self._apply)
+        self.description = DescriptionFollower(self, p, p['learner_type'], self._start)
+
+    def _start(self, chain: CalibrationChain) -> None:
+        """Build the session for the chain of the robot description; then serve the graph."""
+        p, log = self.params, self.get_logger()
+        self.joints = JointMap(chain.joint_names)
         sample_pub, self.predicted_pub = (
             self.create_publisher(PoseStamped, topic, qos.SAMPLES)
             for topic in (contract.SAMPLE_PREDICTION, contract.PREDICTED_POSE))
         self.session = CalibrationSession(
-            SessionConfig.from_params(p), self.rejections, info=log.info, warn=log.warning,
+            SessionConfig.from_params(chain.joint_params(p)), self.rejections, info=log.info,
+            warn=log.warning,
             sample_prediction=lambda stamp, T: self._publish_pose(sample_pub, stamp, T))
-        command = command_publisher(self, p['joint_names'], p['command_type'],
+        command = command_publisher(self, chain.joint_names, p['command_type'],
                                     p['command_speed'])
         self._command = lambda target: command(target, self.session.last_q)
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
@@ -121,7 +131,6 @@ class Learner(Node):
         self.create_service(Trigger, contract.START_OFFLINE_PHASE, self._on_start_offline,
                             callback_group=ReentrantCallbackGroup())
         self.create_service(Trigger, contract.SAVE_MODEL, self._on_save)
-        on_set_parameters(self, SPECS, self._apply)
         self.create_timer(p['diagnostics_period'], self._publish_status)
         self.create_timer(_TICK_PERIOD, lambda: self.session.tick(self._now()))
         decomp = self.session.decomp
@@ -143,11 +152,8 @@ class Learner(Node):
             if q is not None:          # else another device's joints (a gripper, an arm)
                 batch.append((stamp_ns(m.header.stamp), q))
         listened = self.predicted_pub.get_subscription_count() > 0
-        self.session.on_joint_states(batch, self._now(),
-                                     self._publish_prediction if listened else None)
-
-    def _publish_prediction(self, stamp: int, T: np.ndarray) -> None:
-        self._publish_pose(self.predicted_pub, stamp, T[0])
+        self.session.on_joint_states(batch, self._now(), (lambda stamp, T: self._publish_pose(
+            self.predicted_pub, stamp, T[0])) if listened else None)
 
     def _pose_of(self, msg: PoseStamped, what: str):
         """Return the checked (4, 4) pose of msg, or None (counted) when it is refused."""
@@ -169,10 +175,7 @@ class Learner(Node):
 
     def _publish_pose(self, publisher, stamp: int, T: np.ndarray) -> None:
         """Publish the model pose T (4, 4) for the sample stamped `stamp` (ns)."""
-        out = PoseStamped(pose=pose_msgs_from_matrices(T[None])[0])
-        out.header.stamp = stamp_from_ns(stamp)
-        out.header.frame_id = self.params['base_frame']
-        publisher.publish(out)
+        publisher.publish(pose_stamped(T, stamp, self.params['base_frame']))
 
     async def _on_start_offline(self, request, response):
         """
@@ -214,10 +217,10 @@ class Learner(Node):
                                       f'{unreachable}', throttle_duration_sec=1.0)
 
     def _apply(self, changes):
-        config = self.session.config
+        if self.session is None:
+            return 'waiting for the robot description: nothing to change yet'
         try:
-            self.session.set_learning(changes.get('mode', config.mode),
-                                      changes.get('learning_rate', config.learning_rate))
+            self.session.set_learning(changes.get('mode'), changes.get('learning_rate'))
         except ConfigError as exc:
             return str(exc)
         self.params.update(changes)

@@ -10,7 +10,8 @@ late, stamped at capture or on arrival (`tracker_stamp`); frame `base_frame`.  `
 0 is the idealised set-up: a pose with every joint state, with its stamp.  The pose is the true
 kinematics, deformed by `tool_offset` / `encoder_offset` (settable at run time), plus the
 configured noise.  `~/fk_query` -> `~/fk_answer` answers the noise-free deformed kinematics at
-given joints: ground truth for the evaluator only.
+given joints: ground truth for the evaluator only.  The robot, undeformed, is published on
+`robot_description` (URDF).
 """
 
 from collections import deque
@@ -26,18 +27,20 @@ from trajectory_msgs.msg import JointTrajectory
 from ..calibration.validation import InvalidMessage, JointMap
 from ..core.arm import add_pose_noise
 from ..core.robot import load_robot
-from ..ros import qos
-from ..ros.conversions import pose_msgs_from_matrices, stamp_from_ns
+from ..ros import description, qos
+from ..ros.conversions import pose_stamped, stamp_from_ns
 from ..ros.fk_query import answer_msg, parse_query
 from ..ros.params import (as_float, as_float_list, as_int, as_str, as_str_list,
                           declare_parameters, on_set_parameters, ParameterError, ParamSpec)
 from ..ros.spin import run_node
+from ..ros.stream_params import link_specs
 
 __all__ = ['DelayedTracker', 'SPECS', 'SimArm', 'main']
 
 SPECS = [
-    ParamSpec('robot', 'paper5', 'Robot preset name (config/robots) or path to a robot YAML '
-              'file.', as_str()),
+    ParamSpec('robot', 'paper5', 'Robot: a preset name (config/robots), a DH robot YAML or '
+              'a URDF file.', as_str()),
+    *link_specs(),
     ParamSpec('joint_state_rate_hz', 500.0, 'joint_states published per second (the '
               "driver's rate).", as_float(0.0, 10000.0, low_open=True)),
     ParamSpec('tracker_rate_hz', 120.0, 'end_effector_pose frames captured per second; 0: one '
@@ -104,17 +107,15 @@ class SimArm(Node):
     def __init__(self, **kwargs):
         super().__init__('sim_arm', **kwargs)
         self.params = p = declare_parameters(self, SPECS)
-        try:
-            self.robot = load_robot(p['robot'])
-        except (ValueError, OSError) as exc:
-            raise ParameterError(f'parameter robot: {exc}') from None
+        # A RobotFileError (a UserInputError) names the file and what is wrong with it.
+        self.robot = load_robot(p['robot'], p['base_link'] or None, p['tip_link'] or None)
         clash = sorted(set(p['extra_joints']) & set(self.robot.joint_names))
         if clash:
             raise ParameterError(f'parameter extra_joints: {clash} are joints of the arm')
         self.joints = JointMap(self.robot.joint_names)
         self.true_robot = self._deformed(p['tool_offset'], p['encoder_offset'])
         self.rng = np.random.default_rng(p['seed'])
-        self.q = (self.robot.lower + self.robot.upper) / 2.0
+        self.q = np.nan_to_num((self.robot.lower + self.robot.upper) / 2.0)  # continuous: 0
         self.target = self.q.copy()
         self.rejected = {}
         self.tracker = DelayedTracker(p['tracker_rate_hz'], p['tracker_delay'],
@@ -128,10 +129,12 @@ class SimArm(Node):
         self.joint_pub = self.create_publisher(JointState, 'joint_states', qos.SAMPLES)
         self.pose_pub = self.create_publisher(PoseStamped, 'end_effector_pose', qos.SAMPLES)
         self.answer_pub = self.create_publisher(PoseArray, '~/fk_answer', qos.QUERY)
-        self.create_subscription(JointState, 'joint_command', self._on_command, qos.COMMAND)
+        self.create_subscription(JointState, 'joint_command', lambda msg: self._set_target(
+            'joint_command', msg.name, msg.position), qos.COMMAND)
         self.create_subscription(JointTrajectory, 'joint_trajectory', self._on_trajectory,
                                  qos.COMMAND)
         self.create_subscription(JointTrajectory, '~/fk_query', self._on_query, qos.QUERY)
+        self.description_pub = description.publish_description(self, self.robot.description)
         on_set_parameters(self, SPECS, self._apply)
         self.create_timer(self.dt, self._tick)
         tracker = (f'tracker {p["tracker_rate_hz"]:g} Hz, {p["tracker_delay"] * 1e3:g} ms late'
@@ -176,9 +179,6 @@ class SimArm(Node):
             return
         self.target = q
 
-    def _on_command(self, msg: JointState) -> None:
-        self._set_target('joint_command', msg.name, msg.position)
-
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         # The arm moves at max_joint_velocity: only where the trajectory ends matters.
         if not msg.points:
@@ -192,10 +192,7 @@ class SimArm(Node):
         return T[0]
 
     def _publish_pose(self, stamp_ns: int, T: np.ndarray) -> None:
-        pose = PoseStamped(pose=pose_msgs_from_matrices(T[None])[0])
-        pose.header.stamp = stamp_from_ns(stamp_ns)
-        pose.header.frame_id = self.params['base_frame']
-        self.pose_pub.publish(pose)
+        self.pose_pub.publish(pose_stamped(T, stamp_ns, self.params['base_frame']))
 
     def _joint_is_due(self, now: int) -> bool:
         """Tell whether the driver publishes on this tick (every tick when it sets the pace)."""

@@ -8,14 +8,14 @@ are re-exported here beside the builders that need the message classes.
 from typing import Sequence
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Pose
+from geometry_msgs.msg import Pose, PoseStamped
 import numpy as np
 
 from ..calibration.fields import pose_arrays, stamp_ns
 from ..core.se3 import matrix_from_pose, pose_from_matrix
 
 __all__ = ['matrices_from_poses', 'matrix_from_pose_msg', 'pose_arrays',
-           'pose_msgs_from_matrices', 'stamp_from_ns', 'stamp_ns']
+           'pose_msgs_from_matrices', 'pose_stamped', 'stamp_from_ns', 'stamp_ns']
 
 
 def stamp_from_ns(ns: int) -> Time:
@@ -41,6 +41,14 @@ def pose_msgs_from_matrices(T: np.ndarray) -> list:
          pose.orientation.w) = q.tolist()
         out.append(pose)
     return out
+
+
+def pose_stamped(T: np.ndarray, stamp: int, frame_id: str) -> PoseStamped:
+    """Return the transform T (4, 4) as a PoseStamped stamped `stamp` (ns) in `frame_id`."""
+    msg = PoseStamped(pose=pose_msgs_from_matrices(T[None])[0])
+    msg.header.stamp = stamp_from_ns(stamp)
+    msg.header.frame_id = frame_id
+    return msg
 
 
 def matrices_from_poses(poses: Sequence[Pose]) -> np.ndarray:
