@@ -82,7 +82,7 @@ def kill(group, handle) -> None:
 
 def wait_for_arm(client, sim) -> None:
     """
-    Wait until the sim_arm process `sim` runs and the learner hears its joint states.
+    Wait until the sim_arm process `sim` runs and the learner pairs its two streams.
 
     Not by counting joint_command subscribers: a SIGKILLed sim_arm's stays on the graph
     until its DDS lease ends, and a restarted one can take seconds to start under load.
@@ -91,9 +91,9 @@ def wait_for_arm(client, sim) -> None:
     while 'joints at' not in sim.log():             # its last startup line
         assert time.monotonic() < deadline and sim.alive(), sim.log()
         time.sleep(0.1)
-    before = int(learner_values(client)[contract.KEY_PREDICTIONS])
-    learner_values(client, lambda v: int(v[contract.KEY_PREDICTIONS]) > before, timeout=30)
-    time.sleep(0.5)                                 # and the poses, on their own topic
+    # Pairs, not predictions: predicted_pose is answered only while someone subscribes.
+    before = int(learner_values(client)[contract.KEY_PAIRS])
+    learner_values(client, lambda v: int(v[contract.KEY_PAIRS]) > before, timeout=30)
 
 
 def no_tracebacks(group) -> None:

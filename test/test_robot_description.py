@@ -30,7 +30,11 @@ from trajectory_msgs.msg import JointTrajectory
 
 from urdf_helpers import ARM, pinocchio_fk, WORKSPACE
 
-FAST_ARM = {'joint_state_rate_hz': 100.0, 'max_joint_velocity': 0.0}
+# About the description, not timing: an idealised arm that jumps to each target, with a pose
+# of every joint state at its stamp (test_real_streams.py has the real set-up), and a learner
+# that takes such jumps.
+FAST_ARM = {'joint_state_rate_hz': 100.0, 'max_joint_velocity': 0.0, 'tracker_rate_hz': 0.0}
+JUMPING = {'max_joint_speed': [1e4]}
 # A UR5 workspace inside its URDF limits (+-2 pi, the elbow +-pi), on every joint narrower.
 UR5_LOWER = [-1.0, -2.0, -1.5, -1.5, -1.0, -1.0]
 UR5_UPPER = [1.0, -0.5, 1.5, 0.5, 1.0, 1.0]
@@ -127,7 +131,7 @@ def test_learner_takes_its_joints_from_robot_description_and_learns_a_narrow_wor
     group, client = group
     workspace = {'joint_lower': UR5_LOWER, 'joint_upper': UR5_UPPER}
     learner = group.start('learner', {'learner_type': 'trig', 'grid': [3], 'mode': 'frozen',
-                                      **workspace})
+                                      **workspace, **JUMPING})
     evaluator = group.start('evaluator', {'period': 0.5, 'test_size': 500, **workspace})
     for handle in (learner, evaluator):        # no robot yet: they wait, and say so
         wait_for_log(handle, 'waiting for the robot description on /robot_description')
