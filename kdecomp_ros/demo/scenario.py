@@ -5,9 +5,10 @@ sim_arm (paper5 on its realistic defaults: joint_states 500 Hz, a tracker at 120
 on arrival 8 ms late, 3 % frames lost; small pose noise), learner (estimating the time
 offset), evaluator and recorder run as separate processes on a private ROS_DOMAIN_ID.  The
 scenario calls `learner/start_offline_phase` (Algorithms 1-2), lets the robot work (smooth
-trajectories, graph.motion), puts a 0.4 m tool
-on the arm and switches the learner to N2-only adaptation, then removes the tool, shifts
-every encoder by +10 deg and switches to concurrent learning (Algorithm 3).  It prints one
+trajectories, graph.motion) with the learner frozen until its time-offset estimate is
+confident, puts a 0.4 m tool on the arm and switches the learner to N2-only adaptation,
+then removes the tool, shifts every encoder by +10 deg and switches to concurrent learning
+(Algorithm 3).  It prints one
 progress line per second, stops every process, and turns the bag into plots and a report;
 the summary ends with the time offset the learner estimated.
 """
@@ -20,7 +21,7 @@ import signal
 import sys
 import threading
 import time
-from typing import Optional, TextIO
+from typing import Callable, Optional, TextIO
 
 from ..analysis.bag_data import read_bag
 from ..analysis.plots import plot_all
@@ -115,20 +116,27 @@ def _learned(client: GraphClient) -> int:
 
 
 def _work(client: GraphClient, group: ProcessGroup, robot, start: float,
-          rate: float, seconds: float, samples: int = 0) -> None:
+          rate: float, seconds: float, samples: int = 0,
+          until: Callable[[], bool] = lambda: False) -> None:
     """
     Command the next target of a smooth trajectory every tick (the robot's work).
 
     For `seconds`, or, with `samples`, until the learner reports that many more samples
-    learned (its 1 Hz status) or `seconds` have passed.
+    learned (its 1 Hz status), or until `until()` holds, or `seconds` have passed.
     """
     end = time.monotonic() + seconds
     target = _learned(client) + samples
-    while time.monotonic() < end and not (samples and _learned(client) >= target):
+    while (time.monotonic() < end and not (samples and _learned(client) >= target)
+           and not until()):
         group.check()
         client.command(robot.joint_names, smooth_configuration(
             robot.lower, robot.upper, time.monotonic() - start, frequency=(0.1, 0.25)))
         time.sleep(1.0 / rate)
+
+
+def _offset_estimated(client: GraphClient) -> bool:
+    status = client.latest(LEARNER_STATUS)
+    return status is not None and values_of(status).get(KEY_TIME_OFFSET_ESTIMATED) == 'True'
 
 
 def _set(client: GraphClient, node: str, values: dict) -> None:
@@ -159,7 +167,8 @@ def run_demo(out: Path, schedule: Schedule = FULL, domain_id: Optional[int] = No
         group.start('sim_arm', {'robot': ROBOT, 'position_noise_std': 1e-4,
                                 'orientation_noise_std': 2e-4, 'seed': 1})
         # A shared machine delays the streams: a target may take a while to settle.
-        group.start('learner', {'mode': 'concurrent', 'settle_timeout': 15.0})
+        # Frozen until the tool goes on: nothing is learned before the time offset is known.
+        group.start('learner', {'mode': 'frozen', 'settle_timeout': 15.0})
         group.start('evaluator', {'period': schedule.evaluator_period})
         group.start('recorder', {'output': str(bag.resolve()),
                                  'topics': ['joint_states', 'end_effector_pose', 'joint_command',
@@ -176,6 +185,9 @@ def run_demo(out: Path, schedule: Schedule = FULL, domain_id: Optional[int] = No
         stream.write(('\n' if progress.live else '') + f'offline phase: {message}\n')
         progress.stage = 'working, intact robot'
         _work(client, group, robot, start, schedule.rate_hz, schedule.baseline)
+        progress.stage = 'estimating the time offset'
+        _work(client, group, robot, start, schedule.rate_hz, schedule.stage_timeout,
+              until=lambda: _offset_estimated(client))
         progress.stage = 'tool 0.4 m, N2-only'
         # The learner switches first: samples of the deformed arm learned concurrently, even a
         # few, bend N1, which N2 alone can then never undo (Appendix B).
