@@ -4,13 +4,13 @@ The live recalibration scenario behind `kdecomp demo`.
 sim_arm (paper5 on its realistic defaults: joint_states 500 Hz, a tracker at 120 Hz stamped
 on arrival 8 ms late, 3 % frames lost; small pose noise), learner (estimating the time
 offset), evaluator and recorder run as separate processes on a private ROS_DOMAIN_ID.  The
-scenario calls `learner/start_offline_phase` (Algorithms 1-2), lets the robot work (smooth
-trajectories, graph.motion) with the learner frozen until its time-offset estimate is
-confident, puts a 0.4 m tool on the arm and switches the learner to N2-only adaptation,
-then removes the tool, shifts every encoder by +10 deg and switches to concurrent learning
-(Algorithm 3).  It prints one
-progress line per second, stops every process, and turns the bag into plots and a report;
-the summary ends with the time offset the learner estimated.
+scenario calls `learner/start_offline_phase` (Algorithms 1-2), lets the robot work (a new
+random target every 0.1 s, the arm moving to it at 8 rad/s) with the learner frozen until its
+time-offset estimate is confident, puts a 0.4 m tool on the arm and switches the learner to
+N2-only adaptation, then removes the tool, shifts every encoder by +10 deg and switches to
+concurrent learning (Algorithm 3).  It prints one progress line per second, stops every
+process, and turns the bag into plots and a report; the summary ends with the time offset
+the learner estimated.
 """
 
 from dataclasses import dataclass
@@ -23,13 +23,14 @@ import threading
 import time
 from typing import Callable, Optional, TextIO
 
+import numpy as np
+
 from ..analysis.bag_data import read_bag
 from ..analysis.plots import plot_all
 from ..analysis.report import format_table, segment_rows, write_report
 from ..contract import KEY_TIME_OFFSET_ESTIMATED, KEY_TIME_OFFSET_MS, LEARNER_STATUS
 from ..core.robot import load_robot
 from ..graph.client import GraphClient
-from ..graph.motion import smooth_configuration
 from ..graph.processes import allocate_domain_id, ProcessGroup
 from ..ros.diagnostics import level_name, values_of
 
@@ -38,6 +39,13 @@ __all__ = ['FULL', 'QUICK', 'Schedule', 'run_demo']
 ROBOT = 'paper5'
 TOOL = [0.4, 0.0, 0.0]
 ENCODER_SHIFT_DEG = 10.0
+# The robot's work: a new random target every SEGMENT s, which the arm moves to at SPEED
+# rad/s (continuous motion the pairing interpolates).  Fast and varied: on slow motion
+# (1 rad/s, a target a second) the online step adapts about 5x slower (kdecomp adapt
+# --motion trajectory: tool 0.4 m, n2_only, 1200 samples: 20 mm, against 7 mm here), the
+# issue "Online learning that survives real robot motion".
+SEGMENT = 0.1
+SPEED = 8.0
 
 
 @dataclass(frozen=True)
@@ -119,7 +127,7 @@ def _work(client: GraphClient, group: ProcessGroup, robot, start: float,
           rate: float, seconds: float, samples: int = 0,
           until: Callable[[], bool] = lambda: False) -> None:
     """
-    Command the next target of a smooth trajectory every tick (the robot's work).
+    Command the robot's work: a new random target every SEGMENT s, the arm moving to it.
 
     For `seconds`, or, with `samples`, until the learner reports that many more samples
     learned (its 1 Hz status), or until `until()` holds, or `seconds` have passed.
@@ -129,8 +137,9 @@ def _work(client: GraphClient, group: ProcessGroup, robot, start: float,
     while (time.monotonic() < end and not (samples and _learned(client) >= target)
            and not until()):
         group.check()
-        client.command(robot.joint_names, smooth_configuration(
-            robot.lower, robot.upper, time.monotonic() - start, frequency=(0.1, 0.25)))
+        segment = int((time.monotonic() - start) / SEGMENT)
+        client.command(robot.joint_names, robot.random_configurations(
+            1, np.random.default_rng(segment))[0])
         time.sleep(1.0 / rate)
 
 
@@ -164,7 +173,8 @@ def run_demo(out: Path, schedule: Schedule = FULL, domain_id: Optional[int] = No
     group = ProcessGroup(domain_id, out / 'logs')
     client = progress = None
     try:
-        group.start('sim_arm', {'robot': ROBOT, 'position_noise_std': 1e-4,
+        group.start('sim_arm', {'robot': ROBOT, 'max_joint_velocity': SPEED,
+                                'position_noise_std': 1e-4,
                                 'orientation_noise_std': 2e-4, 'seed': 1})
         # A shared machine delays the streams: a target may take a while to settle.
         # Frozen until the tool goes on: nothing is learned before the time offset is known.
