@@ -4,12 +4,13 @@ The live recalibration scenario behind `kdecomp demo`.
 sim_arm (paper5 on its realistic defaults: joint_states 500 Hz, a tracker at 120 Hz stamped
 on arrival 8 ms late, 3 % frames lost; small pose noise), learner (estimating the time
 offset), evaluator and recorder run as separate processes on a private ROS_DOMAIN_ID.  The
-scenario calls `learner/start_offline_phase` (Algorithms 1-2), lets the robot work (smooth
-trajectories, graph.motion), puts a 0.4 m tool
-on the arm and switches the learner to N2-only adaptation, then removes the tool, shifts
-every encoder by +10 deg and switches to concurrent learning (Algorithm 3).  It prints one
-progress line per second, stops every process, and turns the bag into plots and a report;
-the summary ends with the time offset the learner estimated.
+scenario calls `learner/start_offline_phase` (Algorithms 1-2), lets the robot work (a new
+random target every 0.1 s, the arm moving to it at 8 rad/s) with the learner frozen until its
+time-offset estimate is confident, puts a 0.4 m tool on the arm and switches the learner to
+N2-only adaptation, then removes the tool, shifts every encoder by +10 deg and switches to
+concurrent learning (Algorithm 3).  It prints one progress line per second, stops every
+process, and turns the bag into plots and a report; the summary ends with the time offset
+the learner estimated.
 """
 
 from dataclasses import dataclass
@@ -20,7 +21,9 @@ import signal
 import sys
 import threading
 import time
-from typing import Optional, TextIO
+from typing import Callable, Optional, TextIO
+
+import numpy as np
 
 from ..analysis.bag_data import read_bag
 from ..analysis.plots import plot_all
@@ -28,7 +31,6 @@ from ..analysis.report import format_table, segment_rows, write_report
 from ..contract import KEY_TIME_OFFSET_ESTIMATED, KEY_TIME_OFFSET_MS, LEARNER_STATUS
 from ..core.robot import load_robot
 from ..graph.client import GraphClient
-from ..graph.motion import smooth_configuration
 from ..graph.processes import allocate_domain_id, ProcessGroup
 from ..ros.diagnostics import level_name, values_of
 
@@ -37,6 +39,13 @@ __all__ = ['FULL', 'QUICK', 'Schedule', 'run_demo']
 ROBOT = 'paper5'
 TOOL = [0.4, 0.0, 0.0]
 ENCODER_SHIFT_DEG = 10.0
+# The robot's work: a new random target every SEGMENT s, which the arm moves to at SPEED
+# rad/s (continuous motion the pairing interpolates).  Fast and varied: on slow motion
+# (1 rad/s, a target a second) the online step adapts about 5x slower (kdecomp adapt
+# --motion trajectory: tool 0.4 m, n2_only, 1200 samples: 20 mm, against 7 mm here), the
+# issue "Online learning that survives real robot motion".
+SEGMENT = 0.1
+SPEED = 8.0
 
 
 @dataclass(frozen=True)
@@ -115,20 +124,28 @@ def _learned(client: GraphClient) -> int:
 
 
 def _work(client: GraphClient, group: ProcessGroup, robot, start: float,
-          rate: float, seconds: float, samples: int = 0) -> None:
+          rate: float, seconds: float, samples: int = 0,
+          until: Callable[[], bool] = lambda: False) -> None:
     """
-    Command the next target of a smooth trajectory every tick (the robot's work).
+    Command the robot's work: a new random target every SEGMENT s, the arm moving to it.
 
     For `seconds`, or, with `samples`, until the learner reports that many more samples
-    learned (its 1 Hz status) or `seconds` have passed.
+    learned (its 1 Hz status), or until `until()` holds, or `seconds` have passed.
     """
     end = time.monotonic() + seconds
     target = _learned(client) + samples
-    while time.monotonic() < end and not (samples and _learned(client) >= target):
+    while (time.monotonic() < end and not (samples and _learned(client) >= target)
+           and not until()):
         group.check()
-        client.command(robot.joint_names, smooth_configuration(
-            robot.lower, robot.upper, time.monotonic() - start, frequency=(0.1, 0.25)))
+        segment = int((time.monotonic() - start) / SEGMENT)
+        client.command(robot.joint_names, robot.random_configurations(
+            1, np.random.default_rng(segment))[0])
         time.sleep(1.0 / rate)
+
+
+def _offset_estimated(client: GraphClient) -> bool:
+    status = client.latest(LEARNER_STATUS)
+    return status is not None and values_of(status).get(KEY_TIME_OFFSET_ESTIMATED) == 'True'
 
 
 def _set(client: GraphClient, node: str, values: dict) -> None:
@@ -156,10 +173,12 @@ def run_demo(out: Path, schedule: Schedule = FULL, domain_id: Optional[int] = No
     group = ProcessGroup(domain_id, out / 'logs')
     client = progress = None
     try:
-        group.start('sim_arm', {'robot': ROBOT, 'position_noise_std': 1e-4,
+        group.start('sim_arm', {'robot': ROBOT, 'max_joint_velocity': SPEED,
+                                'position_noise_std': 1e-4,
                                 'orientation_noise_std': 2e-4, 'seed': 1})
         # A shared machine delays the streams: a target may take a while to settle.
-        group.start('learner', {'mode': 'concurrent', 'settle_timeout': 15.0})
+        # Frozen until the tool goes on: nothing is learned before the time offset is known.
+        group.start('learner', {'mode': 'frozen', 'settle_timeout': 15.0})
         group.start('evaluator', {'period': schedule.evaluator_period})
         group.start('recorder', {'output': str(bag.resolve()),
                                  'topics': ['joint_states', 'end_effector_pose', 'joint_command',
@@ -176,6 +195,9 @@ def run_demo(out: Path, schedule: Schedule = FULL, domain_id: Optional[int] = No
         stream.write(('\n' if progress.live else '') + f'offline phase: {message}\n')
         progress.stage = 'working, intact robot'
         _work(client, group, robot, start, schedule.rate_hz, schedule.baseline)
+        progress.stage = 'estimating the time offset'
+        _work(client, group, robot, start, schedule.rate_hz, schedule.stage_timeout,
+              until=lambda: _offset_estimated(client))
         progress.stage = 'tool 0.4 m, N2-only'
         # The learner switches first: samples of the deformed arm learned concurrently, even a
         # few, bend N1, which N2 alone can then never undo (Appendix B).
