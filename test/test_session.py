@@ -9,16 +9,19 @@ from kdecomp_ros.calibration.session import CalibrationSession
 from kdecomp_ros.calibration.validation import Rejections
 from kdecomp_ros.core.arm import SimulatedArm
 from kdecomp_ros.core.model_io import ModelFileError
+from kdecomp_ros.core.online import OnlineLearner
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.se3 import identity
-from kdecomp_ros.core.training import fit_offline, learn_sample
+from kdecomp_ros.core.training import fit_offline
 import numpy as np
 import pytest
 
 ROBOT = load_robot('paper5')
 MS = 1_000_000                      # ns
 TOOL = np.eye(4)
-TOOL[:3, 3] = [0.0, 0.0, 0.05]      # a deformation: 5 cm more tool
+# A deformation: 1 cm more tool, below the online guards' outlier floor (2 cm), so the
+# first pair is learned at once (a larger one is a shift, learned after a short run).
+TOOL[:3, 3] = [0.0, 0.0, 0.01]
 
 
 def make_config(**changes) -> SessionConfig:
@@ -48,9 +51,10 @@ class Feeder:
         self.pose(q, self.joint_state(q))
 
 
-def train(session: CalibrationSession) -> str:
+def train(session: CalibrationSession, stamp: int = 0) -> str:
     """Run the offline phase on the intact robot, the arm answering every command at once."""
     feeder = Feeder(session, np.eye(4))
+    feeder.stamp = stamp                # stamps go on after those the session has seen
     phase = session.begin_offline_phase(feeder.pair)
     assert session.phase == contract.PHASE_OFFLINE
     ok, message = session.end_offline_phase(phase.run())
@@ -134,7 +138,8 @@ def test_nothing_is_learned_before_training():
 
 
 def test_prediction_comes_before_learning_and_its_outputs_are_reused(model_file):
-    session = trained(model_file)
+    # n2_only: a Kalman step at the sample itself (concurrent replays other samples too).
+    session = trained(model_file, mode='n2_only')
     reference = trained(model_file).decomp
     q = ROBOT.random_configurations(1, np.random.default_rng(2))[0]
     calls = []
@@ -144,7 +149,7 @@ def test_prediction_comes_before_learning_and_its_outputs_are_reused(model_file)
     feeder.pair(q)
     assert calls == [1]                  # the prediction's outputs served the learning step
     np.testing.assert_allclose(feeder.published[0], reference.predict(q[None]), atol=1e-12)
-    learn_sample(reference, q, ROBOT.fk(q[None])[0] @ TOOL, 'concurrent')
+    OnlineLearner(reference).learn(q, ROBOT.fk(q[None])[0] @ TOOL, 'n2_only')
     np.testing.assert_allclose(session.fk(q[None]), reference.predict(q[None]), atol=1e-12)
 
 
@@ -156,7 +161,7 @@ def test_a_cached_prediction_is_not_reused_for_another_stamp(model_file):
     feeder.joint_state(q2)               # the cache now holds q2's outputs
     reference = trained(model_file).decomp
     feeder.pose(q1, first)
-    learn_sample(reference, q1, ROBOT.fk(q1[None])[0] @ TOOL, 'concurrent')
+    OnlineLearner(reference).learn(q1, ROBOT.fk(q1[None])[0] @ TOOL, 'concurrent')
     np.testing.assert_allclose(session.fk(q1[None]), reference.predict(q1[None]), atol=1e-12)
 
 
@@ -234,6 +239,35 @@ def test_rejections_and_status_counters(model_file):
     assert values[contract.KEY_PHASE] == contract.PHASE_ONLINE
     assert values[contract.KEY_CLOCK_JUMPS] == 0
     assert len(warned) == 3 and 'duplicate_stamp: 1 so far' in warned[0]
+
+
+@pytest.mark.parametrize('mode', ['n2_only', 'concurrent'])
+def test_a_refused_outlier_is_counted_in_the_status(model_file, mode):
+    session = trained(model_file, mode=mode)
+    feeder = Feeder(session, np.eye(4))
+    q = ROBOT.random_configurations(40, np.random.default_rng(7))
+    for qi in q[:-1]:
+        feeder.pair(qi)
+    glitch = np.eye(4)
+    glitch[:3, 3] = [0.3, 0.0, 0.0]         # one tracker glitch, 0.3 m off
+    before = session.fk(q[-1:])
+    feeder.tool = glitch
+    feeder.pair(q[-1])
+    np.testing.assert_array_equal(session.fk(q[-1:]), before)
+    values = session.status().values
+    assert values[contract.KEY_UPDATES_REFUSED] == 1
+    assert values[contract.KEY_SAMPLES_LEARNED] == len(q) - 1
+
+
+def test_an_offline_phase_restarts_the_online_guards(model_file):
+    session = trained(model_file, mode='n2_only')
+    feeder = Feeder(session, np.eye(4))
+    for qi in ROBOT.random_configurations(20, np.random.default_rng(8)):
+        feeder.pair(qi)
+    assert session.online.counters['updates'] == 20
+    train(session, feeder.stamp)
+    assert session.online.decomp is session.decomp
+    assert session.online.counters['updates'] == 0
 
 
 def test_a_clock_jump_is_counted_and_no_pair_straddles_it(model_file):

@@ -4,7 +4,8 @@ The calibration session: one decomposition learned from two streams, ROS-free.
 What the learner node does, without rclpy.  A session owns the decomposition (Section III)
 and its trained state, the phase (idle -> offline -> online, contract.PHASES) and the mode
 rules, the pairing of joint states with end-effector poses, online learning of every pair
-(Algorithm 3 or its restrictions, `learn_pair`), the offline phase (Algorithms 1-2) driving
+(core.online.OnlineLearner: Algorithm 3 or its restrictions made safe on trajectories,
+`learn_pair`), the offline phase (Algorithms 1-2) driving
 a `CommandedArm`, FK queries and IK on the model, model files with their compatibility
 checks, and the counters the status reports.  The node converts messages into arrays and
 stamps, hands them here, and publishes what comes back.
@@ -29,9 +30,10 @@ from .. import contract
 from ..core.decomposition import compose, Decomposition
 from ..core.ik import IKResult, solve_ik
 from ..core.model_io import load_model, ModelFileError, save_model
+from ..core.online import OnlineLearner
 from ..core.recipes import recipe_rng, train_offline
 from ..core.se3 import identity
-from ..core.training import learn_sample, MODES, OfflineReport
+from ..core.training import MODES, OfflineReport
 
 __all__ = ['CalibrationSession', 'OfflinePhase', 'SessionStatus']
 
@@ -81,7 +83,11 @@ class CalibrationSession:
         self.pairing = JointPosePairing(
             int(config.sync_tolerance * 1e9), int(config.max_future_stamp * 1e9),
             jump_ns=int(config.clock_jump_threshold * 1e9))
+        # Built once; reset whenever the model is replaced (an offline phase), so its
+        # covariance, residual history and replay memory describe the model it learns.
+        self.online = OnlineLearner(self.decomp) if self._learns_online() else None
         self.learned = 0
+        self.refused = 0                        # updates the online guards refused
         self.predictions = 0
         self.last_q: Optional[np.ndarray] = None
         self._version = 0                       # bumped whenever the model changes
@@ -220,8 +226,9 @@ class CalibrationSession:
         """
         Use one pair: an observation for a running offline phase, else one online step.
 
-        The one place a pair reaches the model (core.training.learn_sample); nothing is
-        learned while idle or frozen.
+        The one place a pair reaches the model (core.online.OnlineLearner); nothing is
+        learned while idle or frozen.  An update the learner's guards refuse (an outlier,
+        a non-finite result) is counted, not learned.
         """
         if self.offline is not None:
             self.offline.arm.offer(q, T)
@@ -232,9 +239,11 @@ class CalibrationSession:
         cached_stamp, version, outputs = self._prediction
         if cached_stamp != stamp or version != self._version:
             outputs = None
-        learn_sample(self.decomp, q, T, mode, self.config.rates(), outputs)
-        self._version += 1
-        self.learned += 1
+        if self.online.learn(q, T, mode, self.config.rates(), outputs):
+            self._version += 1
+            self.learned += 1
+        else:
+            self.refused += 1
 
     # -- offline phase -------------------------------------------------------------------
 
@@ -263,6 +272,7 @@ class CalibrationSession:
             return False, f'offline phase failed after {phase.arm.samples} observations: {error}'
 
         self.decomp = phase.decomp
+        self.online.reset(self.decomp)
         self.trained = True
         self._version += 1
         self.phase = contract.PHASE_ONLINE
@@ -285,6 +295,7 @@ class CalibrationSession:
                   contract.KEY_SAMPLES_LEARNED: self.learned,
                   contract.KEY_PREDICTIONS: self.predictions,
                   contract.KEY_SAMPLES_REJECTED: self.rejections.total,
+                  contract.KEY_UPDATES_REFUSED: self.refused,
                   contract.KEY_RATE_HZ: rate, contract.KEY_CLOCK_JUMPS: self.pairing.jumps}
         values.update(self.rejections.values())
         if not self.trained:
