@@ -2,11 +2,12 @@
 Soak and load of the live graph: whether the learner keeps up, stays fast, stays small.
 
 Part 1, soak (`--minutes`, default 10): sim_arm at `--rate` Hz (default 1000, paper5, arm
-wandering between random targets), a learner from a trained paper5 model learning online in
-mode concurrent, an evaluator every second.  Printed per minute: samples learned as a share
-of the joint states published in that minute, latency of `learner/predicted_pose` (receive
-time minus the joint state's stamp: transport + prediction + transport) p50/p99, the
-learner's RSS, error-level diagnostics; then RSS at start and end and the growth.
+moving at 1 rad/s to a new random target every 1.5 s, as a program drives it), a learner
+from a trained paper5 model learning online in mode concurrent, an evaluator every second.
+Printed per minute: samples learned as a share of the joint states published in that
+minute, latency of `learner/predicted_pose` (receive time minus the joint state's stamp:
+transport + prediction + transport) p50/p99, the learner's RSS, error-level diagnostics;
+then RSS at start and end and the growth.
 Part 2, load: 8 sim_arm + 8 learners in 8 namespaces on this machine, every arm at each of
 `--load-rates` Hz for `--load-seconds` s: the joint states published and the share the
 learners took in (answered on predicted_pose, which every learner does for each joint state
@@ -44,6 +45,8 @@ from sensor_msgs.msg import JointState
 
 ROBOT = load_robot('paper5')
 ERROR = DiagnosticStatus.ERROR[0]
+# A program's pace: a new random target every 1.5 s, the arms at 1 rad/s per joint.
+TARGET_PERIOD = 1.5
 
 
 def trained_model(path: Path) -> Path:
@@ -154,7 +157,7 @@ def soak(args, tmp: Path) -> dict:
         group.start('evaluator', {'period': 1.0, 'test_size': 1000})
         client = GraphClient(domain, 'soak_probe')
         probe = Probe(client)
-        stop_wander = wander(client, [''], 0.5)
+        stop_wander = wander(client, [''], TARGET_PERIOD)
         try:
             wait_learning(probe)
             proc = psutil.Process(learner.popen.pid)
@@ -218,7 +221,7 @@ def load(args, tmp: Path) -> list:
                                             namespace=ns))
             client = GraphClient(domain, 'load_probe')
             probes = [Probe(client, ns) for ns in namespaces]
-            stop_wander = wander(client, namespaces, 0.5)
+            stop_wander = wander(client, namespaces, TARGET_PERIOD)
             try:
                 for probe in probes:
                     wait_learning(probe, timeout=120, status=False)
