@@ -189,3 +189,22 @@ def test_reset_takes_a_new_model(paper5):
     assert online.counters['updates'] == 0
     q = paper5.random_configurations(1, np.random.default_rng(5))[0]
     assert online.learn(q, paper5.with_tool([0.01, 0, 0]).fk(q[None])[0], 'n2_only')
+
+
+def test_concurrent_refits_the_memory_jointly_every_few_samples(paper5):
+    # replay=0: no per-sample steps, so only the joint refit over the memory can learn.
+    deformed = paper5.with_encoder_offset(np.radians(1.0))
+    q = paper5.random_configurations(200, np.random.default_rng(7))
+    T = deformed.fk(q)
+
+    def error_after(refit_every):
+        decomp = _trained(paper5, 'trig')
+        online = OnlineLearner(decomp, replay=0, refit_every=refit_every)
+        for qi, Ti in zip(q, T):
+            online.learn(qi, Ti, 'concurrent')
+        return np.linalg.norm(decomp.predict(q)[:, :3, 3] - T[:, :3, 3], axis=1).mean()
+
+    start = np.linalg.norm(_trained(paper5, 'trig').predict(q)[:, :3, 3] - T[:, :3, 3],
+                           axis=1).mean()
+    assert error_after(0) == pytest.approx(start, rel=1e-6)
+    assert error_after(50) < 0.3 * start

@@ -24,6 +24,13 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
   joins a workspace-balanced replay memory (core.replay) and `replay` random cells of it
   are learned per sample.  Chains above 1000 weights (a single 5^5 PSOM) take this path too:
   the O(p^2) Kalman step is too slow for them.
+* Joint refit (concurrent): every `refit_every` samples the learning chains are refitted
+  together to the whole memory by alternating least squares with a ridge towards the
+  current weights (core.joint_refit): per-sample NLMS gives a cell the weight of the few
+  steps drawn while it is new, the refit all of its sample at once; the ridge keeps the
+  directions the memory does not excite.  paper5, encoders +5 deg, concurrent, noise,
+  10,000 trajectory samples: trig 2.74 -> 0.65 mm, PSOM 14.5 -> 11.1 mm (with 12 bins,
+  which leave a trajectory's samples in many more cells than 4 do).
 * Fixed gauge: concurrent learning can only determine N1 C^-1 and C N2 (Appendix A); after
   each concurrent step the constant C = N_j(reference) of every chain that is the identity
   at the reference in the decomposition's form is moved into its neighbour, so C cannot
@@ -48,6 +55,7 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 
 from .decomposition import compose, Decomposition
+from .joint_refit import refit_chains
 from .learner import flatten_poses
 from .replay import ReplayMemory
 from .se3 import invert
@@ -76,14 +84,18 @@ class OnlineLearner:
     (suspicious samples in a row that make a persistent shift), `gauge` (fix C in
     concurrent mode), `replay` (memory samples learned per concurrent sample),
     `replay_bins` (memory cells per joint), `replay_age` (samples a memory entry lives),
-    `stamp_periods` (timing error, in sample periods, that moving samples are weighted for).
+    `stamp_periods` (timing error, in sample periods, that moving samples are weighted for),
+    `refit_every` (concurrent samples between joint refits over the memory, 0: none),
+    `refit_ridge` (pull of a refit towards the current weights, in units of E|h|^2),
+    `refit_samples` (memory samples a refit uses at most: bounds its cost).
     """
 
     def __init__(self, decomp: Decomposition, prior_std: float = 0.1,
                  noise_std: float = 1e-3, memory: float = 2000.0,
                  outlier_factor: float = 8.0, outlier_floor: float = 0.02,
                  shift_run: int = 5, gauge: bool = True, replay: int = 3,
-                 replay_bins: int = 4, replay_age: int = 6000, stamp_periods: float = 1.0):
+                 replay_bins: int = 12, replay_age: int = 6000, stamp_periods: float = 1.0,
+                 refit_every: int = 25, refit_ridge: float = 1.0, refit_samples: int = 600):
         for name, value in (('prior_std', prior_std), ('noise_std', noise_std),
                             ('memory', memory)):
             if not (np.isfinite(value) and value > 0.0):
@@ -111,6 +123,15 @@ class OnlineLearner:
             raise ValueError(f'stamp_periods must be >= 0, got {stamp_periods}')
         self.stamp_periods = float(stamp_periods)
         self._replay_settings = (int(replay_bins), int(replay_age))
+        if int(refit_every) < 0:
+            raise ValueError(f'refit_every must be >= 0, got {refit_every}')
+        if not (np.isfinite(refit_ridge) and refit_ridge > 0.0):
+            raise ValueError(f'refit_ridge must be a finite number > 0, got {refit_ridge}')
+        self.refit_every = int(refit_every)
+        self.refit_ridge = float(refit_ridge)
+        if int(refit_samples) < 1:
+            raise ValueError(f'refit_samples must be >= 1, got {refit_samples}')
+        self.refit_samples = int(refit_samples)
         self.counters: Dict[str, int] = {}
         self.reset(decomp)
 
@@ -141,6 +162,7 @@ class OnlineLearner:
         self._fresh = True
         self._last = None
         self._constants: Dict[int, np.ndarray] = {}
+        self._since_refit = 0
         self.memory = ReplayMemory(self.decomp.lower, self.decomp.upper,
                                    *self._replay_settings)
         self.counters = {'updates': 0, 'updates_refused': 0, 'refused_outlier': 0,
@@ -277,9 +299,23 @@ class OnlineLearner:
                 self._set_weights(j, W)
             self.memory.undo_add()
             return False
+        self._since_refit += 1
+        if self.refit_every and self._since_refit >= self.refit_every:
+            self._since_refit = 0
+            self._refit(chains)
         if self.gauge:
             self._fix_gauge()
         return True
+
+    def _refit(self, chains: List[int]) -> None:
+        """Joint least squares of the learning chains over the memory (core.joint_refit)."""
+        q, T = self.memory.samples(self.refit_samples)
+        # Ridge refit_ridge * E|h|^2 on every weight (the basis scale differs between PSOM
+        # and trig); the prior variance per weight is prior_std^2 / E|h|^2.
+        ridge = [self.refit_ridge * self.prior_std ** 2 / self._prior[self._blocks[j]]
+                 for j in chains]
+        if len(q):
+            refit_chains(self.decomp, q, T, chains, ridge)
 
     def _fix_gauge(self) -> None:
         """Move C = N_j(reference) of each identity-at-reference chain into its neighbour."""

@@ -61,6 +61,15 @@ class ReplayMemory:
             del self._cells[key]
             self._keys.remove(key)
 
+    def samples(self, limit: int) -> Tuple[np.ndarray, np.ndarray]:
+        """Return up to `limit` random distinct samples not too old: q (M, n), T (M, 4, 4)."""
+        live = [v for v in self._cells.values() if self._step - v[2] <= self.max_age]
+        if len(live) > limit:
+            live = [live[i] for i in self._rng.choice(len(live), limit, replace=False)]
+        if not live:
+            return np.empty((0, len(self.lower))), np.empty((0, 4, 4))
+        return np.array([v[0] for v in live]), np.array([v[1] for v in live])
+
     def draw(self, count: int) -> List[Tuple[np.ndarray, np.ndarray]]:
         """Return up to `count` random stored samples, dropping the ones too old."""
         out = []
