@@ -18,7 +18,8 @@ __all__ = [
     'KEY_RATE_HZ', 'KEY_REJECTED',
     'KEY_SAMPLES_LEARNED', 'KEY_SAMPLES_REJECTED', 'KEY_STALE_POSES',
     'KEY_TIME_OFFSET_ESTIMATED', 'KEY_TIME_OFFSET_LAST_MS', 'KEY_TIME_OFFSET_MS',
-    'LEARNER_NODE', 'LEARNER_PREDICTED_POSE', 'LEARNER_SAMPLE_PREDICTION', 'LEARNER_STATUS',
+    'KEY_UPDATES_REFUSED', 'LEARNER_NODE', 'LEARNER_PREDICTED_POSE',
+    'LEARNER_SAMPLE_PREDICTION', 'LEARNER_STATUS',
     'LEVEL_NAMES', 'METRIC_KEYS', 'N_TEST', 'ONLINE_STATUS', 'PHASES', 'PHASE_IDLE',
     'PHASE_OFFLINE', 'PHASE_ONLINE', 'PREDICTED_POSE', 'RECORDER_NODE', 'ROBOT_DESCRIPTION',
     'SAMPLE_PREDICTION', 'SAVE_MODEL', 'SIM_ARM_NODE', 'START_OFFLINE_PHASE', 'STATUS_LEARNER',
@@ -82,6 +83,7 @@ KEY_RATE_HZ = 'rate_hz'
 KEY_CLOCK_JUMPS = 'clock_jumps'
 KEY_PREDICTIONS_SKIPPED = 'predictions_skipped'  # joint states shed (not the newest)
 KEY_POSES_SKIPPED = 'poses_skipped'          # pairs shed: the learner was behind
+KEY_UPDATES_REFUSED = 'updates_refused'   # pairs the online guards did not learn from
 KEY_PAIRS = 'pairs'                          # poses paired with interpolated joints
 KEY_POSES_DROPPED = 'poses_dropped'          # accepted poses never paired (all reasons)
 KEY_STALE_POSES = 'stale_poses'              # bit-identical poses while the joints moved

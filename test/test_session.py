@@ -9,16 +9,19 @@ from kdecomp_ros.calibration.session import CalibrationSession, LEARN_PER_BATCH
 from kdecomp_ros.calibration.validation import Rejections
 from kdecomp_ros.core.arm import SimulatedArm
 from kdecomp_ros.core.model_io import ModelFileError
+from kdecomp_ros.core.online import OnlineLearner
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.se3 import identity
-from kdecomp_ros.core.training import fit_offline, learn_sample
+from kdecomp_ros.core.training import fit_offline
 import numpy as np
 import pytest
 
 ROBOT = load_robot('paper5')
 MS = 1_000_000                      # ns
 TOOL = np.eye(4)
-TOOL[:3, 3] = [0.0, 0.0, 0.05]      # a deformation: 5 cm more tool
+# A deformation: 1 cm more tool, below the online guards' outlier floor (2 cm), so the
+# first pair is learned at once (a larger one is a shift, learned after a short run).
+TOOL[:3, 3] = [0.0, 0.0, 0.01]
 
 
 def make_config(**changes) -> SessionConfig:
@@ -55,9 +58,10 @@ class Feeder:
             self.pair(q)
 
 
-def train(session: CalibrationSession) -> str:
+def train(session: CalibrationSession, stamp: int = 0) -> str:
     """Run the offline phase on the intact robot, the arm at each target at once."""
     feeder = Feeder(session, np.eye(4))
+    feeder.stamp = stamp                # stamps go on after those the session has seen
     phase = session.begin_offline_phase(feeder.settle)
     assert session.phase == contract.PHASE_OFFLINE
     ok, message = session.end_offline_phase(phase.run())
@@ -154,7 +158,7 @@ def test_each_pair_is_predicted_before_it_is_learned(model_file):
     assert stamp == feeder.stamp                         # the pose's stamp
     np.testing.assert_allclose(T, reference.predict(q[None])[0], atol=1e-12)
     np.testing.assert_allclose(feeder.published[0], reference.predict(q[None]), atol=1e-12)
-    learn_sample(reference, q, ROBOT.fk(q[None])[0] @ TOOL, 'concurrent')
+    OnlineLearner(reference).learn(q, ROBOT.fk(q[None])[0] @ TOOL, 'concurrent')
     np.testing.assert_allclose(session.fk(q[None]), reference.predict(q[None]), atol=1e-12)
 
 
@@ -170,7 +174,7 @@ def test_a_pose_is_learned_at_the_joints_interpolated_at_its_capture(model_file)
     feeder.joint_state(q2, stamp=112 * MS)
     assert session.learned == 1
     q = q1 + (q2 - q1) * 0.5
-    learn_sample(reference, q, ROBOT.fk(q[None])[0] @ TOOL, 'concurrent')
+    OnlineLearner(reference).learn(q, ROBOT.fk(q[None])[0] @ TOOL, 'concurrent')
     np.testing.assert_allclose(session.fk(q[None]), reference.predict(q[None]), atol=1e-12)
 
 
@@ -295,6 +299,35 @@ def test_rejections_and_status_counters(model_file):
     assert rejections.summary() is None          # nothing new since
     feeder.joint_state(np.full(5, 2.0))
     assert rejections.summary().startswith('ignored 1 messages: out_of_range 1 (2 so far')
+
+
+@pytest.mark.parametrize('mode', ['n2_only', 'concurrent'])
+def test_a_refused_outlier_is_counted_in_the_status(model_file, mode):
+    session = trained(model_file, mode=mode)
+    feeder = Feeder(session, np.eye(4))
+    q = ROBOT.random_configurations(40, np.random.default_rng(7))
+    for qi in q[:-1]:
+        feeder.pair(qi)
+    glitch = np.eye(4)
+    glitch[:3, 3] = [0.3, 0.0, 0.0]         # one tracker glitch, 0.3 m off
+    before = session.fk(q[-1:])
+    feeder.tool = glitch
+    feeder.pair(q[-1])
+    np.testing.assert_array_equal(session.fk(q[-1:]), before)
+    values = session.status(feeder.stamp).values
+    assert values[contract.KEY_UPDATES_REFUSED] == 1
+    assert values[contract.KEY_SAMPLES_LEARNED] == len(q) - 1
+
+
+def test_an_offline_phase_restarts_the_online_guards(model_file):
+    session = trained(model_file, mode='n2_only')
+    feeder = Feeder(session, np.eye(4))
+    for qi in ROBOT.random_configurations(20, np.random.default_rng(8)):
+        feeder.pair(qi)
+    assert session.online.counters['updates'] == 20
+    train(session, feeder.stamp)
+    assert session.online.decomp is session.decomp
+    assert session.online.counters['updates'] == 0
 
 
 def test_a_clock_jump_is_counted_and_no_pair_straddles_it(model_file):

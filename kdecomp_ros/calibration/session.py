@@ -6,7 +6,8 @@ and its trained state, the phase (idle -> offline -> online, contract.PHASES) an
 rules, the pairing of joint states with end-effector poses by time (pairing.TimePairing:
 joints interpolated at each pose's capture time, the time offset estimated online by
 time_offset.TimeOffsetEstimator), the stale-tracker watch, online learning of every pair
-(Algorithm 3 or its restrictions, `learn_pair`), the offline phase (Algorithms 1-2)
+(core.online.OnlineLearner: Algorithm 3 or its restrictions made safe on trajectories,
+`learn_pair`), the offline phase (Algorithms 1-2)
 driving a `CommandedArm` from settled windows of both streams, FK queries and IK on the
 model, model files with their compatibility checks, and the counters the status reports.
 The node converts messages into arrays and stamps, hands them here, and publishes what
@@ -34,9 +35,10 @@ from .. import contract
 from ..core.decomposition import compose, Decomposition
 from ..core.ik import IKResult, solve_ik
 from ..core.model_io import load_model, ModelFileError, save_model
+from ..core.online import OnlineLearner
 from ..core.recipes import recipe_rng, train_offline
 from ..core.se3 import identity
-from ..core.training import learn_sample, MODES, OfflineReport
+from ..core.training import MODES, OfflineReport
 
 __all__ = ['CalibrationSession', 'OfflinePhase', 'SessionStatus']
 
@@ -95,7 +97,11 @@ class CalibrationSession:
         self.stale = StaleTracker(config.tracker_timeout)
         self._sample_prediction = sample_prediction
         self.throttle, self.waiting = config.shedding()
+        # Built once; reset whenever the model is replaced (an offline phase), so its
+        # covariance, residual history and replay memory describe the model it learns.
+        self.online = OnlineLearner(self.decomp) if self._learns_online() else None
         self.learned = 0
+        self.refused = 0                        # updates the online guards refused
         self.predictions = 0
         self.stale_poses = 0
         self.last_q: Optional[np.ndarray] = None
@@ -289,9 +295,10 @@ class CalibrationSession:
         The prediction (the model before the update, the pose's stamp) goes to
         `sample_prediction` for every pair while online, frozen included, so the online
         error is measured on exactly the pairs the learner sees.  This is the one place a
-        pair reaches the model (core.training.learn_sample); nothing is learned while idle,
+        pair reaches the model (core.online.OnlineLearner); nothing is learned while idle,
         during an offline phase (its observations are settled windows, not pairs) or
-        frozen.
+        frozen.  An update the learner's guards refuse (an outlier, a non-finite result)
+        is counted, not learned.
         """
         if self.offline is not None or self.phase != contract.PHASE_ONLINE:
             return
@@ -299,9 +306,11 @@ class CalibrationSession:
         self._sample_prediction(stamp, compose(outputs)[0])
         if self.config.mode == 'frozen':
             return
-        learn_sample(self.decomp, q, T, self.config.mode, self.config.rates(),
-                     [o[0] for o in outputs])
-        self.learned += 1
+        if self.online.learn(q, T, self.config.mode, self.config.rates(),
+                             [o[0] for o in outputs]):
+            self.learned += 1
+        else:
+            self.refused += 1
 
     def tick(self, now: int) -> None:
         """
@@ -358,6 +367,8 @@ class CalibrationSession:
             return False, f'offline phase failed after {phase.arm.samples} observations: {error}'
 
         self.decomp = phase.decomp
+        if self.online is not None:         # None: a learner type that learns offline only
+            self.online.reset(self.decomp)
         self.trained = True
         self.offset.clear()             # residuals against the old model say nothing now
         self.phase = contract.PHASE_ONLINE
@@ -383,6 +394,7 @@ class CalibrationSession:
                   contract.KEY_PREDICTIONS_SKIPPED: self.throttle.skipped,
                   contract.KEY_POSES_SKIPPED: self.waiting.skipped,
                   contract.KEY_SAMPLES_REJECTED: self.rejections.total,
+                  contract.KEY_UPDATES_REFUSED: self.refused,
                   contract.KEY_RATE_HZ: rate, contract.KEY_CLOCK_JUMPS: p.jumps,
                   contract.KEY_PAIRS: p.pairs,
                   contract.KEY_POSES_DROPPED: sum(p.dropped.values()),
