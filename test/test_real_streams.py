@@ -3,11 +3,8 @@ The learner on a real set-up's streams: an outside driver and tracker, not sim_a
 
 kdecomp_ros.graph.outside_rig stands in for a 6-DoF arm (puma560): joint_states at 500 Hz
 in the driver's own name order with a gripper joint among them, a best-effort tracker at
-120 Hz stamped on arrival, 8 ms after capture, 3 % of its frames lost.  The learner is told
-none of that timing (pose_time_offset 0).  The tracker is noise-free here: online learning
-of noisy poses degrades a model by itself (the issue "Online learning that survives real
-robot motion"), which would hide what step 3 measures; the offset estimate with 0.2 mm
-noise is measured without a graph (test_time_offset.py).  One graph, in order:
+120 Hz stamped on arrival, 8 ms after capture, 3 % of its frames lost, 0.2 mm noise.  The
+learner is told none of that timing (pose_time_offset 0).  One graph, in order:
 
 1. the offline phase (trig, grid 3, commanded by joint_trajectory) succeeds and the model
    is below 0.5 mm mean on the evaluator's test set;
@@ -15,7 +12,11 @@ noise is measured without a graph (test_time_offset.py).  One graph, in order:
    within 1 ms of the 8 ms delay, and the evaluator's online error pairs
    learner/sample_prediction with the poses;
 3. a second joint_states source (valid-looking states at one fixed configuration, 100 Hz)
-   while the learner learns online leaves the test-set error within 1.5x.
+   while the learner learns online leaves the test-set error within 1.5x.  The rates are
+   small (0.005): online learning of 0.2 mm noisy poses at the default rates degrades the
+   model by itself (the issue "Online learning that survives real robot motion"), which
+   would hide what is measured; at 0.005 a learned stray would still cost mm (without
+   the graph: 0.05 mm drift from noise alone, 4.6 mm with every fifth pair a stray).
 
 Timing assertions are loose (a loaded 2-core machine): only results are checked.
 """
@@ -82,8 +83,7 @@ def rig(tmp_path_factory):
     tmp = tmp_path_factory.mktemp('real_streams')
     group = ProcessGroup(allocate_domain_id(), tmp)
     group.start('outside_rig', {'robot': 'puma560', 'tracker_stamp': 'receive',
-                                'tracker_delay': DELAY, 'joint_speed': 1.5,
-                                'position_noise_std': 0.0}, module=RIG)
+                                'tracker_delay': DELAY, 'joint_speed': 1.5}, module=RIG)
     group.start('learner', {**JOINTS, 'learner_type': 'trig', 'grid': [3], 'mode': 'frozen',
                             'command_type': 'joint_trajectory', 'command_speed': 1.5,
                             'settle_timeout': 10.0})
@@ -118,10 +118,10 @@ def test_time_offset_is_estimated_on_a_moving_arm(rig):
         status = client.wait_for_status(
             contract.LEARNER_STATUS,
             lambda s: values_of(s).get(contract.KEY_TIME_OFFSET_ESTIMATED) == 'True',
-            timeout=120)
+            timeout=300)              # loose: a loaded machine drops pairs the fit needs
         offset = float(values_of(status)[contract.KEY_TIME_OFFSET_MS])
         online = client.wait_for_status(contract.ONLINE_STATUS, lambda s: s.level != s.STALE,
-                                        timeout=30, since=time.monotonic() + 3.0)
+                                        timeout=60, since=time.monotonic() + 3.0)
         print(f'time offset {offset:.3f} ms (tracker delay {DELAY * 1e3:g} ms); online '
               f'{mean_mm(online):.3f} mm over {values_of(online)[contract.N_TEST]} pairs')
         assert abs(offset - DELAY * 1e3) < 1.0
@@ -133,7 +133,8 @@ def test_time_offset_is_estimated_on_a_moving_arm(rig):
 def test_a_second_joint_states_source_is_harmless(rig):
     client, group = rig['client'], rig['group']
     before = test_error(client, time.monotonic())
-    results = client.set_parameters('/learner', {'mode': 'concurrent'})
+    results = client.set_parameters('/learner', {'mode': 'concurrent',
+                                                 'learning_rate': [0.005, 0.005]})
     assert results[0].successful, results[0].reason
     wander = Wander(client, seed=1)
     stray = group.start('stray', {'robot': 'puma560', 'stray_rate_hz': 100.0,
