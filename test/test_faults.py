@@ -45,7 +45,8 @@ TEST_SIZE = 200
 # About faults, not timing: an idealised arm that jumps to each target (an offline phase of
 # ~5 s) with a pose of every joint state at its stamp, and a learner that takes such jumps.
 SIM_PARAMS = {'joint_state_rate_hz': 50.0, 'max_joint_velocity': 0.0, 'tracker_rate_hz': 0.0}
-JUMPING = {'max_joint_speed': [1e4]}
+# (and a short settle_time: the idealised arm is exactly at each target at once)
+JUMPING = {'max_joint_speed': [1e4], 'settle_time': 0.05}
 SETTLE_TIMEOUT = 2.0
 
 

@@ -39,7 +39,8 @@ EVALUATOR = 'evaluator'
 # with a pose of every joint state at its stamp (test_real_streams.py has the real set-up),
 # and a learner that takes such jumps.
 FAST_ARM = {'joint_state_rate_hz': 100.0, 'max_joint_velocity': 0.0, 'tracker_rate_hz': 0.0}
-JUMPING = {'max_joint_speed': [1e4]}
+# (and a short settle_time: the idealised arm is exactly at each target at once)
+JUMPING = {'max_joint_speed': [1e4], 'settle_time': 0.05}
 
 
 def mean_mm(status) -> float:
