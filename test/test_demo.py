@@ -38,7 +38,7 @@ def test_bag_opens_with_both_readers(demo):
     assert len(bags) == 1
     counts = read_both(bags[0])
     for topic in ('/joint_states', '/end_effector_pose', '/joint_command',
-                  '/learner/sample_prediction', '/diagnostics', '/parameter_events'):
+                  '/learner/predicted_pose', '/diagnostics', '/parameter_events'):
         assert counts.get(topic, 0) > 0, topic
 
 

@@ -1,16 +1,12 @@
 """
 The live recalibration scenario behind `kdecomp demo`.
 
-sim_arm (paper5 on its realistic defaults: joint_states 500 Hz, a tracker at 120 Hz stamped
-on arrival 8 ms late, 3 % frames lost; small pose noise), learner (estimating the time
-offset), evaluator and recorder run as separate processes on a private ROS_DOMAIN_ID.  The
-scenario calls `learner/start_offline_phase` (Algorithms 1-2), lets the robot work (a new
-random target every 0.1 s, the arm moving to it at 8 rad/s) with the learner frozen until its
-time-offset estimate is confident, puts a 0.4 m tool on the arm and switches the learner to
-N2-only adaptation, then removes the tool, shifts every encoder by +10 deg and switches to
-concurrent learning (Algorithm 3).  It prints one progress line per second, stops every
-process, and turns the bag into plots and a report; the summary ends with the time offset
-the learner estimated.
+sim_arm (paper5, 100 Hz, small pose noise), learner, evaluator and recorder run as separate
+processes on a private ROS_DOMAIN_ID.  The scenario calls `learner/start_offline_phase`
+(Algorithms 1-2), lets the robot work (random joint targets, one per tick), puts a 0.4 m tool
+on the arm and switches the learner to N2-only adaptation, then removes the tool, shifts
+every encoder by +10 deg and switches to concurrent learning (Algorithm 3).  It prints one
+progress line per second, stops every process, and turns the bag into plots and a report.
 """
 
 from dataclasses import dataclass
@@ -21,14 +17,13 @@ import signal
 import sys
 import threading
 import time
-from typing import Callable, Optional, TextIO
+from typing import Optional, TextIO
 
 import numpy as np
 
 from ..analysis.bag_data import read_bag
 from ..analysis.plots import plot_all
 from ..analysis.report import format_table, segment_rows, write_report
-from ..contract import KEY_TIME_OFFSET_ESTIMATED, KEY_TIME_OFFSET_MS, LEARNER_STATUS
 from ..core.robot import load_robot
 from ..graph.client import GraphClient
 from ..graph.processes import allocate_domain_id, ProcessGroup
@@ -39,13 +34,6 @@ __all__ = ['FULL', 'QUICK', 'Schedule', 'run_demo']
 ROBOT = 'paper5'
 TOOL = [0.4, 0.0, 0.0]
 ENCODER_SHIFT_DEG = 10.0
-# The robot's work: a new random target every SEGMENT s, which the arm moves to at SPEED
-# rad/s (continuous motion the pairing interpolates).  Fast and varied: on slow motion
-# (1 rad/s, a target a second) the online step adapts about 5x slower (kdecomp adapt
-# --motion trajectory: tool 0.4 m, n2_only, 1200 samples: 20 mm, against 7 mm here), the
-# issue "Online learning that survives real robot motion".
-SEGMENT = 0.1
-SPEED = 8.0
 
 
 @dataclass(frozen=True)
@@ -123,29 +111,20 @@ def _learned(client: GraphClient) -> int:
     return int(values_of(status)['samples_learned']) if status else 0
 
 
-def _work(client: GraphClient, group: ProcessGroup, robot, start: float,
-          rate: float, seconds: float, samples: int = 0,
-          until: Callable[[], bool] = lambda: False) -> None:
+def _work(client: GraphClient, group: ProcessGroup, robot, rng: np.random.Generator,
+          rate: float, seconds: float, samples: int = 0) -> None:
     """
-    Command the robot's work: a new random target every SEGMENT s, the arm moving to it.
+    Command a new random configuration every tick (the robot's work).
 
     For `seconds`, or, with `samples`, until the learner reports that many more samples
-    learned (its 1 Hz status), or until `until()` holds, or `seconds` have passed.
+    learned (its 1 Hz status) or `seconds` have passed.
     """
     end = time.monotonic() + seconds
     target = _learned(client) + samples
-    while (time.monotonic() < end and not (samples and _learned(client) >= target)
-           and not until()):
+    while time.monotonic() < end and not (samples and _learned(client) >= target):
         group.check()
-        segment = int((time.monotonic() - start) / SEGMENT)
-        client.command(robot.joint_names, robot.random_configurations(
-            1, np.random.default_rng(segment))[0])
+        client.command(robot.joint_names, robot.random_configurations(1, rng)[0])
         time.sleep(1.0 / rate)
-
-
-def _offset_estimated(client: GraphClient) -> bool:
-    status = client.latest(LEARNER_STATUS)
-    return status is not None and values_of(status).get(KEY_TIME_OFFSET_ESTIMATED) == 'True'
 
 
 def _set(client: GraphClient, node: str, values: dict) -> None:
@@ -168,21 +147,24 @@ def run_demo(out: Path, schedule: Schedule = FULL, domain_id: Optional[int] = No
     bag = out / datetime.now().strftime('bag_%Y%m%d_%H%M%S')
     domain_id = domain_id if domain_id is not None else allocate_domain_id()
     robot = load_robot(ROBOT)
+    rng = np.random.default_rng(0)
     previous = signal.signal(signal.SIGTERM, _terminate)
     start = time.monotonic()
     group = ProcessGroup(domain_id, out / 'logs')
     client = progress = None
     try:
-        group.start('sim_arm', {'robot': ROBOT, 'max_joint_velocity': SPEED,
-                                'position_noise_std': 1e-4,
-                                'orientation_noise_std': 2e-4, 'seed': 1})
-        # A shared machine delays the streams: a target may take a while to settle.
-        # Frozen until the tool goes on: nothing is learned before the time offset is known.
-        group.start('learner', {'mode': 'frozen', 'settle_timeout': 15.0})
+        # Still the idealised arm (jumps to each target, a pose with every joint state): on
+        # the realistic streams the online step does not adapt in time (docs/REAL_ROBOT.md).
+        group.start('sim_arm', {'robot': ROBOT, 'joint_state_rate_hz': schedule.rate_hz,
+                                'max_joint_velocity': 0.0, 'position_noise_std': 1e-4,
+                                'orientation_noise_std': 2e-4, 'seed': 1,
+                                'tracker_rate_hz': 0.0})
+        group.start('learner', {'mode': 'concurrent', 'max_joint_speed': [1e4],
+                                'settle_time': 0.05})
         group.start('evaluator', {'period': schedule.evaluator_period})
         group.start('recorder', {'output': str(bag.resolve()),
                                  'topics': ['joint_states', 'end_effector_pose', 'joint_command',
-                                            'learner/sample_prediction', '/diagnostics',
+                                            'learner/predicted_pose', '/diagnostics',
                                             '/parameter_events']})
         client = GraphClient(domain_id)
         progress = _Progress(client, stream, start)
@@ -194,26 +176,22 @@ def run_demo(out: Path, schedule: Schedule = FULL, domain_id: Optional[int] = No
             raise RuntimeError(f'offline phase failed: {message}')
         stream.write(('\n' if progress.live else '') + f'offline phase: {message}\n')
         progress.stage = 'working, intact robot'
-        _work(client, group, robot, start, schedule.rate_hz, schedule.baseline)
-        progress.stage = 'estimating the time offset'
-        _work(client, group, robot, start, schedule.rate_hz, schedule.stage_timeout,
-              until=lambda: _offset_estimated(client))
+        _work(client, group, robot, rng, schedule.rate_hz, schedule.baseline)
         progress.stage = 'tool 0.4 m, N2-only'
         # The learner switches first: samples of the deformed arm learned concurrently, even a
         # few, bend N1, which N2 alone can then never undo (Appendix B).
         _set(client, 'learner', {'mode': 'n2_only'})
         _set(client, 'sim_arm', {'tool_offset': TOOL})
-        _work(client, group, robot, start, schedule.rate_hz, schedule.stage_timeout,
+        _work(client, group, robot, rng, schedule.rate_hz, schedule.stage_timeout,
               schedule.tool)
         progress.stage = 'encoders +10 deg, concurrent'
         _set(client, 'learner', {'mode': 'concurrent'})
         _set(client, 'sim_arm', {'tool_offset': [0.0, 0.0, 0.0],
                                  'encoder_offset': [math.radians(ENCODER_SHIFT_DEG)] * robot.n})
-        _work(client, group, robot, start, schedule.rate_hz, schedule.stage_timeout,
+        _work(client, group, robot, rng, schedule.rate_hz, schedule.stage_timeout,
               schedule.encoder)
         # Let the evaluator report the final state before the graph stops.
         time.sleep(2.0 * schedule.evaluator_period)
-        offset = values_of(client.wait_for_status(LEARNER_STATUS, timeout=10))
     finally:
         if progress:
             progress.stop()
@@ -227,8 +205,5 @@ def run_demo(out: Path, schedule: Schedule = FULL, domain_id: Optional[int] = No
     report = write_report(data, plots, out)
     stream.write(f'\nSummary (from {bag.name}, {time.monotonic() - start:.0f} s):\n')
     stream.write(format_table(segment_rows(data), markdown=False) + '\n')
-    stream.write(f'time offset {float(offset[KEY_TIME_OFFSET_MS]):.2f} ms ('
-                 + ('estimated' if offset[KEY_TIME_OFFSET_ESTIMATED] == 'True'
-                    else 'not yet estimated: the starting value') + ')\n')
     stream.write(f'\nwrote {report}, {", ".join(p.name for p in plots)} and the bag {bag}\n')
     return bag
