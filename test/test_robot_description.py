@@ -34,7 +34,7 @@ from urdf_helpers import ARM, pinocchio_fk, WORKSPACE
 # of every joint state at its stamp (test_real_streams.py has the real set-up), and a learner
 # that takes such jumps.
 FAST_ARM = {'joint_state_rate_hz': 100.0, 'max_joint_velocity': 0.0, 'tracker_rate_hz': 0.0}
-JUMPING = {'max_joint_speed': [1e4]}
+JUMPING = {'max_joint_speed': [1e4], 'settle_time': 0.05}
 # A UR5 workspace inside its URDF limits (+-2 pi, the elbow +-pi), on every joint narrower.
 UR5_LOWER = [-1.0, -2.0, -1.5, -1.5, -1.0, -1.0]
 UR5_UPPER = [1.0, -0.5, 1.5, 0.5, 1.0, 1.0]
