@@ -8,6 +8,7 @@ file that is always complete, a bag that is readable up to the last flush, a lea
 keeps learning after a clock restart.  docs/RELIABILITY.md tabulates the outcomes.
 """
 
+import re
 import signal
 import subprocess
 import sys
@@ -41,7 +42,13 @@ EVALUATOR = 'evaluator'
 RECORDER = 'recorder'
 ROBOT = load_robot('paper5')
 TEST_SIZE = 200
-SIM_PARAMS = {'joint_state_rate_hz': 50.0, 'max_joint_velocity': 0.0}   # an offline phase of ~5 s
+# About faults, not timing: an idealised arm that jumps to each target (an offline phase of
+# ~5 s) with a pose of every joint state at its stamp, and a learner that takes such jumps.
+SIM_PARAMS = {'joint_state_rate_hz': 50.0, 'max_joint_velocity': 0.0, 'tracker_rate_hz': 0.0}
+# (and a short settle_time: the idealised arm is exactly at each target at once)
+JUMPING = {'max_joint_speed': [1e4], 'settle_time': 0.05}
+# Started before sim_arm, the learner and evaluator get the robot it will publish by parameter.
+DESCRIPTION = {'robot_description': ROBOT.description}
 SETTLE_TIMEOUT = 2.0
 
 
@@ -74,13 +81,20 @@ def kill(group, handle) -> None:
     group.nodes.remove(handle)
 
 
-def wait_for_arm(client) -> None:
-    """Wait until sim_arm subscribes joint_command, plus a second for the learner to match."""
-    deadline = time.monotonic() + 20
-    while client.node.count_subscribers('joint_command') == 0:
-        assert time.monotonic() < deadline, 'sim_arm never subscribed joint_command'
+def wait_for_arm(client, sim) -> None:
+    """
+    Wait until the sim_arm process `sim` runs and the learner pairs its two streams.
+
+    Not by counting joint_command subscribers: a SIGKILLed sim_arm's stays on the graph
+    until its DDS lease ends, and a restarted one can take seconds to start under load.
+    """
+    deadline = time.monotonic() + 60
+    while 'joints at' not in sim.log():             # its last startup line
+        assert time.monotonic() < deadline and sim.alive(), sim.log()
         time.sleep(0.1)
-    time.sleep(1.0)
+    # Pairs, not predictions: predicted_pose is answered only while someone subscribes.
+    before = int(learner_values(client)[contract.KEY_PAIRS])
+    learner_values(client, lambda v: int(v[contract.KEY_PAIRS]) > before, timeout=30)
 
 
 def no_tracebacks(group) -> None:
@@ -127,13 +141,13 @@ def start_learner(graph, **params):
     """Start the learner of the module graph with its model file."""
     graph['learner'] = graph['group'].start(LEARNER, {
         'model_path': graph['model_path'], 'settle_timeout': SETTLE_TIMEOUT,
-        'diagnostics_period': 0.5, **params})
+        'diagnostics_period': 0.5, **JUMPING, **DESCRIPTION, **params})
     return graph['learner']
 
 
 def test_evaluator_started_first_reports_stale_for_each_silent_oracle(graph):
     group, client = graph['group'], graph['client']
-    evaluator = group.start(EVALUATOR, {'period': 0.5, 'test_size': TEST_SIZE})
+    evaluator = group.start(EVALUATOR, {'period': 0.5, 'test_size': TEST_SIZE, **DESCRIPTION})
     both = client.wait_for_status(contract.TEST_SET_STATUS, timeout=40)
     assert both.level == both.STALE
     assert 'sim_arm/fk_query' in both.message and 'learner/fk_query' in both.message
@@ -151,7 +165,7 @@ def test_evaluator_started_first_reports_stale_for_each_silent_oracle(graph):
 
 def test_sim_arm_killed_mid_offline_phase_fails_cleanly_then_recovers(graph):
     group, client = graph['group'], graph['client']
-    wait_for_arm(client)
+    wait_for_arm(client, graph['sim'])
     future = client.call_async(Trigger, '/learner/start_offline_phase')
     learner_values(client, lambda v: v[contract.KEY_PHASE] == contract.PHASE_OFFLINE, timeout=10)
     time.sleep(1.0)
@@ -165,7 +179,8 @@ def test_sim_arm_killed_mid_offline_phase_fails_cleanly_then_recovers(graph):
     assert not answer.success
     assert 'offline phase failed' in answer.message
     # Killed between targets or mid-move: either way the reason names the silent streams.
-    assert 'no synchronised joint_states/end_effector_pose pair' in answer.message
+    assert re.search('no joint_states arrived|stopped publishing joint_states',
+                     answer.message)
     assert 'after 0 observations' not in answer.message           # it was mid-phase
     values = learner_values(client, lambda v: v[contract.KEY_PHASE] != contract.PHASE_OFFLINE)
     assert values[contract.KEY_PHASE] == contract.PHASE_IDLE      # the untrained model is kept
@@ -173,7 +188,7 @@ def test_sim_arm_killed_mid_offline_phase_fails_cleanly_then_recovers(graph):
                                    lambda s: s.level == s.STALE, timeout=10)
     assert 'sim_arm/fk_query' in stale.message
     graph['sim'] = group.start(SIM, SIM_PARAMS)
-    wait_for_arm(client)
+    wait_for_arm(client, graph['sim'])
     answer = client.call(Trigger, '/learner/start_offline_phase', timeout=120)
     assert answer.success, answer.message
     assert 'total 150' in answer.message
@@ -332,7 +347,7 @@ def sim_time_graph(tmp_path):
     timer = client.node.create_timer(0.005, tick)
     group.start(SIM, {**SIM_PARAMS, 'joint_state_rate_hz': 100.0, 'use_sim_time': True})
     group.start(LEARNER, {'model_path': str(tmp_path / 'model.npz'), 'use_sim_time': True,
-                          'diagnostics_period': 0.5})
+                          'diagnostics_period': 0.5, **JUMPING})
     wander = Wander(client, period=0.05)
     yield group, client, clock, tmp_path
     wander.stop()

@@ -35,7 +35,14 @@ from std_srvs.srv import Trigger
 SIM = 'sim_arm'
 LEARNER = 'learner'
 EVALUATOR = 'evaluator'
-FAST_ARM = {'joint_state_rate_hz': 100.0, 'max_joint_velocity': 0.0}
+# These tests are about learning, not timing: an idealised arm that jumps to each target,
+# with a pose of every joint state at its stamp (test_real_streams.py has the real set-up),
+# and a learner that takes such jumps.
+FAST_ARM = {'joint_state_rate_hz': 100.0, 'max_joint_velocity': 0.0, 'tracker_rate_hz': 0.0}
+# (and a short settle_time: the idealised arm is exactly at each target at once)
+JUMPING = {'max_joint_speed': [1e4], 'settle_time': 0.05}
+# For a learner or evaluator without sim_arm: what sim_arm would publish on robot_description.
+PAPER5 = {'robot_description': load_robot('paper5').description}
 
 
 def mean_mm(status) -> float:
@@ -56,7 +63,7 @@ def graph(tmp_path_factory):
     group = ProcessGroup(allocate_domain_id(), tmp)
     model_path = str(tmp / 'model.npz')
     group.start(SIM, FAST_ARM)
-    learner = group.start(LEARNER, {'model_path': model_path})
+    learner = group.start(LEARNER, {'model_path': model_path, **JUMPING})
     group.start(EVALUATOR, {'period': 0.5})
     client = GraphClient(group.domain_id)
     state = {'group': group, 'client': client, 'learner': learner, 'model_path': model_path}
@@ -87,6 +94,9 @@ def test_offline_phase_reaches_half_a_millimetre(graph):
     assert answer.success, answer.message
     # paper5 in 3 + 2 joints, grid 5: 125 + 25 poses; the reference is a grid node.
     assert 'samples per chain [125, 25]' in answer.message and 'total 150' in answer.message
+    # The round in flight at the swap may still carry the untrained model's answer: the next
+    # round is asked after the swap.
+    client.wait_for_status(contract.TEST_SET_STATUS, lambda s: s.level != s.STALE, timeout=10)
     status = client.wait_for_status(contract.TEST_SET_STATUS,
                                     lambda s: s.level != s.STALE, timeout=10)
     print('after offline phase:', status_values(status), answer.message)
@@ -113,7 +123,7 @@ def test_restarted_learner_with_saved_model_has_the_same_error(graph):
                                    timeout=10)
     assert 'learner/fk_query' in stale.message
     graph['learner'] = group.start(LEARNER, {'model_path': graph['model_path'],
-                                             'mode': 'frozen'})
+                                             'mode': 'frozen', **JUMPING})
     status = client.wait_for_status(contract.TEST_SET_STATUS, lambda s: s.level != s.STALE,
                                     timeout=40)
     print('before restart', before, 'after', mean_mm(status))
@@ -226,12 +236,13 @@ def test_startup_failures_exit_non_zero(tmp_path):
     cases = [(SIM, {'joint_state_rate_hz': -1.0}, 'joint_state_rate_hz'),
              (SIM, {'robot': 'no_such_robot'}, 'robot'),
              (LEARNER, {'mode': 'sideways'}, 'mode'),
-             (LEARNER, {'learner_type': 'gmm'}, 'offline only'),
-             (LEARNER, {'model_path': str(torn)}, 'torn.npz'),
-             (LEARNER, {'model_path': str(other)}, 'does not match'),
-             (LEARNER, {'model_path': str(alien)}, 'not a kdecomp_ros model'),
+             (LEARNER, {**PAPER5, 'learner_type': 'gmm'}, 'offline only'),
+             (LEARNER, {**PAPER5, 'model_path': str(torn)}, 'torn.npz'),
+             (LEARNER, {**PAPER5, 'model_path': str(other)}, 'does not match'),
+             (LEARNER, {**PAPER5, 'model_path': str(alien)}, 'not a kdecomp_ros model'),
              (EVALUATOR, {'test_size': 0}, 'test_size'),
-             (EVALUATOR, {'test_set_bag': str(tmp_path / 'missing_bag')}, 'missing_bag')]
+             (EVALUATOR, {**PAPER5, 'test_set_bag': str(tmp_path / 'missing_bag')},
+              'missing_bag')]
     handles = [(group.start(exe, params), why) for exe, params, why in cases]
     try:
         for handle, why in handles:
@@ -254,8 +265,10 @@ def test_test_set_from_a_recorded_bag(tmp_path):
     group = ProcessGroup(allocate_domain_id(), tmp_path)
     client = None
     try:
-        group.start(LEARNER, {'model_path': str(tmp_path / 'model.npz'), 'mode': 'frozen'})
-        group.start(EVALUATOR, {'period': 0.5, 'test_set_bag': str(bag)})
+        group.start(LEARNER, {**PAPER5, 'model_path': str(tmp_path / 'model.npz'),
+                              'mode': 'frozen'})
+        # The bag holds unrelated configurations, not a trajectory: no joint speed limit.
+        group.start(EVALUATOR, {**PAPER5, 'period': 0.5, 'test_set_bag': str(bag), **JUMPING})
         client = GraphClient(group.domain_id)
         status = client.wait_for_status(contract.TEST_SET_STATUS, lambda s: s.level != s.STALE,
                                         timeout=40)

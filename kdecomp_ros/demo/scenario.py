@@ -153,10 +153,14 @@ def run_demo(out: Path, schedule: Schedule = FULL, domain_id: Optional[int] = No
     group = ProcessGroup(domain_id, out / 'logs')
     client = progress = None
     try:
+        # Still the idealised arm (jumps to each target, a pose with every joint state): on
+        # the realistic streams the online step does not adapt in time (docs/REAL_ROBOT.md).
         group.start('sim_arm', {'robot': ROBOT, 'joint_state_rate_hz': schedule.rate_hz,
                                 'max_joint_velocity': 0.0, 'position_noise_std': 1e-4,
-                                'orientation_noise_std': 2e-4, 'seed': 1})
-        group.start('learner', {'mode': 'concurrent'})
+                                'orientation_noise_std': 2e-4, 'seed': 1,
+                                'tracker_rate_hz': 0.0})
+        group.start('learner', {'mode': 'concurrent', 'max_joint_speed': [1e4],
+                                'settle_time': 0.05})
         group.start('evaluator', {'period': schedule.evaluator_period})
         group.start('recorder', {'output': str(bag.resolve()),
                                  'topics': ['joint_states', 'end_effector_pose', 'joint_command',

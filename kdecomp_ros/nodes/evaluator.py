@@ -6,9 +6,13 @@ Every `period` seconds it sends the same test configurations to `ground_truth_qu
 `<node name>: test set` on /diagnostics with the errors of the model's answer against the
 ground truth (core.metrics).  A round whose answers are not both in by the next tick is
 reported STALE.  With `test_set_bag`, test configurations and ground truth come from a
-recorded bag and only the model is asked.  It also pairs `learner/predicted_pose` with
-`end_effector_pose` by stamp and reports the prequential error over the last
-`online_window` pairs as `<node name>: online`.
+recorded bag (paired by time, as the learner pairs them) and only the model is asked.  It
+also pairs `learner/sample_prediction` (the learner's prediction of each pair it uses,
+before learning it, with the pose's stamp) with `end_effector_pose` by equal stamps and
+reports the prequential error over the last `online_window` pairs as `<node name>:
+online`.  The joints and the workspace the test set is drawn from come from the robot
+description (ros/description.py); the test set is built, and the evaluation starts, once it
+is known.
 """
 
 from collections import deque
@@ -22,11 +26,14 @@ from trajectory_msgs.msg import JointTrajectory
 
 from .. import contract
 from ..calibration.bag_test_set import read_test_set
+from ..calibration.config import pairing_config
+from ..calibration.description import CalibrationChain
 from ..calibration.stamp_sync import StampSync
 from ..calibration.validation import check_pose, InvalidMessage, Rejections
 from ..core.metrics import summarize
 from ..ros import qos
 from ..ros.conversions import matrices_from_poses, stamp_from_ns, stamp_ns
+from ..ros.description import DescriptionFollower
 from ..ros.diagnostics import error_level, level_name, make_status, STALE
 from ..ros.fk_query import answer_topic, query_msg
 from ..ros.params import as_float, as_int, as_str, declare_parameters, ParameterError, ParamSpec
@@ -58,12 +65,12 @@ SPECS = [
               as_float(0.0)),
     ParamSpec('error_deg', 5.0, 'Mean orientation error from which the level is ERROR, deg.',
               as_float(0.0)),
-    *stream_specs('predicted/observed pose pair (and of bag pairs)',
+    *stream_specs('test_set_bag joint_states / end_effector_pose pair',
                   'Expected frame_id of end_effector_pose and of the bag poses.'),
 ]
 
 # The prequential pairs: the learner's prediction (stream 0) and the observation (stream 1).
-_ONLINE_STREAMS = (contract.LEARNER_PREDICTED_POSE, contract.END_EFFECTOR_POSE)
+_ONLINE_STREAMS = (contract.LEARNER_SAMPLE_PREDICTION, contract.END_EFFECTOR_POSE)
 
 
 class Evaluator(Node):
@@ -72,34 +79,40 @@ class Evaluator(Node):
     def __init__(self, **kwargs):
         super().__init__(contract.EVALUATOR_NODE, **kwargs)
         self.params = p = declare_parameters(self, SPECS)
-        n = len(p['joint_names'])
-        lower, upper = np.array(p['joint_lower']), np.array(p['joint_upper'])
-        if len(lower) != n or len(upper) != n or np.any(lower >= upper):
-            raise ParameterError('parameters joint_lower/joint_upper: need one value per joint '
-                                 'with lower < upper')
         if p['warn_mm'] > p['error_mm'] or p['warn_deg'] > p['error_deg']:
             raise ParameterError('parameters warn_*/error_*: warn thresholds must not exceed '
                                  'error thresholds')
         self.truth = None
+        self.answers = {}
+        self.round_stamp = None
+        self.last_stamp = 0
+        self.rejections = Rejections()
+        self.online = deque(maxlen=p['online_window'])
+        # The learner's sample predictions carry their pose's stamp: pairs by equal stamps.
+        self.sync = StampSync(0, int(p['max_future_stamp'] * 1e9),
+                              jump_ns=int(p['clock_jump_threshold'] * 1e9))
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
+                                              qos.DIAGNOSTICS)
+        for stream, topic in enumerate(_ONLINE_STREAMS):
+            self.create_subscription(PoseStamped, topic,
+                                     lambda msg, s=stream: self._on_online(s, msg),
+                                     qos.SAMPLE_SUBSCRIPTION)
+        self.description = DescriptionFollower(self, p, None, self._start)
+
+    def _start(self, chain: CalibrationChain) -> None:
+        """Build the test set in the chain's workspace (or read its bag), then evaluate."""
+        p = self.params
+        self.joint_names = chain.joint_names
         if p['test_set_bag']:
             self.q_test, self.truth, skipped = read_test_set(
-                p['test_set_bag'], p['joint_names'], p['base_frame'],
-                p['quaternion_tolerance'], int(p['sync_tolerance'] * 1e9))
+                p['test_set_bag'], chain.joint_names, p['base_frame'],
+                p['quaternion_tolerance'], pairing_config(p, len(chain.joint_names)))
             self.get_logger().info(f'test set of {len(self.q_test)} pairs from '
                                    f'{p["test_set_bag"]} (skipped {skipped or "none"})')
         else:
             rng = np.random.default_rng(p['seed'])
-            self.q_test = rng.uniform(lower, upper, size=(p['test_size'], n))
-        self.answers = {}
-        self.round_stamp = None
-        self.last_stamp = 0
-        log = self.get_logger()
-        self.rejections = Rejections(lambda text: log.warning(text, throttle_duration_sec=1.0))
-        self.online = deque(maxlen=p['online_window'])
-        self.sync = StampSync(int(p['sync_tolerance'] * 1e9), int(p['max_future_stamp'] * 1e9),
-                              jump_ns=int(p['clock_jump_threshold'] * 1e9))
-        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
-                                              qos.DIAGNOSTICS)
+            self.q_test = rng.uniform(chain.lower, chain.upper,
+                                      size=(p['test_size'], len(chain.joint_names)))
         self.sources = {'model': p['model_query']}
         if self.truth is None:
             self.sources['truth'] = p['ground_truth_query']
@@ -108,13 +121,10 @@ class Evaluator(Node):
             self.query_pubs[key] = self.create_publisher(JointTrajectory, topic, qos.QUERY)
             self.create_subscription(PoseArray, answer_topic(topic),
                                      lambda msg, key=key: self._on_answer(key, msg), qos.QUERY)
-        for stream, topic in enumerate(_ONLINE_STREAMS):
-            self.create_subscription(PoseStamped, topic,
-                                     lambda msg, s=stream: self._on_online(s, msg), qos.SAMPLES)
         self.create_timer(p['period'], self._tick)
 
     def _status_name(self, what: str) -> str:
-        return contract.status_name(self.get_name(), what)
+        return contract.status_name(self.get_name(), what, self.get_namespace())
 
     def _thresholds(self):
         p = self.params
@@ -136,7 +146,7 @@ class Evaluator(Node):
         self.round_stamp = max(self.get_clock().now().nanoseconds, self.last_stamp + 1)
         self.last_stamp = self.round_stamp
         self.answers = {}
-        query = query_msg(self.params['joint_names'], self.q_test,
+        query = query_msg(self.joint_names, self.q_test,
                           stamp_from_ns(self.round_stamp))
         for pub in self.query_pubs.values():
             pub.publish(query)
@@ -168,9 +178,13 @@ class Evaluator(Node):
         return make_status(self._status_name(what), level, message, values)
 
     def _publish_online(self) -> None:
+        summary = self.rejections.summary()      # once per period, never per message
+        if summary is not None:
+            self.get_logger().warning(summary)
         if not self.online:
             self._publish(make_status(self._status_name(contract.STATUS_ONLINE), STALE,
-                                      'no learner/predicted_pose + end_effector_pose pairs yet',
+                                      'no learner/sample_prediction + end_effector_pose pairs '
+                                      'yet',
                                       {contract.N_TEST: 0,
                                        contract.KEY_REJECTED: self.rejections.total}))
             return

@@ -1,42 +1,48 @@
 """
 learner: learns the forward kinematics from joint_states + end_effector_pose only.
 
-It knows joint names and ranges, never the DH parameters.  Pairs of the two streams, matched
-by stamp, are learned online in `mode` (Algorithm 3 or its N2-only / N1-only restrictions,
-or not at all when `frozen`); every joint state is first answered on `~/predicted_pose`
-with the model as it was before learning from it.  `~/start_offline_phase` runs Algorithms
-1-2 (core.training.fit_offline) through a CommandedArm that commands `joint_command` and
-waits for settled observations; online learning pauses meanwhile, and the new model
+It knows joint names and ranges (from the robot description, ros/description.py: the
+session is built, and the node serves the graph, once it is known), never the DH parameters.
+Its joints are taken by name from any joint_states message (others ignored); each pose is
+paired with the joints interpolated at its capture time and learned online in `mode`
+(Algorithm 3 or its N2-only / N1-only restrictions, or not at all when `frozen`), its
+prediction before the update published on `~/sample_prediction`; joint states are answered
+on `~/predicted_pose` (when behind, the newest of a drained batch: ros/drain.py,
+calibration/shedding.py).  `~/start_offline_phase` runs the learner type's offline recipe
+through a CommandedArm that commands `joint_command` or `joint_trajectory` (command_type)
+and waits for settled observations; online learning pauses meanwhile, and the new model
 replaces the old one only when the phase succeeds.  All of that is the ROS-free
 calibration.session.CalibrationSession: this node converts messages and wires callbacks.
 """
 
 import sys
-import threading
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 import numpy as np
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
-from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from .. import contract
 from ..calibration.config import ConfigError, SessionConfig
+from ..calibration.description import CalibrationChain
 from ..calibration.offline_phase import ArmTimeout
 from ..calibration.session import CalibrationSession
 from ..calibration.validation import check_pose, InvalidMessage, JointMap, Rejections
 from ..core.factory import LEARNER_TYPES
 from ..core.training import MODES
 from ..ros import qos
-from ..ros.conversions import pose_msgs_from_matrices, stamp_ns
+from ..ros.commands import command_publisher, OFFLINE_SPECS
+from ..ros.conversions import pose_stamped, stamp_ns
+from ..ros.description import DescriptionFollower
 from ..ros.diagnostics import make_status, OK, WARN
+from ..ros.drain import drain, SHEDDING_SPECS
 from ..ros.fk_query import serve_fk_queries
-from ..ros.params import (as_float, as_float_list, as_int, as_int_or_list, as_str,
+from ..ros.params import (as_bool, as_float, as_float_list, as_int, as_int_or_list, as_str,
                           declare_parameters, on_set_parameters, ParamSpec)
-from ..ros.spin import run_node
+from ..ros.spin import run_in_thread, run_node
 from ..ros.stream_params import joint_specs, stream_specs
 
 __all__ = ['Learner', 'SPECS', 'main']
@@ -57,16 +63,18 @@ SPECS = [
     ParamSpec('reference', [], 'Reference configuration of Algorithms 1-2, rad, one per '
               'joint; empty: the middle of every joint range.', as_float_list()),
     *joint_specs(),
-    ParamSpec('joint_range_margin', 0.1, 'Joint states further than this outside '
-              'joint_lower/joint_upper are refused (out_of_range), rad.', as_float(0.0)),
+    ParamSpec('joint_range_margin', 0.1, 'Joint states further than this outside the '
+              'calibration workspace are refused (out_of_range), rad.', as_float(0.0)),
     ParamSpec('model_path', '', 'Model file (.npz): loaded at start when it exists, written by '
               '~/save_model; empty: none.', as_str()),
     *stream_specs('joint_states / end_effector_pose pair', 'Expected frame_id of '
                   'end_effector_pose; frame of predicted_pose and fk_answer.'),
-    ParamSpec('settle_tolerance', 0.0001, 'Offline phase: largest joint deviation from the '
-              'commanded target of an observation that counts, rad.', as_float(0.0)),
-    ParamSpec('settle_timeout', 5.0, 'Offline phase: longest wait for a settled observation '
-              'of one target, s.', as_float(0.0, low_open=True)),
+    ParamSpec('estimate_time_offset', True, 'Refine pose_time_offset online against the '
+              'model once trained; the estimate is used only once it is confident.', as_bool),
+    *SHEDDING_SPECS,
+    ParamSpec('tracker_timeout', 1.0, 'No end_effector_pose for this long while joint states '
+              'arrive is a WARN (tracker_silent), s.', as_float(0.0, low_open=True)),
+    *OFFLINE_SPECS,
     ParamSpec('seed', 0, 'Offline phase: seed of the random configurations a training recipe '
               'visits.', as_int(0)),
     ParamSpec('ik_restarts', 8, 'IK on ~/ik_goal: damped-least-squares restarts (the first '
@@ -80,12 +88,8 @@ SPECS = [
 ]
 
 
-def _run_into(future: Future, function) -> None:
-    """Call function() and put its result, or its ArmTimeout, into `future`."""
-    try:
-        future.set_result(function())
-    except ArmTimeout as exc:
-        future.set_exception(exc)
+# s: how often the session drops poses no joint state bracketed and refines the time offset
+_TICK_PERIOD = 0.5
 
 
 class Learner(Node):
@@ -94,31 +98,41 @@ class Learner(Node):
     def __init__(self, **kwargs):
         super().__init__(contract.LEARNER_NODE, **kwargs)
         self.params = p = declare_parameters(self, SPECS)
-        self.joints = JointMap(p['joint_names'])
-        log = self.get_logger()
-        self.rejections = Rejections(lambda text: log.warning(text, throttle_duration_sec=1.0))
-        self.session = CalibrationSession(SessionConfig.from_params(p), self.rejections,
-                                          info=log.info, warn=log.warning)
-        self.predicted_pub = self.create_publisher(PoseStamped, contract.PREDICTED_POSE,
-                                                   qos.SAMPLES)
-        self.command_pub = self.create_publisher(JointState, contract.JOINT_COMMAND,
-                                                 qos.COMMAND)
+        self.rejections = Rejections()
+        self.session = None
+        on_set_parameters(self, SPECS, self._apply)
+        self.description = DescriptionFollower(self, p, p['learner_type'], self._start)
+
+    def _start(self, chain: CalibrationChain) -> None:
+        """Build the session for the chain of the robot description; then serve the graph."""
+        p, log = self.params, self.get_logger()
+        self.joints = JointMap(chain.joint_names)
+        sample_pub, self.predicted_pub = (
+            self.create_publisher(PoseStamped, topic, qos.SAMPLES)
+            for topic in (contract.SAMPLE_PREDICTION, contract.PREDICTED_POSE))
+        self.session = CalibrationSession(
+            SessionConfig.from_params(chain.joint_params(p)), self.rejections, info=log.info,
+            warn=log.warning,
+            sample_prediction=lambda stamp, T: self._publish_pose(sample_pub, stamp, T))
+        command = command_publisher(self, chain.joint_names, p['command_type'],
+                                    p['command_speed'])
+        self._command = lambda target: command(target, self.session.last_q)
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
                                               qos.DIAGNOSTICS)
         self.ik_pub = self.create_publisher(JointState, contract.IK_SOLUTION, qos.QUERY)
         self.create_subscription(PoseStamped, contract.IK_GOAL, self._on_ik_goal, qos.QUERY)
-        self.create_subscription(JointState, contract.JOINT_STATES, self._on_joints,
-                                 qos.SAMPLES)
-        self.create_subscription(PoseStamped, contract.END_EFFECTOR_POSE, self._on_pose,
-                                 qos.SAMPLES)
+        self.joint_sub = self.create_subscription(JointState, contract.JOINT_STATES,
+                                                  self._on_joints, qos.SAMPLE_SUBSCRIPTION)
+        self.pose_sub = self.create_subscription(PoseStamped, contract.END_EFFECTOR_POSE,
+                                                 self._on_pose, qos.SAMPLE_SUBSCRIPTION)
         serve_fk_queries(self, self.joints, self.session.fk, p['base_frame'], self.rejections)
         # Reentrant: its pending coroutine must not hold the default (mutually exclusive)
         # group that the samples need, and a second call is answered (refused) at once.
         self.create_service(Trigger, contract.START_OFFLINE_PHASE, self._on_start_offline,
                             callback_group=ReentrantCallbackGroup())
         self.create_service(Trigger, contract.SAVE_MODEL, self._on_save)
-        on_set_parameters(self, SPECS, self._apply)
         self.create_timer(p['diagnostics_period'], self._publish_status)
+        self.create_timer(_TICK_PERIOD, lambda: self.session.tick(self._now()))
         decomp = self.session.decomp
         log.info(f'{decomp.kind} decomposition, chains of {decomp.sizes} joints, phase '
                  f'{self.session.phase}, mode {p["mode"]}')
@@ -127,19 +141,19 @@ class Learner(Node):
         return self.get_clock().now().nanoseconds
 
     def _on_joints(self, msg: JointState) -> None:
-        try:
-            q = self.joints.joint_state(msg)
-        except InvalidMessage as exc:
-            self.rejections(contract.JOINT_STATES, exc)
-            return
-
-        def publish(T: np.ndarray) -> None:
-            out = PoseStamped(pose=pose_msgs_from_matrices(T)[0])
-            out.header.stamp = msg.header.stamp
-            out.header.frame_id = self.params['base_frame']
-            self.predicted_pub.publish(out)
-
-        self.session.on_joint_state(stamp_ns(msg.header.stamp), q, self._now(), publish)
+        """Take this joint state and every one waiting (drained): the newest is answered."""
+        batch = []
+        for m in drain(self.joint_sub, msg):
+            try:
+                q = self.joints.select(m.name, m.position)
+            except InvalidMessage as exc:
+                self.rejections(contract.JOINT_STATES, exc)
+                continue
+            if q is not None:          # else another device's joints (a gripper, an arm)
+                batch.append((stamp_ns(m.header.stamp), q))
+        listened = self.predicted_pub.get_subscription_count() > 0
+        self.session.on_joint_states(batch, self._now(), (lambda stamp, T: self._publish_pose(
+            self.predicted_pub, stamp, T[0])) if listened else None)
 
     def _pose_of(self, msg: PoseStamped, what: str):
         """Return the checked (4, 4) pose of msg, or None (counted) when it is refused."""
@@ -151,33 +165,32 @@ class Learner(Node):
             return None
 
     def _on_pose(self, msg: PoseStamped) -> None:
-        T = self._pose_of(msg, contract.END_EFFECTOR_POSE)
-        if T is not None:
-            self.session.on_pose(stamp_ns(msg.header.stamp), T, self._now())
+        """Take this pose and every one waiting (drained), then learn the pairs completed."""
+        batch = []
+        for m in drain(self.pose_sub, msg):
+            T = self._pose_of(m, contract.END_EFFECTOR_POSE)
+            if T is not None:
+                batch.append((stamp_ns(m.header.stamp), T))
+        self.session.on_poses(batch, self._now())
 
-    def _publish_command(self, target: np.ndarray) -> None:
-        msg = JointState(name=self.joints.names, position=np.asarray(target).tolist())
-        msg.header.stamp = self.get_clock().now().to_msg()
-        self.command_pub.publish(msg)
+    def _publish_pose(self, publisher, stamp: int, T: np.ndarray) -> None:
+        """Publish the model pose T (4, 4) for the sample stamped `stamp` (ns)."""
+        publisher.publish(pose_stamped(T, stamp, self.params['base_frame']))
 
     async def _on_start_offline(self, request, response):
         """
         Run Algorithms 1-2 in a worker thread and answer when it is done.
 
-        The callback is a coroutine: while it awaits the worker, the single-threaded
-        executor goes on delivering the samples the worker waits for, and answers (refuses)
-        a second call at once.  (A MultiThreadedExecutor would do the same at ~10x the CPU
-        per message in rclpy.)
+        A coroutine: while it awaits the worker, the single-threaded executor goes on
+        delivering the samples the worker waits for, and refuses a second call at once.
         """
-        phase = self.session.begin_offline_phase(self._publish_command)
+        phase = self.session.begin_offline_phase(self._command)
         if phase is None:
             response.success, response.message = False, 'offline phase already running'
             return response
         self.get_logger().info('offline phase started')
-        done = Future()
-        threading.Thread(target=_run_into, args=(done, phase.run), daemon=True).start()
         try:
-            report = await done
+            report = await run_in_thread(phase.run, ArmTimeout)
         except ArmTimeout as exc:
             response.success, response.message = self.session.end_offline_phase(None, exc)
             self.get_logger().error(response.message)
@@ -204,10 +217,10 @@ class Learner(Node):
                                       f'{unreachable}', throttle_duration_sec=1.0)
 
     def _apply(self, changes):
-        config = self.session.config
+        if self.session is None:
+            return 'waiting for the robot description: nothing to change yet'
         try:
-            self.session.set_learning(changes.get('mode', config.mode),
-                                      changes.get('learning_rate', config.learning_rate))
+            self.session.set_learning(changes.get('mode'), changes.get('learning_rate'))
         except ConfigError as exc:
             return str(exc)
         self.params.update(changes)
@@ -215,10 +228,15 @@ class Learner(Node):
         return None
 
     def _publish_status(self) -> None:
-        status = self.session.status()
+        summary = self.rejections.summary()      # once per period, never per message
+        if summary is not None:
+            self.get_logger().warning(summary)
+        status = self.session.status(self._now())
         msg = DiagnosticArray(status=[make_status(
-            contract.status_name(self.get_name(), contract.STATUS_LEARNER),
-            OK if status.trained else WARN, status.message, status.values)])
+            contract.status_name(self.get_name(), contract.STATUS_LEARNER,
+                                 self.get_namespace()),
+            OK if status.trained and not status.warning else WARN, status.message,
+            status.values)])
         msg.header.stamp = self.get_clock().now().to_msg()
         self.diag_pub.publish(msg)
 

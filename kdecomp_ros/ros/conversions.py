@@ -8,14 +8,14 @@ are re-exported here beside the builders that need the message classes.
 from typing import Sequence
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Pose
+from geometry_msgs.msg import Pose, PoseStamped
 import numpy as np
 
 from ..calibration.fields import pose_arrays, stamp_ns
 from ..core.se3 import matrix_from_pose, pose_from_matrix
 
 __all__ = ['matrices_from_poses', 'matrix_from_pose_msg', 'pose_arrays',
-           'pose_msgs_from_matrices', 'stamp_from_ns', 'stamp_ns']
+           'pose_msgs_from_matrices', 'pose_stamped', 'stamp_from_ns', 'stamp_ns']
 
 
 def stamp_from_ns(ns: int) -> Time:
@@ -25,15 +25,30 @@ def stamp_from_ns(ns: int) -> Time:
 
 
 def pose_msgs_from_matrices(T: np.ndarray) -> list:
-    """Convert transforms (N, 4, 4) to N geometry_msgs/Pose (quaternion x, y, z, w)."""
-    positions, quats = pose_from_matrix(np.asarray(T, dtype=float).reshape(-1, 4, 4))
+    """
+    Convert transforms (N, 4, 4) to N geometry_msgs/Pose (quaternion x, y, z, w).
+
+    One transform (every answer of the learner) takes the scalar quaternion path of
+    core.se3 (Python floats): the batch path's ~20 NumPy calls cost more than the math.
+    """
+    T = np.asarray(T, dtype=float).reshape(-1, 4, 4)
+    pairs = [pose_from_matrix(T[0])] if len(T) == 1 else zip(*pose_from_matrix(T))
     out = []
-    for p, q in zip(positions.tolist(), quats.tolist()):
+    for p, q in pairs:
         pose = Pose()
-        pose.position.x, pose.position.y, pose.position.z = p
-        pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = q
+        pose.position.x, pose.position.y, pose.position.z = p.tolist()
+        (pose.orientation.x, pose.orientation.y, pose.orientation.z,
+         pose.orientation.w) = q.tolist()
         out.append(pose)
     return out
+
+
+def pose_stamped(T: np.ndarray, stamp: int, frame_id: str) -> PoseStamped:
+    """Return the transform T (4, 4) as a PoseStamped stamped `stamp` (ns) in `frame_id`."""
+    msg = PoseStamped(pose=pose_msgs_from_matrices(T[None])[0])
+    msg.header.stamp = stamp_from_ns(stamp)
+    msg.header.frame_id = frame_id
+    return msg
 
 
 def matrices_from_poses(poses: Sequence[Pose]) -> np.ndarray:

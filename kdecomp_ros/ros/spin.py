@@ -19,19 +19,41 @@ callback it runs, which grows without bound in a long-running node.)
 import os
 import signal
 import threading
-from typing import Callable, Optional
+from typing import Callable, Optional, Tuple, Type, Union
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.logging import get_logger
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
 from ..errors import UserInputError
 
-__all__ = ['run_node', 'STOP_SIGNALS']
+__all__ = ['run_in_thread', 'run_node', 'STOP_SIGNALS']
 
 STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 _DRAIN = 2.0            # s: how long running callbacks may take to finish at a stop
+
+
+def run_in_thread(function: Callable[[], object],
+                  errors: Union[Type[Exception], Tuple[Type[Exception], ...]]) -> Future:
+    """
+    Run function() in a daemon thread; return the Future of its result.
+
+    An exception of type `errors` becomes the Future's exception (awaiting it raises it);
+    any other propagates in the thread with its traceback.  A coroutine callback awaits the
+    Future, so the executor goes on spinning meanwhile (the learner's offline phase).
+    """
+    future = Future()
+
+    def run() -> None:
+        try:
+            future.set_result(function())
+        except errors as exc:
+            future.set_exception(exc)
+
+    threading.Thread(target=run, daemon=True).start()
+    return future
 
 
 def run_node(make_node: Callable[[], object], name: str, args=None,
@@ -40,8 +62,9 @@ def run_node(make_node: Callable[[], object], name: str, args=None,
     Run a node until SIGINT/SIGTERM; 0 on a clean stop, 1 when it could not start.
 
     A UserInputError while building the node (a bad parameter, an unloadable model file, an
-    unreadable bag, ...: kdecomp_ros/errors.py) is logged as one line and ends the process
-    with status 1.  Any other exception propagates with its traceback (exit status 1 too):
+    unreadable bag, ...: kdecomp_ros/errors.py), or raised by a callback (a robot
+    description that arrives unusable), is logged as one line and ends the process with
+    status 1.  Any other exception propagates with its traceback (exit status 1 too):
     it is a bug, and a one-line "cannot start" would hide where.  The executor is
     single-threaded: rclpy's MultiThreadedExecutor costs ~10x the CPU per message; a node
     that must wait inside a callback awaits in a coroutine callback instead (the learner's
@@ -78,6 +101,10 @@ def run_node(make_node: Callable[[], object], name: str, args=None,
                 executor.spin_once()
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
+        except UserInputError as exc:
+            # What a node waits for before it can work (its robot description) can be bad.
+            get_logger(name).error(f'cannot start: {exc}')
+            return 1
         finally:
             executor.shutdown(timeout_sec=_DRAIN)
             if finalise is not None:
