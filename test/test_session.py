@@ -370,7 +370,10 @@ def test_a_drained_batch_is_paired_whole_and_only_its_newest_answered(model_file
     assert values[contract.KEY_PREDICTIONS_SKIPPED] == 9
     # Every joint state of the batch is in the pairing: a pose at 2.5 ms is bracketed.
     session.on_poses([(int(2.5 * MS), ROBOT.fk(path[2:3])[0])], 10 * MS)
-    assert session.status(10 * MS).values[contract.KEY_SAMPLES_LEARNED] == 1
+    values = session.status(10 * MS).values
+    assert values[contract.KEY_PAIRS] == 1
+    # ... and reaches the online learner (whose guards may refuse it: a pose 0.5 ms off).
+    assert values[contract.KEY_SAMPLES_LEARNED] + values[contract.KEY_UPDATES_REFUSED] == 1
 
 
 def test_pairs_beyond_the_learn_buffer_are_skipped_and_counted(model_file):
