@@ -132,24 +132,28 @@ def test_time_offset_is_estimated_on_a_moving_arm(rig):
 
 
 def test_a_second_joint_states_source_is_harmless(rig):
+    # Online learning on noisy poses moves the model by itself; the control period (the
+    # same motion without the stray source) tells that apart from what the stray does.
     client, group = rig['client'], rig['group']
-    before = test_error(client, time.monotonic())
-    results = client.set_parameters('/learner', {'mode': 'concurrent',
-                                                 'learning_rate': [0.005, 0.005]})
+    results = client.set_parameters('/learner', {'mode': 'n2_only'})
     assert results[0].successful, results[0].reason
     wander = Wander(client, seed=1)
-    stray = group.start('stray', {'robot': 'puma560', 'stray_rate_hz': 100.0,
-                                  'stray_position': (MIDDLE + 0.3).tolist()}, module=RIG)
+    stray = None
     try:
+        time.sleep(12.0)
+        control = test_error(client, time.monotonic())
+        stray = group.start('stray', {'robot': 'puma560', 'stray_rate_hz': 100.0,
+                                      'stray_position': (MIDDLE + 0.3).tolist()}, module=RIG)
         time.sleep(12.0)
         after = test_error(client, time.monotonic())
     finally:
-        stray.stop()
+        if stray is not None:
+            stray.stop()
         wander.stop()
         client.set_parameters('/learner', {'mode': 'frozen'})
     values = values_of(client.wait_for_status(contract.LEARNER_STATUS, timeout=10))
     refused = int(values.get(contract.rejected_key('joint_speed'), 0))
-    print(f'stray source: {before:.3f} mm -> {after:.3f} mm, {refused} states refused, '
-          f'{values[contract.KEY_SAMPLES_LEARNED]} learned')
+    print(f'stray source: {control:.3f} mm without it -> {after:.3f} mm with it, {refused} '
+          f'states refused, {values[contract.KEY_SAMPLES_LEARNED]} learned')
     assert refused > 0
-    assert after < 1.5 * before
+    assert after < 1.5 * control
