@@ -11,24 +11,13 @@ node class and parameters, only the executor differs.  Benchmark use only: the n
 import sys
 
 from kdecomp_ros.nodes.learner import Learner
-from probe_spin import spin_until_signal
-import rclpy
+from probe_spin import run_until_signal
 from rclpy.experimental import EventsExecutor
-from rclpy.signals import SignalHandlerOptions
 
 
 def main() -> int:
     """Spin a Learner under the EventsExecutor until SIGINT."""
-    rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
-    node = Learner()
-    executor = EventsExecutor()
-    executor.add_node(node)
-    try:
-        spin_until_signal(executor)
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_until_signal(Learner, EventsExecutor, sys.argv)
 
 
 if __name__ == '__main__':

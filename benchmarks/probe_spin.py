@@ -10,7 +10,10 @@ the loop spins with a short timeout until it is set.
 import signal
 import threading
 
-__all__ = ['spin_until_signal']
+import rclpy
+from rclpy.signals import SignalHandlerOptions
+
+__all__ = ['run_until_signal', 'spin_until_signal']
 
 
 def spin_until_signal(executor, period: float = 0.1) -> None:
@@ -20,3 +23,17 @@ def spin_until_signal(executor, period: float = 0.1) -> None:
         signal.signal(sig, lambda *_: stop.set())
     while not stop.is_set():
         executor.spin_once(timeout_sec=period)
+
+
+def run_until_signal(make_node, make_executor, args) -> int:
+    """Init rclpy without its signal handler, spin make_node() until a signal; exit 0."""
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node = make_node()
+    executor = make_executor()
+    executor.add_node(node)
+    try:
+        spin_until_signal(executor)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

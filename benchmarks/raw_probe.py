@@ -17,12 +17,11 @@ import sys
 
 from geometry_msgs.msg import PoseStamped
 from kdecomp_ros.ros import qos
-from probe_spin import spin_until_signal
+from probe_spin import run_until_signal
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
 EXECUTORS = {'single': SingleThreadedExecutor, 'events': EventsExecutor}
@@ -55,16 +54,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--executor', choices=sorted(EXECUTORS), default='single')
     args = parser.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    node = RawEcho()
-    executor = EXECUTORS[args.executor]()
-    executor.add_node(node)
-    try:
-        spin_until_signal(executor)
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_until_signal(RawEcho, EXECUTORS[args.executor], argv)
 
 
 if __name__ == '__main__':
