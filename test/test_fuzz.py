@@ -374,6 +374,11 @@ def test_random_flood_through_the_live_learner(tmp_path):
         queries = node.create_publisher(JointTrajectory, 'learner/fk_query', qos.QUERY)
         before = status_values(client.wait_for_status(
             contract.TEST_SET_STATUS, lambda s: s.level != s.STALE, timeout=40))
+        # A status proves the learner runs, not that DDS has matched our publishers to it.
+        deadline = time.monotonic() + 20.0
+        while min(joints.get_subscription_count(), poses.get_subscription_count()) < 1:
+            assert time.monotonic() < deadline, 'the learner never subscribed the samples'
+            time.sleep(0.1)
         time.sleep(1.0)
         rng = np.random.default_rng(7)
         pool = [0.0, -0.0, 1e-300, 1e300, np.nan, np.inf, -np.inf, 1e60, 3.0, 0.5]
