@@ -94,8 +94,16 @@ class NodeProcess:
             try:
                 self.popen.wait(grace)
             except subprocess.TimeoutExpired:
-                self.kill()
+                self.kill_hung()
         return self.popen.returncode
+
+    def kill_hung(self) -> None:
+        """SIGKILL a node that did not stop, after it dumped its threads' stacks to its log."""
+        if self.alive():
+            # The nodes' faulthandler signal (ros/spin.py DUMP_SIGNAL; rclpy-free here).
+            self.popen.send_signal(signal.SIGUSR1)
+            time.sleep(1.0)
+        self.kill()
 
     def kill(self) -> None:
         """SIGKILL the node's session now (fault injection, or a node that will not stop)."""
@@ -183,7 +191,7 @@ class ProcessGroup:
                 try:
                     node.popen.wait(max(0.0, deadline - time.monotonic()))
                 except subprocess.TimeoutExpired:
-                    node.kill()
+                    node.kill_hung()
         return {node.name: node.popen.returncode for node in self.nodes}
 
     def logs(self) -> str:

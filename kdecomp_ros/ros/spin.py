@@ -16,6 +16,7 @@ watcher thread raced the spinning thread's wait set: an occasional exit 1.  And
 callback it runs, which grows without bound in a long-running node.)
 """
 
+import faulthandler
 import os
 import signal
 import threading
@@ -29,9 +30,12 @@ from rclpy.task import Future
 
 from ..errors import UserInputError
 
-__all__ = ['run_in_thread', 'run_node', 'STOP_SIGNALS']
+__all__ = ['DUMP_SIGNAL', 'run_in_thread', 'run_node', 'STOP_SIGNALS']
 
 STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+# A node that does not stop is sent this before SIGKILL: it dumps every thread's stack to its
+# log (graph/processes.py), so that a hang at shutdown says where it hangs.
+DUMP_SIGNAL = signal.SIGUSR1
 _DRAIN = 2.0            # s: how long running callbacks may take to finish at a stop
 
 
@@ -71,6 +75,7 @@ def run_node(make_node: Callable[[], object], name: str, args=None,
     offline phase).  `finalise(node)` runs after
     spinning stopped, before the node is destroyed (the recorder closes its bag there).
     """
+    faulthandler.register(DUMP_SIGNAL, all_threads=True)
     read_fd, write_fd = os.pipe()
     os.set_blocking(write_fd, False)
     old_wakeup = signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
