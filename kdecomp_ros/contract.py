@@ -13,7 +13,8 @@ __all__ = [
     'CONDITION_CLOCK_MISMATCH', 'CONDITION_TRACKER_FROZEN', 'CONDITION_TRACKER_SILENT',
     'DIAGNOSTICS', 'END_EFFECTOR_POSE', 'ERROR_KEYS', 'EVALUATOR_NODE', 'FK_ANSWER',
     'FK_QUERY', 'IK_GOAL', 'IK_SOLUTION', 'JOINT_COMMAND', 'JOINT_STATES', 'JOINT_TRAJECTORY',
-    'KEY_CHAINS', 'KEY_CLOCK_JUMPS', 'KEY_LEARNER_TYPE', 'KEY_MODE', 'KEY_PAIRS', 'KEY_PHASE',
+    'KEY_CHAINS', 'KEY_CLOCK_JUMPS', 'KEY_HELD_FOR_TIME_OFFSET', 'KEY_LEARNER_TYPE', 'KEY_MODE',
+    'KEY_PAIRS', 'KEY_PHASE',
     'KEY_POSES_DROPPED', 'KEY_POSES_SKIPPED', 'KEY_PREDICTIONS', 'KEY_PREDICTIONS_SKIPPED',
     'KEY_RATE_HZ', 'KEY_REJECTED',
     'KEY_SAMPLES_LEARNED', 'KEY_SAMPLES_REJECTED', 'KEY_STALE_POSES',
@@ -90,6 +91,7 @@ KEY_STALE_POSES = 'stale_poses'              # bit-identical poses while the joi
 KEY_TIME_OFFSET_MS = 'time_offset_ms'        # pose stamp minus capture time in use, ms
 KEY_TIME_OFFSET_ESTIMATED = 'time_offset_estimated'   # the value in use is a sure estimate
 KEY_TIME_OFFSET_LAST_MS = 'time_offset_last_ms'       # the newest estimate, sure or not
+KEY_HELD_FOR_TIME_OFFSET = 'held_for_time_offset'     # moving pairs not learned: offset unsure
 _REJECTED_PREFIX = 'rejected_'
 _DROPPED_PREFIX = 'dropped_'
 # Conditions the learner status WARNs about, by name (the message starts with the name).

@@ -27,8 +27,9 @@ TOOL[:3, 3] = [0.0, 0.0, 0.01]
 def make_config(**changes) -> SessionConfig:
     values = {'joint_names': tuple(ROBOT.joint_names), 'joint_lower': tuple(ROBOT.lower),
               'joint_upper': tuple(ROBOT.upper), 'settle_time': 0.02, 'settle_poses': 3,
-              # The feeder's arm is at each target at once: no joint speed limit.
-              'max_joint_speed': (1e6,)}
+              # The feeder's arm is at each target at once: no joint speed limit, and its
+              # stamps are exact (offset 0, given: not estimated, so no pair waits for it).
+              'max_joint_speed': (1e6,), 'estimate_time_offset': False}
     values.update(changes)
     return SessionConfig(**values)
 
@@ -160,6 +161,28 @@ def test_each_pair_is_predicted_before_it_is_learned(model_file):
     np.testing.assert_allclose(feeder.published[0], reference.predict(q[None]), atol=1e-12)
     OnlineLearner(reference).learn(q, ROBOT.fk(q[None])[0] @ TOOL, 'concurrent')
     np.testing.assert_allclose(session.fk(q[None]), reference.predict(q[None]), atol=1e-12)
+
+
+def test_until_the_offset_is_estimated_moving_pairs_wait_and_are_counted(model_file):
+    """Estimating the offset: a pair the lag could explain waits; at rest it is learned."""
+    session = trained(model_file, estimate_time_offset=True)
+    feeder = Feeder(session, np.eye(4))             # the intact robot
+    rng = np.random.default_rng(4)
+    for q in ROBOT.random_configurations(20, rng):  # a jump per sample: fast, model exact
+        feeder.pair(q)
+    assert session.learned == 0
+    assert session.status(feeder.stamp).values[contract.KEY_HELD_FOR_TIME_OFFSET] == 20
+    feeder.settle(ROBOT.random_configurations(1, rng)[0], count=10)
+    # Every pair is learned or held; at rest all are learned but those still coming fast
+    # from the last jump.
+    held = session.timing_gate.held
+    assert held <= 22 and session.learned == session.pairing.pairs - held
+    assert session.learned >= 7
+    learned = session.learned
+    session.offset.confident = True                 # what a sure estimate sets
+    for q in ROBOT.random_configurations(5, rng):
+        feeder.pair(q)
+    assert session.learned == learned + 5 and session.timing_gate.held == held
 
 
 def test_a_pose_is_learned_at_the_joints_interpolated_at_its_capture(model_file):

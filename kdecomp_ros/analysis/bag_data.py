@@ -166,6 +166,7 @@ def read_bag(path) -> BagData:
         test_set=_series(test_rows, contract.METRIC_KEYS),
         online=_series(online_rows, contract.METRIC_KEYS),
         learner=_series(learner_rows, (contract.KEY_SAMPLES_LEARNED,
-                                       contract.KEY_SAMPLES_REJECTED)),
+                                       contract.KEY_SAMPLES_REJECTED,
+                                       contract.KEY_TIME_OFFSET_MS)),
         events=sorted(events), joint_names=names,
         joint_positions=np.array(joints))

@@ -7,8 +7,9 @@ import numpy as np
 
 from .bag_data import BagData, event_groups
 from .plots import samples_at
+from .. import contract
 
-__all__ = ['format_table', 'segment_rows', 'write_report']
+__all__ = ['format_table', 'offset_line', 'segment_rows', 'write_report']
 
 
 _EVENT_GUARD_S = 0.5
@@ -66,6 +67,15 @@ def format_table(rows: List[dict], markdown: bool = True) -> str:
                      for cells in [header] + body)
 
 
+def offset_line(data: BagData) -> str:
+    """Say which pose time offset the learner used at the end of the run (its status)."""
+    offsets = data.learner.values[contract.KEY_TIME_OFFSET_MS]
+    known = offsets[np.isfinite(offsets)]
+    if not len(known):
+        return 'pose time offset: not in the learner status'
+    return f'pose time offset in use at the end: {known[-1]:.2f} ms'
+
+
 def write_report(data: BagData, plots: List[Path], out: Path) -> Path:
     """Write report.md beside the plots; return its path."""
     rows = segment_rows(data)
@@ -82,6 +92,7 @@ def write_report(data: BagData, plots: List[Path], out: Path) -> Path:
         f'q95 {final.values["q95_mm"][-1]:.3g} mm, '
         f'mean {final.values["mean_deg"][-1]:.3g} deg '
         f'({final.levels[-1] if final.levels else "?"}).', '',
+        f'Learner: {offset_line(data)} (tracker pose stamp minus capture time).', '',
         '## Events', '',
     ]
     lines += [f'- {t:.1f} s: {text}' for t, text in data.events] or ['- none recorded']

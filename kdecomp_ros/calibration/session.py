@@ -30,6 +30,7 @@ from .offline_phase import ArmTimeout, CommandedArm
 from .pairing import Pair, TimePairing
 from .stale_tracker import StaleTracker
 from .time_offset import TimeOffsetEstimator
+from .timing_gate import TimingGate
 from .validation import check_range, InvalidMessage, Rejections
 from .. import contract
 from ..core.decomposition import compose, Decomposition
@@ -93,6 +94,7 @@ class CalibrationSession:
         self.offline: Optional[OfflinePhase] = None
         self.pairing = TimePairing(config.pairing())
         self.offset = TimeOffsetEstimator(config.pose_time_offset)
+        self.timing_gate = TimingGate()
         self._offset_checked = 0
         self.stale = StaleTracker(config.tracker_timeout)
         self._sample_prediction = sample_prediction
@@ -303,8 +305,13 @@ class CalibrationSession:
         if self.offline is not None or self.phase != contract.PHASE_ONLINE:
             return
         outputs = self.decomp.chain_outputs(q[None])
-        self._sample_prediction(stamp, compose(outputs)[0])
+        predicted = compose(outputs)[0]
+        self._sample_prediction(stamp, predicted)
         if self.config.mode == 'frozen':
+            return
+        # With estimate_time_offset the offset in use is a guess until the estimate is sure.
+        sure = self.offset.confident or not self.config.estimate_time_offset
+        if not self.timing_gate.admits(stamp, predicted, T, sure):
             return
         if self.online.learn(q, T, self.config.mode, self.config.rates(),
                              [o[0] for o in outputs]):
@@ -400,7 +407,8 @@ class CalibrationSession:
                   contract.KEY_POSES_DROPPED: sum(p.dropped.values()),
                   contract.KEY_STALE_POSES: self.stale_poses,
                   contract.KEY_TIME_OFFSET_MS: p.time_offset_ns / 1e6,
-                  contract.KEY_TIME_OFFSET_ESTIMATED: self.offset.confident}
+                  contract.KEY_TIME_OFFSET_ESTIMATED: self.offset.confident,
+                  contract.KEY_HELD_FOR_TIME_OFFSET: self.timing_gate.held}
         if self.offset.last is not None:
             values[contract.KEY_TIME_OFFSET_LAST_MS] = self.offset.last.offset * 1e3
         values.update({contract.dropped_key(k): v for k, v in sorted(p.dropped.items())})

@@ -1,12 +1,16 @@
 """
 The live recalibration scenario behind `kdecomp demo`.
 
-sim_arm (paper5, 100 Hz, small pose noise), learner, evaluator and recorder run as separate
-processes on a private ROS_DOMAIN_ID.  The scenario calls `learner/start_offline_phase`
-(Algorithms 1-2), lets the robot work (random joint targets, one per tick), puts a 0.4 m tool
-on the arm and switches the learner to N2-only adaptation, then removes the tool, shifts
-every encoder by +10 deg and switches to concurrent learning (Algorithm 3).  It prints one
-progress line per second, stops every process, and turns the bag into plots and a report.
+sim_arm (paper5) on its realistic defaults -- joint states at 500 Hz, a tracker at 120 Hz whose
+frames arrive 8 ms late, stamped on arrival, 3 % lost, small pose noise -- and the learner
+(trig), evaluator and recorder run as separate processes on a private ROS_DOMAIN_ID.  The
+learner pairs the two streams by time and estimates the tracker's offset itself.  The
+scenario calls `learner/start_offline_phase` (Algorithms 1-2), lets the robot work as a
+program drives it (a new random target every 1-2 s, reached at sim_arm's 1 rad/s), puts a
+0.4 m tool on the arm and switches the learner to N2-only adaptation, then removes the tool,
+shifts every encoder by +10 deg and switches to concurrent learning (Algorithm 3).  It prints
+one progress line per second, stops every process, and turns the bag into plots and a report
+whose summary gives the offset the learner estimated.
 """
 
 from dataclasses import dataclass
@@ -23,7 +27,7 @@ import numpy as np
 
 from ..analysis.bag_data import read_bag
 from ..analysis.plots import plot_all
-from ..analysis.report import format_table, segment_rows, write_report
+from ..analysis.report import format_table, offset_line, segment_rows, write_report
 from ..core.robot import load_robot
 from ..graph.client import GraphClient
 from ..graph.processes import allocate_domain_id, ProcessGroup
@@ -34,6 +38,9 @@ __all__ = ['FULL', 'QUICK', 'Schedule', 'run_demo']
 ROBOT = 'paper5'
 TOOL = [0.4, 0.0, 0.0]
 ENCODER_SHIFT_DEG = 10.0
+TRACKER_DELAY = 0.008       # s: sim_arm's tracker frames arrive this late, stamped on arrival
+# The robot's work: a new random target every 1-2 s (as a program drives an arm).
+SEGMENT_S = (1.0, 2.0)
 
 
 @dataclass(frozen=True)
@@ -50,14 +57,13 @@ class Schedule:
     tool: int
     encoder: int
     stage_timeout: float = 240.0
-    rate_hz: float = 100.0
     evaluator_period: float = 1.0
     startup_timeout: float = 60.0
     offline_timeout: float = 300.0
 
 
-FULL = Schedule(baseline=10.0, tool=3000, encoder=4500)
-QUICK = Schedule(baseline=3.0, tool=1200, encoder=2500)
+FULL = Schedule(baseline=10.0, tool=4000, encoder=6000)
+QUICK = Schedule(baseline=3.0, tool=2500, encoder=3500)
 
 
 class _Progress(threading.Thread):
@@ -112,19 +118,22 @@ def _learned(client: GraphClient) -> int:
 
 
 def _work(client: GraphClient, group: ProcessGroup, robot, rng: np.random.Generator,
-          rate: float, seconds: float, samples: int = 0) -> None:
+          seconds: float, samples: int = 0) -> None:
     """
-    Command a new random configuration every tick (the robot's work).
+    Drive the arm as a program does: a new random target every 1-2 s (SEGMENT_S).
 
     For `seconds`, or, with `samples`, until the learner reports that many more samples
     learned (its 1 Hz status) or `seconds` have passed.
     """
-    end = time.monotonic() + seconds
+    now = time.monotonic()
+    end, next_target = now + seconds, now
     target = _learned(client) + samples
     while time.monotonic() < end and not (samples and _learned(client) >= target):
         group.check()
-        client.command(robot.joint_names, robot.random_configurations(1, rng)[0])
-        time.sleep(1.0 / rate)
+        if time.monotonic() >= next_target:
+            client.command(robot.joint_names, robot.random_configurations(1, rng)[0])
+            next_target = time.monotonic() + rng.uniform(*SEGMENT_S)
+        time.sleep(0.05)
 
 
 def _set(client: GraphClient, node: str, values: dict) -> None:
@@ -153,14 +162,13 @@ def run_demo(out: Path, schedule: Schedule = FULL, domain_id: Optional[int] = No
     group = ProcessGroup(domain_id, out / 'logs')
     client = progress = None
     try:
-        # Still the idealised arm (jumps to each target, a pose with every joint state): on
-        # the realistic streams the online step does not adapt in time (docs/REAL_ROBOT.md).
-        group.start('sim_arm', {'robot': ROBOT, 'joint_state_rate_hz': schedule.rate_hz,
-                                'max_joint_velocity': 0.0, 'position_noise_std': 1e-4,
+        group.start('sim_arm', {'robot': ROBOT, 'position_noise_std': 1e-4,
                                 'orientation_noise_std': 2e-4, 'seed': 1,
-                                'tracker_rate_hz': 0.0})
-        group.start('learner', {'mode': 'concurrent', 'max_joint_speed': [1e4],
-                                'settle_time': 0.05})
+                                'tracker_delay': TRACKER_DELAY, 'tracker_stamp': 'receive'})
+        # trig: the learner that follows a deformation within seconds on trajectories
+        # (docs/LEARNERS.md); pose_time_offset 0 and estimated online.
+        group.start('learner', {'mode': 'concurrent', 'learner_type': 'trig', 'grid': [3],
+                                'pose_time_offset': 0.0, 'estimate_time_offset': True})
         group.start('evaluator', {'period': schedule.evaluator_period})
         group.start('recorder', {'output': str(bag.resolve()),
                                  'topics': ['joint_states', 'end_effector_pose', 'joint_command',
@@ -176,20 +184,18 @@ def run_demo(out: Path, schedule: Schedule = FULL, domain_id: Optional[int] = No
             raise RuntimeError(f'offline phase failed: {message}')
         stream.write(('\n' if progress.live else '') + f'offline phase: {message}\n')
         progress.stage = 'working, intact robot'
-        _work(client, group, robot, rng, schedule.rate_hz, schedule.baseline)
+        _work(client, group, robot, rng, schedule.baseline)
         progress.stage = 'tool 0.4 m, N2-only'
         # The learner switches first: samples of the deformed arm learned concurrently, even a
         # few, bend N1, which N2 alone can then never undo (Appendix B).
         _set(client, 'learner', {'mode': 'n2_only'})
         _set(client, 'sim_arm', {'tool_offset': TOOL})
-        _work(client, group, robot, rng, schedule.rate_hz, schedule.stage_timeout,
-              schedule.tool)
+        _work(client, group, robot, rng, schedule.stage_timeout, schedule.tool)
         progress.stage = 'encoders +10 deg, concurrent'
         _set(client, 'learner', {'mode': 'concurrent'})
         _set(client, 'sim_arm', {'tool_offset': [0.0, 0.0, 0.0],
                                  'encoder_offset': [math.radians(ENCODER_SHIFT_DEG)] * robot.n})
-        _work(client, group, robot, rng, schedule.rate_hz, schedule.stage_timeout,
-              schedule.encoder)
+        _work(client, group, robot, rng, schedule.stage_timeout, schedule.encoder)
         # Let the evaluator report the final state before the graph stops.
         time.sleep(2.0 * schedule.evaluator_period)
     finally:
@@ -205,5 +211,7 @@ def run_demo(out: Path, schedule: Schedule = FULL, domain_id: Optional[int] = No
     report = write_report(data, plots, out)
     stream.write(f'\nSummary (from {bag.name}, {time.monotonic() - start:.0f} s):\n')
     stream.write(format_table(segment_rows(data), markdown=False) + '\n')
+    stream.write(f'\n{offset_line(data)} (sim_arm: tracker frames {TRACKER_DELAY * 1e3:g} ms '
+                 f'late, stamped on arrival)\n')
     stream.write(f'\nwrote {report}, {", ".join(p.name for p in plots)} and the bag {bag}\n')
     return bag
