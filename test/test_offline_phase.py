@@ -4,6 +4,10 @@ import threading
 
 from kdecomp_ros.calibration.offline_phase import ArmTimeout, CommandedArm
 from kdecomp_ros.calibration.settling import SettleConfig
+from kdecomp_ros.core.factory import make_decomposition
+from kdecomp_ros.core.metrics import summarize
+from kdecomp_ros.core.recipes import recipe_rng, train_offline
+from kdecomp_ros.core.robot import load_robot
 import numpy as np
 import pytest
 
@@ -116,3 +120,30 @@ def test_streams_from_another_thread():
             streams.report(targets[-1], 1)
         worker.join(0.001)
     assert result['T'].shape == (2, 4, 4)
+
+
+class _Unmeasured:
+    """The same arm with only `observe`: the recipe cannot see the measured joints."""
+
+    def __init__(self, arm):
+        self.observe = arm.observe
+
+
+@pytest.mark.parametrize('measured', [True, False])
+def test_trig_learns_at_the_measured_joints_a_controller_misses_the_nodes_by(measured):
+    robot = load_robot('paper5')
+    rng = np.random.default_rng(7)
+    arm = CommandedArm(lambda q: None, SETTLE, 5.0)
+    streams = Streams(arm, lambda q: robot.fk(q[None])[0])
+    # Each target is missed by up to 0.8 mrad (inside the settle tolerance), as a real
+    # controller's residual; no model yet, so nothing corrects it to the node.
+    arm._command = lambda q: streams.report(q + rng.uniform(-8e-4, 8e-4, q.shape), 20)
+    decomp = make_decomposition('trig', robot.joint_names, robot.lower, robot.upper, 3)
+    train_offline(decomp, arm if measured else _Unmeasured(arm), recipe_rng(0))
+    q = robot.random_configurations(300, np.random.default_rng(1))
+    error = summarize(decomp.predict(q), robot.fk(q))['mean_mm']
+    if measured:
+        assert error < 1e-3, error              # exact data: the model is exact
+        assert 'raw observations at their measured joints' in arm.report()
+    else:
+        assert error > 0.05, error              # the residuals, attributed to the nodes

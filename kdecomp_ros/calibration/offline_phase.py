@@ -13,7 +13,9 @@ The settled joints miss the node by the controller's residual.  The pose is move
 node to first order (settling.correct_to_node) with the derivative of a kinematic model
 when the session has one (a model trained before, or loaded); without one the residual is
 not hidden: `uncorrected` counts the observations attributed to their node as measured and
-`largest_residual` says by how much (rad), for the phase's report.
+`largest_residual` says by how much (rad), for the phase's report.  Every raw observation at
+its measured joints is also kept (`take_measured`, core.arm.MeasuringArm): trig's joint
+refinement learns from those, so for trig nothing is attributed to a node in the end.
 
 A target whose observation does not come (occlusion, a lost command) is commanded once
 more; when the retry fails too, `ArmTimeout` names the configuration and the reason, so the
@@ -22,7 +24,7 @@ offline phase fails cleanly.  ROS-free: the node supplies the publisher and the 
 
 import threading
 import time
-from typing import Callable, Optional
+from typing import Callable, List, Optional, Tuple
 
 import numpy as np
 
@@ -64,6 +66,8 @@ class CommandedArm:
         self.target_times = []          # s from command to observation, per target
         self.settle_times = []          # s from the joints reaching it to observation
         self._reached: Optional[float] = None
+        self._measured: List[Observation] = []
+        self.measured_taken = 0         # observations a recipe took at the measured joints
 
     def add_joint_state(self, stamp_ns: int, q: np.ndarray) -> None:
         """Take an accepted joint state (the node's joints, stamps increasing)."""
@@ -147,6 +151,7 @@ class CommandedArm:
         self.target_times.append(done - started)
         self.settle_times.append(done - (self._reached or started))
         self.samples += 1
+        self._measured.append(observation)
         return self._at_node(observation, target)
 
     def _at_node(self, observation: Observation, target: np.ndarray) -> np.ndarray:
@@ -164,6 +169,14 @@ class CommandedArm:
         q = np.atleast_2d(np.asarray(q, dtype=float))
         return np.stack([self._observe_one(row) for row in q])
 
+    def take_measured(self) -> Tuple[np.ndarray, np.ndarray]:
+        """Return and forget the measured joints (M, n) and raw poses (M, 4, 4) so far."""
+        taken, self._measured = self._measured, []
+        self.measured_taken += len(taken)
+        if not taken:
+            return np.empty((0, 0)), np.empty((0, 4, 4))
+        return np.stack([o.q for o in taken]), np.stack([o.T for o in taken])
+
     def report(self) -> str:
         """Say how the observations were taken: time per target, residuals attributed."""
         times = np.array(self.target_times) if self.target_times else np.zeros(1)
@@ -175,4 +188,7 @@ class CommandedArm:
             text += (f'; {self.uncorrected} observations attributed to their node without a '
                      f'first-order correction (no model yet), residual up to '
                      f'{self.largest_residual:.2g} rad')
+        if self.measured_taken:
+            text += (f'; {self.measured_taken} raw observations at their measured joints '
+                     'refined the model')
         return text

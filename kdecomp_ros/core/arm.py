@@ -7,14 +7,14 @@ tracker in the experiments (and inside the sim_arm node); the learner node provi
 arm that commands a real or simulated robot over ROS.
 """
 
-from typing import Protocol
+from typing import Protocol, runtime_checkable, Tuple
 
 import numpy as np
 
 from .robot import Robot
 from .se3 import random_rotations
 
-__all__ = ['Arm', 'SimulatedArm', 'add_pose_noise']
+__all__ = ['Arm', 'MeasuringArm', 'SimulatedArm', 'add_pose_noise']
 
 
 class Arm(Protocol):
@@ -22,6 +22,25 @@ class Arm(Protocol):
 
     def observe(self, q: np.ndarray) -> np.ndarray:
         """Move to each configuration of q (N, n) in turn; return observed poses (N, 4, 4)."""
+
+
+@runtime_checkable
+class MeasuringArm(Protocol):
+    """
+    An arm that also says where its joints really were at each observation.
+
+    A real arm settles near a commanded configuration, missing it by the controller's
+    residual; `observe` returns the pose attributed to the commanded configuration (moved
+    there to first order when a model is known), while `take_measured` gives the raw
+    observations at the measured joints, for learners that can use any configuration
+    (trig's joint refinement).
+    """
+
+    def observe(self, q: np.ndarray) -> np.ndarray:
+        """Move to each configuration of q (N, n) in turn; return poses at q (N, 4, 4)."""
+
+    def take_measured(self) -> Tuple[np.ndarray, np.ndarray]:
+        """Return and forget the measured joints (M, n) and raw poses (M, 4, 4) so far."""
 
 
 def add_pose_noise(T: np.ndarray, position_std: float, orientation_std: float,

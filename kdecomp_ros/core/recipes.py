@@ -11,7 +11,8 @@ and what the learner node's offline phase is to run (through the calibration ses
   so far), then all chains are refitted together to every observed pose (`refine_jointly`):
   the poses of those sweeps carry N1's rotation through the precise positions (trig.py).
   The L form of the decomposition has no such variant: its sweeps stay at the reference and
-  only the joint refinement is added.
+  only the joint refinement is added.  An arm that measures its settled joints (the
+  learner's CommandedArm) gives the refinement the raw poses at those joints.
 
 The random configurations come from the caller's generator (uniform inside the joint ranges,
 paired at random with the grid inputs of the sweep: an unstructured design), and every sweep
@@ -19,11 +20,11 @@ of the trig recipe is visited in greedy nearest-neighbour order (`ShortMovesArm`
 arm moves a short way between its poses.  Same generator state -> the same model.
 """
 
-from typing import List, Tuple
+from typing import List, Optional, Tuple
 
 import numpy as np
 
-from .arm import Arm
+from .arm import Arm, MeasuringArm
 from .decomposition import Decomposition
 from .training import fit_offline, OfflineReport
 from .trig import refine_jointly
@@ -42,18 +43,30 @@ def recipe_rng(seed: int) -> np.random.Generator:
 
 
 class RecordingArm:
-    """An `Arm` that passes observations through and keeps every (q, pose) it saw."""
+    """
+    An `Arm` that passes observations through and keeps every (q, pose) it saw.
 
-    def __init__(self, arm: Arm):
+    With `measured_by` (the MeasuringArm at the bottom of `arm`) it keeps the raw poses at
+    the measured joints instead of those attributed to the commanded configurations.
+    """
+
+    def __init__(self, arm: Arm, measured_by: Optional[MeasuringArm] = None):
         self.arm = arm
+        self.measured_by = measured_by
         self._q: List[np.ndarray] = []
         self._T: List[np.ndarray] = []
 
     def observe(self, q: np.ndarray) -> np.ndarray:
         """Observe through the wrapped arm and record the configurations and poses."""
         T = self.arm.observe(q)
-        self._q.append(np.atleast_2d(q))
-        self._T.append(T)
+        if self.measured_by is not None:
+            measured, raw = self.measured_by.take_measured()
+            if len(raw):
+                self._q.append(measured)
+                self._T.append(raw)
+        else:
+            self._q.append(np.atleast_2d(q))
+            self._T.append(T)
         return T
 
     def observations(self) -> Tuple[np.ndarray, np.ndarray]:
@@ -112,7 +125,9 @@ def _uniform_configurations(decomp: Decomposition, rng: np.random.Generator):
 
 
 def _train_trig(decomp: Decomposition, arm: Arm, rng: np.random.Generator) -> OfflineReport:
-    recorder = RecordingArm(ShortMovesArm(arm, decomp.reference))
+    # The joint refinement takes any configuration: a real arm's poses at its measured joints.
+    recorder = RecordingArm(ShortMovesArm(arm, decomp.reference),
+                            arm if isinstance(arm, MeasuringArm) else None)
     rest = _uniform_configurations(decomp, rng) if decomp.variant == 'K' else None
     report = fit_offline(decomp, recorder, rest_sampler=rest)
     refine_jointly(decomp, *recorder.observations())
