@@ -33,9 +33,12 @@ def segment_rows(data: BagData) -> List[dict]:
             continue
         mean = series.values['mean_mm'][inside]
         # The end value is the last evaluation clearly before the next event: one that
-        # lands within milliseconds of it may already see the next deformation.
-        settled = inside & (series.t < t1 - _EVENT_GUARD_S)
-        last = np.flatnonzero(settled if settled.any() else inside)[-1]
+        # lands within milliseconds of it may already see the next deformation.  A STALE
+        # evaluation (no number) is skipped when the segment has a measured one.
+        measured = inside & np.isfinite(series.values['mean_mm'])
+        inside_ok = measured if measured.any() else inside
+        settled = inside_ok & (series.t < t1 - _EVENT_GUARD_S)
+        last = np.flatnonzero(settled if settled.any() else inside_ok)[-1]
         rows.append({
             'segment': label, 'from_s': t0, 'to_s': t1,
             'samples_learned': float(samples_at(data, np.array([t1]))[0]),

@@ -45,6 +45,8 @@ __all__ = ['CalibrationSession', 'OfflinePhase', 'SessionStatus']
 
 # How often the time offset is re-estimated online (a fit over a 30 s window).
 OFFSET_PERIOD_NS = 2 * 10 ** 9
+# A new estimate this far from the value in use is logged (smaller refinements: status only).
+OFFSET_LOG_STEP_NS = 500_000
 # Most pairs learned per batch of messages: bounds the work between two answers when the
 # learner is behind (the rest wait in the bounded buffer, the oldest shed).  At 1 kHz joint
 # states + 250 Hz poses a batch completes ~0.25 pairs, so a learner keeping up learns all.
@@ -335,9 +337,12 @@ class CalibrationSession:
             return
         self._offset_checked = now
         decomp = self.decomp
+        before, was_sure = self.pairing.time_offset_ns, self.offset.confident
         if self.offset.update(lambda q: decomp.predict(q)[:, :3, 3]):
             self.pairing.time_offset_ns = int(round(self.offset.offset * 1e9))
-            self._info(f'time offset now {self.offset.offset_ms:.2f} ms (estimated)')
+            # Said when it matters; the status always has the value in use.
+            if not was_sure or abs(self.pairing.time_offset_ns - before) >= OFFSET_LOG_STEP_NS:
+                self._info(f'time offset now {self.offset.offset_ms:.2f} ms (estimated)')
 
     # -- offline phase -------------------------------------------------------------------
 
