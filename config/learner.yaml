@@ -50,7 +50,8 @@ learner:
     # (counted), s.
     pair_timeout: 0.5
     # Joint states implying a speed above this against the previous one are refused (joint_speed),
-    # rad/s: one value or one per joint.
+    # rad/s: one value or one per joint; at most 2x the velocity limits the robot description
+    # states.
     max_joint_speed: [10.0]
     # Stamps further ahead of the node clock are refused, s.
     max_future_stamp: 1.0

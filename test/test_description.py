@@ -95,3 +95,19 @@ def test_a_bad_first_description_raises_and_decides_nothing():
     assert gate.text is None
     assert gate.offer(_urdf('ur5_urdf'), '/robot_description').joint_names[0] == \
         'shoulder_pan_joint'
+
+
+def test_the_description_velocity_limits_cap_the_joint_speed_check():
+    ur5 = calibration_chain(_urdf('ur5_urdf'))       # velocity 3.15 (arm) and 3.2 (wrist)
+    limits = [6.3, 6.3, 6.3, 6.4, 6.4, 6.4]
+    assert ur5.joint_speeds([10.0]) == pytest.approx(limits)
+    assert ur5.joint_speeds([1.0, 20.0, 1.0, 1.0, 1.0, 1.0]) == pytest.approx(
+        [1.0, 6.3, 1.0, 1.0, 1.0, 1.0])
+    assert ur5.joint_params({'max_joint_speed': [10.0]})['max_joint_speed'] == \
+        pytest.approx(limits)
+    # A continuous joint without <limit>, and DH descriptions (velocity 0: not stated).
+    arm = calibration_chain(ARM, tip_link='tcp', lower=WORKSPACE[0], upper=WORKSPACE[1])
+    assert arm.joint_speeds([10.0]) == pytest.approx([2.0, 2.0, 2.0, 10.0, 2.0])
+    assert calibration_chain(_urdf('paper5')).joint_speeds([10.0]) == [10.0] * 5
+    # A wrong count stays as given, for the pairing's check to name.
+    assert ur5.joint_speeds([1.0, 2.0]) == [1.0, 2.0]

@@ -25,6 +25,10 @@ __all__ = ['CalibrationChain', 'DescriptionGate', 'calibration_chain', 'check_le
 
 # Learners whose basis has no term for a prismatic joint (trig: 1, cos q, sin q per joint).
 _REVOLUTE_ONLY = ('trig',)
+# Joint states implying more than this times a URDF velocity limit contradict the stream.
+# Not 1: the implied speed divides by the stamp difference, and a driver's stamps jitter
+# (stamped on arrival at 1 kHz, 0.5 ms of jitter doubles a 1 ms step's speed).
+VELOCITY_MARGIN = 2.0
 
 
 @dataclass(frozen=True)
@@ -48,10 +52,32 @@ class CalibrationChain:
         """Return the upper ends of the calibration workspace."""
         return self.chain.upper
 
+    def joint_speeds(self, max_joint_speed: Sequence[float]) -> list:
+        """
+        Return the per-joint speed limits: max_joint_speed, lowered to the URDF's limits.
+
+        max_joint_speed is one value or one per joint; a joint whose URDF states a velocity
+        limit gets at most VELOCITY_MARGIN times it.  Another count of values is returned
+        as given, for the pairing's check to name.
+        """
+        n = len(self.joint_names)
+        if len(max_joint_speed) not in (1, n):
+            return list(max_joint_speed)
+        speeds = np.broadcast_to(np.asarray(max_joint_speed, dtype=float), (n,))
+        urdf = np.array([j.velocity for j in self.chain.joints]) * VELOCITY_MARGIN
+        return np.minimum(speeds, urdf).tolist()
+
     def joint_params(self, params: Mapping[str, Any]) -> dict:
-        """Return `params` (a node's) with joint_names, joint_lower, joint_upper of the chain."""
+        """
+        Return `params` (a node's) with joint_names, joint_lower, joint_upper of the chain.
+
+        A max_joint_speed among them is lowered per joint to the URDF velocity limits.
+        """
+        extra = {}
+        if 'max_joint_speed' in params:
+            extra['max_joint_speed'] = self.joint_speeds(params['max_joint_speed'])
         return {**params, 'joint_names': self.joint_names, 'joint_lower': self.lower.tolist(),
-                'joint_upper': self.upper.tolist()}
+                'joint_upper': self.upper.tolist(), **extra}
 
 
 def check_learner(chain, learner: str) -> None:

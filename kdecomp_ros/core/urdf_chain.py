@@ -35,8 +35,9 @@ class UrdfJoint:
 
     `origin` is the fixed transform from the previous joint's frame to this joint's frame
     (the fixed joints in between folded in); `lower`/`upper` are the calibration workspace,
-    `limit_lower`/`limit_upper` the URDF limits (infinite for a continuous joint), `offset`
-    an encoder offset: at the reported value q the joint stands at q + offset.
+    `limit_lower`/`limit_upper` the URDF limits (infinite for a continuous joint),
+    `velocity` the URDF velocity limit (rad/s or m/s; infinite when not stated: absent or 0),
+    `offset` an encoder offset: at the reported value q the joint stands at q + offset.
     """
 
     name: str
@@ -47,6 +48,7 @@ class UrdfJoint:
     limit_upper: float
     lower: float
     upper: float
+    velocity: float = np.inf
     offset: float = 0.0
 
 
@@ -250,7 +252,7 @@ def _chain_joints(path: list, source: str):
         lower, upper = _limits(joint, source)
         joints.append(UrdfJoint(name=joint.name, kind=joint.type, origin=origin,
                                 axis=_axis(joint, source), limit_lower=lower, limit_upper=upper,
-                                lower=lower, upper=upper))
+                                lower=lower, upper=upper, velocity=_velocity(joint)))
         pending = np.eye(4)
     return joints, pending
 
@@ -283,6 +285,16 @@ def _axis(joint, source: str) -> np.ndarray:
     if norm < 1e-9:
         raise RobotFileError(f'{source}: joint {joint.name}: axis must not be zero')
     return axis / norm
+
+
+def _velocity(joint) -> float:
+    """Return the joint's URDF velocity limit; infinite when absent or 0 (not stated)."""
+    velocity = getattr(joint.limit, 'velocity', None)
+    try:
+        velocity = float(velocity)
+    except (TypeError, ValueError):
+        return np.inf
+    return velocity if np.isfinite(velocity) and velocity > 0 else np.inf
 
 
 def _limits(joint, source: str):

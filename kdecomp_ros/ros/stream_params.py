@@ -66,7 +66,8 @@ def stream_specs(pair: str, frame: str) -> List[ParamSpec]:
                   as_float(0.0, low_open=True)),
         ParamSpec('max_joint_speed', [10.0], 'Joint states implying a speed above this '
                   'against the previous one are refused (joint_speed), rad/s: one value or '
-                  'one per joint.', as_float_list(low=0.0)),
+                  'one per joint; at most 2x the velocity limits the robot description '
+                  'states.', as_float_list(low=0.0)),
         ParamSpec('max_future_stamp', 1.0, 'Stamps further ahead of the node clock are '
                   'refused, s.', as_float(0.0)),
         ParamSpec('clock_jump_threshold', 1.0, 'A stamp this much before the last one of its '
