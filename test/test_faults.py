@@ -372,9 +372,11 @@ def test_sim_time_and_a_clock_jump_back(sim_time_graph):
     after = learner_values(client, lambda v: int(v[contract.KEY_SAMPLES_LEARNED])
                            >= int(jumped[contract.KEY_SAMPLES_LEARNED]) + 100, timeout=40)
     print('before the jump', first, '\nafter it', after)
-    # Only the pairs in flight at the jump can be lost (as unpaired or out of order).
+    # Only the messages in flight at the jump can be lost (stamped before it, arriving after
+    # it: future or out of order): at most half a second of both 100 Hz streams, even on a
+    # loaded machine (15-22 seen there; a learner refusing the new epoch would lose all).
     lost = int(after[contract.KEY_SAMPLES_REJECTED]) - int(first[contract.KEY_SAMPLES_REJECTED])
-    assert lost <= 10, after
+    assert lost <= 100, after
     saved = client.call(Trigger, '/learner/save_model')
     assert saved.success, saved.message
     model = load_model(tmp / 'model.npz')

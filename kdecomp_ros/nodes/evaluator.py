@@ -106,7 +106,8 @@ class Evaluator(Node):
         if p['test_set_bag']:
             self.q_test, self.truth, skipped = read_test_set(
                 p['test_set_bag'], chain.joint_names, p['base_frame'],
-                p['quaternion_tolerance'], pairing_config(chain.joint_params(p), len(chain.joint_names)))
+                p['quaternion_tolerance'],
+                pairing_config(chain.joint_params(p), len(chain.joint_names)))
             self.get_logger().info(f'test set of {len(self.q_test)} pairs from '
                                    f'{p["test_set_bag"]} (skipped {skipped or "none"})')
         else:
