@@ -52,6 +52,9 @@ TARGET_PERIOD = 1.5
 # joint state at its stamp (its realistic 120 Hz tracker would cap samples learned at the
 # pose rate).  benchmarks/real_streams.py runs the real set-up's streams.
 ONE_POSE_PER_STATE = {'tracker_rate_hz': 0.0}
+# Those stamps are exact: the learners take the offset as given (0), so no pair waits for an
+# estimate (calibration/timing_gate.py).
+EXACT_STAMPS = {'estimate_time_offset': False}
 
 
 def trained_model(path: Path) -> Path:
@@ -158,7 +161,7 @@ def soak(args, tmp: Path) -> dict:
     with ProcessGroup(domain, tmp / 'soak_logs') as group:
         group.start('sim_arm', {'joint_state_rate_hz': float(args.rate),
                                 'max_joint_velocity': 1.0, **ONE_POSE_PER_STATE})
-        learner = group.start('learner', {'model_path': str(model)})
+        learner = group.start('learner', {'model_path': str(model), **EXACT_STAMPS})
         group.start('evaluator', {'period': 1.0, 'test_size': 1000})
         client = GraphClient(domain, 'soak_probe')
         probe = Probe(client)
@@ -223,7 +226,8 @@ def load(args, tmp: Path) -> list:
                 group.start('sim_arm', {'joint_state_rate_hz': float(rate),
                                         'max_joint_velocity': 1.0, **ONE_POSE_PER_STATE},
                             namespace=ns)
-                learners.append(group.start('learner', {'model_path': str(model)},
+                learners.append(group.start('learner', {'model_path': str(model),
+                                                        **EXACT_STAMPS},
                                             namespace=ns))
             client = GraphClient(domain, 'load_probe')
             probes = [Probe(client, ns) for ns in namespaces]

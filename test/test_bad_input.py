@@ -44,9 +44,11 @@ def graph(tmp_path_factory):
                        'end_effector_pose': 'sim/end_effector_pose'})
     # About bad input, not timing: a 1 ns max_joint_state_gap pairs a pose only with a
     # joint state of its own stamp, so a pose sent with a refused joint state is not learned
-    # between its neighbours (test_real_streams.py pairs real streams).
+    # between its neighbours (test_real_streams.py pairs real streams); the stamps are exact,
+    # so the offset is given (0), not estimated, and no pair waits for an estimate.
     group.start('learner', {'model_path': str(tmp / 'model.npz'),
-                            'diagnostics_period': 0.5, 'max_joint_state_gap': 1e-9})
+                            'diagnostics_period': 0.5, 'max_joint_state_gap': 1e-9,
+                            'estimate_time_offset': False})
     group.start('evaluator', {'period': 0.5})
     client = GraphClient(group.domain_id)
     yield group, client, load_model(tmp / 'model.npz')

@@ -49,8 +49,11 @@ def test_overload_is_shed_counted_and_latency_stays_bounded(tmp_path):
     status_name = contract.status_name(contract.LEARNER_NODE, contract.STATUS_LEARNER,
                                        f'/{NAMESPACE}')
     try:
+        # The load's stamps are capture times: the offset is given (0), not estimated, so
+        # no pair waits for an estimate (calibration/timing_gate.py).
         learner = group.start('learner', {'model_path': str(tmp_path / 'model.npz'),
-                                          'robot_description': robot.description},
+                                          'robot_description': robot.description,
+                                          'estimate_time_offset': False},
                               namespace=f'/{NAMESPACE}')
         client.wait_for_status(status_name, timeout=60)
         driver = group.start('driver_load', executable=sys.executable, args=[
