@@ -1,43 +1,45 @@
 """
-Where the learner's time per message goes: its per-message path taken apart, in us.
+Where the learner's CPU time per message goes: its callbacks fed a driver-rate stream.
 
 Builds the learner node in this process (real rclpy objects, a trained paper5 grid-5
-model, mode concurrent) without spinning it, and times each step of its joint-state and
-pose callbacks on the messages the driver load sends (benchmarks/driver_load.py): CDR
-deserialisation (what the executor's take does), validation, the throttled logger's call
-(rclpy inspects the caller's frame on every call, even when it prints nothing; the
-learner now only counts, calibration.validation.Rejections), numpy on one-row arrays, the
-prediction, building and publishing the answer, one learning step, and the whole
-callbacks, one message at a time and as a drained batch of 10 (one answer).  Then the
-executors' own cost per message: a no-op subscription on a loopback publisher, drained by
-SingleThreadedExecutor.spin_once and by EventsExecutor.  Median of five rounds of
-`--messages` calls.  Also writes a cProfile of the joint-state callback to --profile
-(optional).
+model, mode concurrent, a subscriber on `~/predicted_pose` so that every joint state is
+answered) without spinning it, and feeds it a recorded 1 kHz joint_states + 250 Hz tracker
+stream as benchmarks/driver_load.py sends it (async stamps, poses 4 ms late), one CDR
+message at a time: deserialised as the executor's take does, then `_on_joints` /
+`_on_pose`.  CPU time (time.process_time: far less stretched by other processes on a shared
+machine than wall time) is reported per joint state and per pose, whole, and broken down
+by step: each step is wrapped by a meter that adds up its CPU time in context (inclusive;
+`other` is the rest of the callback).  Steps missing from the code measured are left out,
+so the same script measures an older checkout (PYTHONPATH) for a before / after table.
+Then the executors' own cost per message: a no-op subscription on a loopback publisher,
+drained by SingleThreadedExecutor.spin_once and by EventsExecutor.  Fastest of `--rounds`.
+`--profile FILE` writes a cProfile of one round of the stream.
 
-    .venv/bin/python benchmarks/message_path.py [--messages 3000] [--profile out.prof]
+    .venv/bin/python benchmarks/message_path.py [--seconds 2] [--rounds 3] [--profile out]
 """
 
 import argparse
 import cProfile
+import functools
 import os
 from pathlib import Path
 import sys
 import tempfile
 import time
-from typing import Callable, List
+from typing import Dict, List, Tuple
 
 from driver_load import trajectory
 from geometry_msgs.msg import PoseStamped
-from kdecomp_ros.calibration.validation import check_pose, check_range, InvalidMessage
 from kdecomp_ros.core.arm import SimulatedArm
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.model_io import save_model
 from kdecomp_ros.core.robot import load_robot
-from kdecomp_ros.core.training import fit_offline, learn_sample
+from kdecomp_ros.core.training import fit_offline
 from kdecomp_ros.graph.processes import allocate_domain_id
+import kdecomp_ros.nodes.learner as learner_module
 from kdecomp_ros.nodes.learner import Learner
 from kdecomp_ros.ros import qos
-from kdecomp_ros.ros.conversions import pose_msgs_from_matrices, stamp_from_ns, stamp_ns
+from kdecomp_ros.ros.conversions import pose_msgs_from_matrices, stamp_from_ns
 import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -47,131 +49,192 @@ from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
-ROUNDS = 5              # of per_call_us
+ROBOT = 'paper5'
+JOINT_RATE, POSE_RATE, POSE_LAG = 1000.0, 250.0, 0.004
+JOINTS, POSES = 'joint state', 'pose'
+
+# (label, stream, where the step lives, its attribute): wrapped by a meter when present.
+STEPS = [
+    ('drain (take_message: nothing waiting)', JOINTS, 'module', 'drain'),
+    ('JointMap.select (names -> node order)', JOINTS, 'joints', 'select'),
+    ('check_range', JOINTS, 'session_module', 'check_range'),
+    ('pairing.add_joint_state', JOINTS, 'pairing', 'add_joint_state'),
+    ('stale tracker (joint state)', JOINTS, 'stale', 'add_joint_state'),
+    ('time offset: add_joint_state', JOINTS, 'offset', 'add_joint_state'),
+    ('prediction: session.fk (1 configuration)', JOINTS, 'session', 'fk'),
+    ('answer: 4x4 -> PoseStamped', JOINTS, 'module', 'pose_stamped'),
+    ('answer: 4x4 -> PoseStamped CDR bytes', JOINTS, 'answer', 'encode'),
+    ('publish predicted_pose', JOINTS, 'predicted_pub', 'publish'),
+    ('check_pose', POSES, 'module', 'check_pose'),
+    ('pairing.add_pose', POSES, 'pairing', 'add_pose'),
+    ('time offset: add_pose', POSES, 'offset', 'add_pose'),
+    ('time offset: add_pair', POSES, 'offset', 'add_pair'),
+    ('learn_pair: sample prediction + learning', POSES, 'session', 'learn_pair'),
+    ('of which: online learning step (core.online)', POSES, 'online', 'learn'),
+]
 
 
-def per_call_us(fn: Callable[[int], object], count: int) -> float:
-    """
-    Return the time per call of fn(i), i = 0..count-1, in us: the median of five rounds.
+class Meter:
+    """CPU seconds spent inside wrapped callables, by label (inclusive of nested meters)."""
 
-    The median is less stretched by other processes on a shared machine than the mean.
-    """
-    rounds = []
-    for _ in range(ROUNDS):
-        start = time.perf_counter()
-        for i in range(count):
-            fn(i)
-        rounds.append((time.perf_counter() - start) / count * 1e6)
-    return float(np.median(rounds))
+    def __init__(self):
+        self.seconds: Dict[str, float] = {}
+        self._undo: List[Tuple[object, str, object, bool]] = []
+
+    def wrap(self, owner, attr: str, label: str) -> bool:
+        """Wrap owner.attr (a module or an instance); False when it has no such attribute."""
+        if not hasattr(owner, attr):
+            return False
+        original = getattr(owner, attr)
+        self.seconds.setdefault(label, 0.0)
+
+        @functools.wraps(original)
+        def metered(*args, **kwargs):
+            start = time.process_time()
+            try:
+                return original(*args, **kwargs)
+            finally:
+                self.seconds[label] += time.process_time() - start
+
+        self._undo.append((owner, attr, original, attr in vars(owner)))
+        setattr(owner, attr, metered)
+        return True
+
+    def unwrap(self) -> None:
+        """Restore every wrapped callable."""
+        for owner, attr, original, own in reversed(self._undo):
+            if own:
+                setattr(owner, attr, original)
+            else:
+                delattr(owner, attr)
+        self._undo.clear()
 
 
-def _fresh(fn: Callable[[int], object]) -> Callable[[int], object]:
-    """Return a function of i that calls fn(k) with k counting on across all rounds."""
-    counter = iter(range(sys.maxsize))
-    return lambda i: fn(next(counter))
-
-
-def _messages(robot, count: int):
-    """Return joint states and poses as the driver load sends them (1 kHz, poses 4 ms late)."""
-    t = np.arange(count) / 1000.0
-    q = trajectory(robot, t)
-    base = time.time_ns()
-    joints = []
-    for i, row in enumerate(q.tolist()):
-        msg = JointState(name=robot.joint_names, position=row)
-        msg.header.stamp = stamp_from_ns(base + i * 1_000_000)
-        joints.append(msg)
-    poses = []
-    for i, pose in enumerate(pose_msgs_from_matrices(robot.fk(q))):
+def _stream(robot, seconds: float) -> List[Tuple[bool, bytes]]:
+    """Return (is_pose, CDR bytes) in arrival order; stamps lie in the past (never future)."""
+    joint_t = np.arange(0.0, seconds, 1.0 / JOINT_RATE)
+    pose_t = np.arange(0.5 / POSE_RATE + 0.37 / JOINT_RATE, seconds, 1.0 / POSE_RATE)
+    base = time.time_ns() - int((seconds + 5.0) * 1e9)
+    events = []
+    for t, q in zip(joint_t, trajectory(robot, joint_t).tolist()):
+        msg = JointState(name=robot.joint_names, position=q)
+        msg.header.stamp = stamp_from_ns(base + int(round(t * 1e9)))
+        events.append((t, False, serialize_message(msg)))
+    capture = pose_t - POSE_LAG
+    for t, pose in zip(capture, pose_msgs_from_matrices(robot.fk(trajectory(robot, capture)))):
         msg = PoseStamped(pose=pose)
         msg.header.frame_id = 'base'
-        msg.header.stamp = stamp_from_ns(base + i * 1_000_000 + 370_000)
-        poses.append(msg)
-    return q, joints, poses
+        msg.header.stamp = stamp_from_ns(base + int(round(t * 1e9)))
+        events.append((t + POSE_LAG, True, serialize_message(msg)))
+    events.sort(key=lambda e: e[0])
+    return [(is_pose, raw) for _, is_pose, raw in events]
 
 
-def _learner(model: Path) -> Learner:
-    return Learner(parameter_overrides=[Parameter('model_path', value=str(model)),
-                                        Parameter('mode', value='concurrent')])
+def _feed(node: Learner, events, seconds: Dict[str, float]) -> None:
+    """Deserialise and hand each message to its callback; CPU per stream into `seconds`."""
+    for is_pose, raw in events:
+        start = time.process_time()
+        if is_pose:
+            node._on_pose(deserialize_message(raw, PoseStamped))
+        else:
+            node._on_joints(deserialize_message(raw, JointState))
+        seconds[POSES if is_pose else JOINTS] += time.process_time() - start
 
 
-def message_path(count: int, profile: str) -> List[tuple]:
-    """Time the steps of the learner's callbacks; return (step, us per message) rows."""
-    robot = load_robot('paper5')
-    decomp = make_decomposition('psom', robot.joint_names, robot.lower, robot.upper, 5)
-    fit_offline(decomp, SimulatedArm(robot))
-    model = Path(tempfile.mkdtemp(prefix='kdecomp_path_')) / 'model.npz'
-    save_model(model, decomp)
-    node = _learner(model)
-    q, joints, poses = _messages(robot, count)
-    wire = [serialize_message(m) for m in joints]
-    wire_pose = [serialize_message(m) for m in poses]
-    T = robot.fk(q)
+def _owners(node: Learner) -> Dict[str, object]:
     session = node.session
-    lower, upper = session.decomp.lower, session.decomp.upper
-    margin = node.params['joint_range_margin']
-    logger = node.get_logger()
-    answer = session.fk(q[:1])
-    refused = InvalidMessage('out_of_range', 'joint positions ...')
-    rows = [
-        ('deserialise JointState (CDR -> Python)',
-         per_call_us(lambda i: deserialize_message(wire[i], JointState), count)),
-        ('deserialise PoseStamped', per_call_us(
-            lambda i: deserialize_message(wire_pose[i], PoseStamped), count)),
-        ('validate joint state (names, range)', per_call_us(
-            lambda i: check_range(node.joints.select(joints[i].name, joints[i].position),
-                                  lower, upper, margin), count)),
-        ('node clock now()', per_call_us(lambda i: node._now(), count)),
-        ('throttled logger call (suppressed): no longer on the path', per_call_us(
-            lambda i: logger.warning('x', throttle_duration_sec=1.0), count)),
-        ('count a rejection (Rejections)', per_call_us(
-            lambda i: node.rejections('joint_states', refused), count)),
-        ('plain logger call below its level (debug)', per_call_us(
-            lambda i: logger.debug('x'), count)),
-        ('numpy: q[None], asarray, atleast_2d on one row', per_call_us(
-            lambda i: np.atleast_2d(np.asarray(q[i][None], dtype=float)), count)),
-        ('prediction: session.fk (1 configuration)', per_call_us(
-            lambda i: session.fk(q[i][None]), count)),
-        ('answer: matrix -> Pose msg -> PoseStamped', per_call_us(
-            lambda i: PoseStamped(pose=pose_msgs_from_matrices(answer)[0]), count)),
-        ('answer + publish predicted_pose (no subscriber)', per_call_us(
-            lambda i: node._publish_prediction(i, answer), count)),
-        ('validate pose (check_pose)', per_call_us(
-            lambda i: check_pose(poses[i], 'base', 1e-3), count)),
-        ('one learning step (learn_sample, concurrent)', per_call_us(
-            lambda i: learn_sample(session.decomp, q[i], T[i], 'concurrent'), count // 3)),
-    ]
-    node.destroy_node()
-    # Whole callbacks on a fresh node (the pairing state of the steps above is spent), each
-    # round on new stamps (a repeated stamp would be refused, not predicted); the drain finds
-    # nothing waiting (its one take_message is part of the figure).
-    q, joints, poses = _messages(robot, ROUNDS * count)
-    node = _learner(model)
-    rows.append(('whole _on_joints (joint state callback)', per_call_us(
-        _fresh(lambda k: node._on_joints(joints[k])), count)))
-    node.destroy_node()
-    node = _learner(model)
-    batches = [[(stamp_ns(m.header.stamp), q[k]) for k, m in enumerate(joints[i:i + 10], i)]
-               for i in range(0, ROUNDS * count, 10)]
-    rows.append(('session.on_joint_states, drained batch of 10 (one answer), per joint state',
-                 per_call_us(_fresh(lambda k: node.session.on_joint_states(
-                     batches[k], node._now(), node._publish_prediction)), count // 10) / 10))
-    node.destroy_node()
-    node = _learner(model)
-    rows.append(('whole _on_joints + _on_pose, 4 joint states per pose', per_call_us(
-        _fresh(lambda k: (node._on_joints(joints[k]), k % 4 or node._on_pose(poses[k]))),
-        count)))
-    if profile:
+    return {'module': learner_module, 'joints': node.joints,
+            'session_module': sys.modules[type(session).__module__], 'session': session,
+            'pairing': session.pairing, 'stale': session.stale, 'offset': session.offset,
+            'predicted_pub': node.predicted_pub, 'online': session.online,
+            'answer': getattr(node, '_answer', None)}
+
+
+class Bench:
+    """A trained model file, the stream, and fresh learner nodes fed with it."""
+
+    def __init__(self, seconds: float):
+        robot = load_robot(ROBOT)
+        decomp = make_decomposition('psom', robot.joint_names, robot.lower, robot.upper, 5)
+        fit_offline(decomp, SimulatedArm(robot))
+        self.model = Path(tempfile.mkdtemp(prefix='kdecomp_path_')) / 'model.npz'
+        save_model(self.model, decomp)
+        self.robot = robot
+        self.events = _stream(robot, seconds)
+        self.listener = Node('message_path_listener')
+        self.listener.create_subscription(PoseStamped, '/learner/predicted_pose',
+                                          lambda msg: None, qos.SAMPLE_SUBSCRIPTION)
+
+    def node(self) -> Learner:
+        """Return a fresh learner on the model, once it sees the listener."""
+        node = Learner(parameter_overrides=[
+            Parameter('model_path', value=str(self.model)),
+            Parameter('mode', value='concurrent'),
+            Parameter('robot_description', value=self.robot.description)])
+        deadline = time.monotonic() + 10.0
+        while node.predicted_pub.get_subscription_count() == 0:
+            if time.monotonic() > deadline:
+                raise RuntimeError('the listener never matched predicted_pose')
+            time.sleep(0.05)
+        return node
+
+    def counts(self) -> Dict[str, int]:
+        """Return the number of joint states and poses of the stream."""
+        poses = sum(is_pose for is_pose, _ in self.events)
+        return {JOINTS: len(self.events) - poses, POSES: poses}
+
+    def whole(self, rounds: int) -> Tuple[Dict[str, float], dict]:
+        """Return the fastest round's CPU seconds per stream, and that node's counters."""
+        best, counters = None, {}
+        for _ in range(rounds):
+            node = self.node()
+            seconds = {JOINTS: 0.0, POSES: 0.0}
+            _feed(node, self.events, seconds)
+            if best is None or sum(seconds.values()) < sum(best.values()):
+                s = node.session
+                best, counters = seconds, {'answered': s.predictions, 'pairs': s.pairing.pairs,
+                                           'learned': s.learned}
+            node.destroy_node()
+        return best, counters
+
+    def steps(self, rounds: int) -> Dict[str, float]:
+        """Return CPU seconds per step (fastest round of each), metered in context."""
+        best: Dict[str, float] = {}
+        for _ in range(rounds):
+            node = self.node()
+            owners, meter = _owners(node), Meter()
+            for label, _, owner, attr in STEPS:
+                meter.wrap(owners[owner], attr, label)
+            _feed(node, self.events, {JOINTS: 0.0, POSES: 0.0})
+            meter.unwrap()
+            for label, value in meter.seconds.items():
+                best[label] = min(best.get(label, np.inf), value)
+            node.destroy_node()
+        return best
+
+    def deserialise(self, rounds: int) -> Dict[str, float]:
+        """Return CPU seconds of deserialising the stream, per stream (fastest round)."""
+        best = {JOINTS: np.inf, POSES: np.inf}
+        for _ in range(rounds):
+            for stream, kind in ((JOINTS, JointState), (POSES, PoseStamped)):
+                raws = [raw for is_pose, raw in self.events if is_pose == (stream == POSES)]
+                start = time.process_time()
+                for raw in raws:
+                    deserialize_message(raw, kind)
+                best[stream] = min(best[stream], time.process_time() - start)
+        return best
+
+    def profile(self, path: str) -> None:
+        """Write a cProfile of one round of the stream to `path`."""
+        node = self.node()
+        seconds = {JOINTS: 0.0, POSES: 0.0}
+        cProfile.runctx('_feed(node, events, seconds)', globals(),
+                        {'node': node, 'events': self.events, 'seconds': seconds}, path)
         node.destroy_node()
-        node = _learner(model)
-        cProfile.runctx('for m in joints: node._on_joints(m)', globals(), {
-            'node': node, 'joints': joints}, profile)
-    node.destroy_node()
-    return rows
 
 
 def executor_cost(count: int) -> List[tuple]:
-    """Return the executors' us per message of a no-op JointState subscription."""
+    """Return the executors' CPU us per message of a no-op JointState subscription."""
     rows = []
     for label, make in (('SingleThreadedExecutor.spin_once', SingleThreadedExecutor),
                         ('EventsExecutor', EventsExecutor)):
@@ -191,11 +254,11 @@ def executor_cost(count: int) -> List[tuple]:
                 for _ in range(batch):
                     pub.publish(msg)
                 time.sleep(0.02)        # delivered into the reader's history
-                start = time.perf_counter()
+                start = time.process_time()
                 want = min(count, len(received) + batch)
                 while len(received) < want:
                     executor.spin_once(timeout_sec=0.1)
-                total += time.perf_counter() - start
+                total += time.process_time() - start
             seconds.append(total / len(received) * 1e6)
         rows.append((f'{label}: take + dispatch, no-op callback', float(np.min(seconds))))
         executor.shutdown()
@@ -203,21 +266,52 @@ def executor_cost(count: int) -> List[tuple]:
     return rows
 
 
+def _print(bench: Bench, rounds: int) -> None:
+    counts = bench.counts()
+    whole, counters = bench.whole(rounds)
+    steps = bench.steps(rounds)
+    wire = bench.deserialise(rounds)
+    print(f'stream: {counts[JOINTS]} joint states, {counts[POSES]} poses; fastest whole round: '
+          f'{counters}')
+    print('| step | per | CPU us |\n|---|---|---:|')
+    for stream, kind in ((JOINTS, 'JointState'), (POSES, 'PoseStamped')):
+        n = counts[stream]
+        print(f'| deserialise {kind} (CDR -> Python) | {stream} | {1e6 * wire[stream] / n:.1f} |')
+        for label, each, _, _ in STEPS:
+            if each == stream and label in steps:
+                print(f'| {label} | {stream} | {1e6 * steps[label] / n:.1f} |')
+        # Top-level steps only (learn_pair contains online.learn): the rest is `other`.
+        inside = sum(steps[label] for label, each, _, _ in STEPS
+                     if each == stream and label in steps and not label.startswith('of which'))
+        callback = whole[stream] - wire[stream]
+        print(f'| other (callback glue, counters, clock) | {stream} | '
+              f'{1e6 * max(callback - inside, 0.0) / n:.1f} |')
+        print(f'| **whole: deserialise + callback** | {stream} | '
+              f'**{1e6 * whole[stream] / n:.1f}** |')
+    seconds = counts[JOINTS] / JOINT_RATE
+    print(f'| **whole stream, % of a core at {JOINT_RATE:.0f} Hz + {POSE_RATE:.0f} Hz** | | '
+          f'**{100 * sum(whole.values()) / seconds:.1f} %** |')
+
+
 def main() -> int:
     """Print the breakdown as a Markdown table."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    parser.add_argument('--messages', type=int, default=3000)
-    parser.add_argument('--profile', default='', help='cProfile output of _on_joints')
+    parser.add_argument('--seconds', type=float, default=2.0, help='of the recorded stream')
+    parser.add_argument('--rounds', type=int, default=3)
+    parser.add_argument('--executor-messages', type=int, default=3000)
+    parser.add_argument('--profile', default='', help='cProfile output of one round')
     args = parser.parse_args()
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     rclpy.init(domain_id=allocate_domain_id())    # its own graph: loopback traffic only
     try:
-        rows = message_path(args.messages, args.profile) + executor_cost(args.messages)
+        bench = Bench(args.seconds)
+        _print(bench, args.rounds)
+        if args.profile:
+            bench.profile(args.profile)
+        for step, us in executor_cost(args.executor_messages):
+            print(f'| {step} | message | {us:.1f} |')
     finally:
         rclpy.try_shutdown()
-    print('| step (per message) | us |\n|---|---:|')
-    for step, us in rows:
-        print(f'| {step} | {us:.1f} |')
     return 0
 
 

@@ -9,12 +9,14 @@ from kdecomp_ros.calibration.validation import check_pose, InvalidMessage, Joint
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.nodes import evaluator, learner, sim_arm
 from kdecomp_ros.ros.conversions import (matrices_from_poses, pose_msgs_from_matrices,
-                                         stamp_from_ns, stamp_ns)
+                                         pose_stamped, stamp_from_ns, stamp_ns)
 from kdecomp_ros.ros.fk_query import answer_msg, answer_topic, parse_query, query_msg
 from kdecomp_ros.ros.params import as_float, as_float_list, as_int_or_list, as_str_list
+from kdecomp_ros.ros.pose_cdr import PoseStampedCdr
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 import yaml
 
@@ -129,3 +131,62 @@ def test_yaml_defaults_match_code(module):
         assert spec.convert(values[spec.name]) == spec.convert(spec.default), spec.name
         assert spec.description.endswith('.'), spec.name
         Parameter(spec.name, value=spec.default)      # a value rclpy can declare
+
+
+def test_joint_map_follows_a_driver_whose_names_change():
+    # The mapping of the last names is reused while they repeat; any change is mapped anew,
+    # and a refused message leaves nothing behind for the next one.
+    joints = JointMap(['a', 'b', 'c'])
+    stream = [(['a', 'b', 'c'], [1.0, 2.0, 3.0], [1, 2, 3]),
+              (['a', 'b', 'c'], [4.0, 5.0, 6.0], [4, 5, 6]),
+              (['c', 'b', 'a'], [1.0, 2.0, 3.0], [3, 2, 1]),
+              (['finger', 'c', 'b', 'a'], [0.0, 1.0, 2.0, 3.0], [3, 2, 1]),
+              (['a', 'a', 'c'], [1.0, 2.0, 3.0], 'duplicate_names'),
+              (['a', 'a', 'c'], [1.0, 2.0, 3.0], 'duplicate_names'),
+              (['finger'], [0.0], None),
+              (['a', 'b', 'c'], [7.0, math.nan, 9.0], 'non_finite'),
+              (['a', 'b', 'c'], [7.0, 8.0, 9.0], [7, 8, 9]),
+              (['a', 'b', 'c'], [7.0, 8.0], 'length_mismatch'),
+              (['a', 'b'], [7.0, 8.0], 'missing_names')]
+    for names, values, want in stream:
+        if isinstance(want, str):
+            with pytest.raises(InvalidMessage) as info:
+                joints.select(names, values)
+            assert info.value.reason == want
+        elif want is None:
+            assert joints.select(names, values) is None
+        else:
+            np.testing.assert_array_equal(joints.select(names, values), want)
+
+
+def test_check_pose_equals_the_batch_conversion():
+    T = ROBOT.fk(ROBOT.random_configurations(20, np.random.default_rng(1)))
+    for pose, Ti in zip(pose_msgs_from_matrices(T), T):
+        msg = PoseStamped(pose=pose)
+        msg.header.frame_id = 'base'
+        np.testing.assert_allclose(check_pose(msg, 'base', 1e-3), Ti, atol=1e-14)
+        np.testing.assert_allclose(check_pose(msg, 'base', 1e-3),
+                                   matrices_from_poses([pose])[0], atol=1e-15)
+
+
+@pytest.mark.parametrize('frame', ['base', '', 'b', 'base_link', 'world_frame_0', 'bäse'])
+def test_pose_cdr_is_what_rclpy_deserialises(frame):
+    encoder = PoseStampedCdr(frame)
+    assert encoder.verified
+    T = ROBOT.fk(ROBOT.random_configurations(5, np.random.default_rng(2)))
+    for k, Ti in enumerate(T):
+        stamp = 1_700_000_000_000_000_000 + k * 999_999_937
+        msg = deserialize_message(encoder.encode(stamp, Ti), PoseStamped)
+        assert stamp_ns(msg.header.stamp) == stamp and msg.header.frame_id == frame
+        reference = pose_stamped(Ti, stamp, frame).pose
+        got, want = (np.array([p.position.x, p.position.y, p.position.z, p.orientation.x,
+                               p.orientation.y, p.orientation.z, p.orientation.w])
+                     for p in (msg.pose, reference))
+        np.testing.assert_array_equal(got, want)
+
+
+def test_pose_cdr_unverified_builds_the_message():
+    encoder = PoseStampedCdr('base')
+    encoder.verified = False            # as where the middleware serialises otherwise
+    msg = encoder.encode(42, np.eye(4))
+    assert isinstance(msg, PoseStamped) and stamp_ns(msg.header.stamp) == 42

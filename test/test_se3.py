@@ -74,3 +74,29 @@ def test_quaternions_match_scipy_and_survive_every_branch():
     single = np.stack([se3.quaternion_from_rotation(Ri) for Ri in R])
     same = np.minimum(np.abs(single - q).max(axis=1), np.abs(single + q).max(axis=1))
     assert same.max() < 1e-12
+
+
+@pytest.mark.parametrize('shape', [(4, 4), (1, 4, 4), (2, 1, 4, 4), (3, 1, 4, 4), (8, 4, 4)])
+def test_gram_schmidt_of_a_few_transforms_equals_the_batch_path(shape, monkeypatch):
+    # Up to _FEW_TRANSFORMS transforms (one configuration's chain outputs) loop in Python
+    # floats; the same arithmetic in the same order as the vectorised path: equal bits.
+    noisy = np.random.default_rng(5).normal(size=shape)
+    few = se3.gram_schmidt(noisy)
+    monkeypatch.setattr(se3, '_FEW_TRANSFORMS', 0)
+    np.testing.assert_array_equal(few, se3.gram_schmidt(noisy))
+
+
+def test_gram_schmidt_of_a_zero_column_is_nan_not_an_exception():
+    T = np.zeros((1, 4, 4))
+    with np.errstate(all='ignore'):
+        out = se3.gram_schmidt(T)
+    assert out.shape == (1, 4, 4) and np.isnan(out[0, :3, :3]).all()
+
+
+def test_one_pose_in_python_floats_equals_the_numpy_conversions():
+    T = _random_transforms(np.random.default_rng(6), 30)
+    for Ti in T:
+        position, quat = se3.pose_from_matrix(Ti[None])
+        np.testing.assert_allclose(se3.quaternion_of_rows(Ti.tolist()), quat[0], atol=1e-15)
+        np.testing.assert_allclose(se3.matrix_of_pose_floats(position[0], 3.0 * quat[0]), Ti,
+                                   atol=1e-15)

@@ -1,7 +1,9 @@
 """The tracker-vs-joints time offset, estimated from trajectory motion with a noisy tracker."""
 
+from kdecomp_ros.calibration.pairing import TimePairing
 from kdecomp_ros.calibration.time_offset import fit_offset, TimeOffsetEstimator
 from kdecomp_ros.core.robot import load_robot
+from kdecomp_ros.core.se3 import translation
 import numpy as np
 import pytest
 
@@ -55,19 +57,30 @@ def positions_of(robot):
 
 
 def feed(estimator, model, joint_t, joint_q, pose_t, positions, every=2.0):
-    """Stream both recordings into the estimator in stamp order, updating every 2 s."""
+    """
+    Stream both recordings in stamp order as the learner's session does, updating every 2 s.
+
+    The streams go through a TimePairing that uses the offset in use; the estimator is fed
+    the pairs it completes (each message arrives at its stamp).
+    """
     events = sorted([(t, 0, i) for i, t in enumerate(joint_t)]
                     + [(t, 1, i) for i, t in enumerate(pose_t)])
+    pairing = TimePairing()
     next_update = every
     for t, stream, i in events:
+        stamp = round(t * S)
         if stream == 0:
-            estimator.add_joint_state(round(t * S), joint_q[i])
+            pairs = pairing.add_joint_state(stamp, joint_q[i], stamp)
         else:
-            estimator.add_pose(round(t * S), positions[i])
+            pairs = pairing.add_pose(stamp, translation(positions[i]), stamp)
+        for pair in pairs:
+            estimator.add_pair(pair.stamp, pair.joint_stamp, pair.q, pair.T[:3, 3])
         if t >= next_update:
-            estimator.update(model)
+            if estimator.update(model):
+                pairing.time_offset_ns = round(estimator.offset * S)
             next_update += every
     estimator.update(model)
+    return pairing
 
 
 # The learned model is never exact: one a few mm off (an unlearned tool and encoder offset)
@@ -122,3 +135,18 @@ def test_bad_settings_are_refused():
         TimeOffsetEstimator(window=0.0)
     with pytest.raises(ValueError):
         TimeOffsetEstimator(agreeing=0)
+
+
+def test_a_new_offset_in_use_keeps_the_joint_samples_increasing():
+    # Joint stamps are the pose stamps minus the offset in use: when it grows by 10 ms,
+    # the next pairs' joint samples lie before the newest ones, which give way.
+    estimator = TimeOffsetEstimator()
+    q = np.zeros(ROBOT.n)
+    for k in range(10):
+        estimator.add_pair(k * 4_000_000, k * 4_000_000, q, np.zeros(3))
+    for k in range(10, 20):
+        estimator.add_pair(k * 4_000_000, k * 4_000_000 - 10_000_000, q, np.zeros(3))
+    joint_stamps = [stamp for stamp, _ in estimator._joints]
+    assert np.all(np.diff(joint_stamps) > 0)
+    assert joint_stamps[-1] == 19 * 4_000_000 - 10_000_000
+    assert len(estimator._poses) == 20           # every pose stays

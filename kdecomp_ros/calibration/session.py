@@ -234,7 +234,6 @@ class CalibrationSession:
         self._after_jump(jumps, contract.JOINT_STATES, stamp)
         self.last_q = q
         self.stale.add_joint_state(now, q)
-        self.offset.add_joint_state(stamp, q)
         if self.offline is not None:
             self.offline.arm.add_joint_state(stamp, q)
         self._queue(pairs)
@@ -264,7 +263,6 @@ class CalibrationSession:
             self.rejections(contract.END_EFFECTOR_POSE, exc)
             return
         self._after_jump(jumps, contract.END_EFFECTOR_POSE, stamp)
-        self.offset.add_pose(stamp, T[:3, 3])
         if self.offline is not None:
             self.offline.arm.add_pose(stamp, T)
         self._queue(pairs)
@@ -276,12 +274,17 @@ class CalibrationSession:
                        'pair across it')
 
     def _queue(self, pairs: List[Pair]) -> None:
-        """Put completed pairs in the learning buffer; a stale pose's pair is counted only."""
+        """
+        Put completed pairs in the learning buffer; a stale pose's pair is counted only.
+
+        The time-offset estimator's window takes the same pairs (calibration.time_offset).
+        """
         for pair in pairs:
             if self.stale.is_frozen(pair.T, pair.q):
                 self.stale_poses += 1
             else:
                 self.waiting.extend([pair])
+                self.offset.add_pair(pair.stamp, pair.joint_stamp, pair.q, pair.T[:3, 3])
 
     def _learn_waiting(self, limit: int = LEARN_PER_BATCH) -> None:
         """Learn up to `limit` waiting pairs, oldest first (at most learn_buffer wait)."""

@@ -21,6 +21,14 @@ estimate by < 0.5 ms, an exact one by < 0.1 ms, with 0.2 mm tracker noise).
 The value in use switches to an estimate only once it is confident: its standard error
 below `max_std_error`, the fit's residual below `max_residual` (the model describes the
 arm) and the last `agreeing` estimates within `agreement` of each other.
+
+It is fed the pairs (`add_pair`), at the tracker's rate, not every joint state: a pair's
+joints, interpolated at the pose's capture time under the offset in use, are a sample of
+the joint trajectory like any joint state, and the fit interpolates between those samples
+at its trial lags.  That costs nothing per joint state (at 1 kHz, a quarter of the
+learner's pairing work was feeding this window) and a quarter of the window's size at a
+250 Hz tracker; between samples a few ms apart a smooth trajectory is a line to far below
+the tracker's noise.  Only the poses that paired (bracketed, not stale) enter the fit.
 """
 
 from collections import deque
@@ -128,18 +136,24 @@ class TimeOffsetEstimator:
         """Return the offset in use, ms (what the status reports as time_offset_ms)."""
         return self.offset * 1e3
 
-    def add_joint_state(self, stamp_ns: int, q: np.ndarray) -> None:
-        """Take an accepted joint state (stamps increasing)."""
-        self._joints.append((int(stamp_ns), np.asarray(q, dtype=float)))
-        margin = self.window_ns + int(2 * self.max_offset * 1e9)
-        while self._joints and self._joints[0][0] < stamp_ns - margin:
-            self._joints.popleft()
+    def add_pair(self, stamp_ns: int, joint_stamp_ns: int, q: np.ndarray,
+                 position: np.ndarray) -> None:
+        """
+        Take a pair: the pose's stamp and position (3,) m, its joints q at `joint_stamp_ns`.
 
-    def add_pose(self, stamp_ns: int, position: np.ndarray) -> None:
-        """Take an accepted tracker position, (3,) m (stamps increasing)."""
-        self._poses.append((int(stamp_ns), np.asarray(position, dtype=float)))
-        while self._poses and self._poses[0][0] < stamp_ns - self.window_ns:
+        Pose stamps increase.  The joint stamps do too, except after the offset in use
+        changed (they are the pose stamps minus it): joint samples at or after the new one
+        are then dropped, so the joint series the fit interpolates stays increasing.
+        """
+        while self._joints and self._joints[-1][0] >= joint_stamp_ns:
+            self._joints.pop()
+        self._joints.append((int(joint_stamp_ns), q))
+        self._poses.append((int(stamp_ns), position))
+        while self._poses[0][0] < stamp_ns - self.window_ns:
             self._poses.popleft()
+        margin = self.window_ns + int(2 * self.max_offset * 1e9)
+        while self._joints[0][0] < joint_stamp_ns - margin:
+            self._joints.popleft()
 
     def clear(self) -> None:
         """Forget the window (after a clock jump, or when the model was replaced)."""

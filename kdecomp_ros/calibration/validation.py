@@ -8,13 +8,13 @@ Messages are read by field name only (calibration.fields), so live rclpy message
 messages deserialised from a bag are checked alike.
 """
 
+import math
 from typing import Dict, Optional, Sequence
 
 import numpy as np
 
-from .fields import pose_arrays
 from ..contract import rejected_key
-from ..core.se3 import matrix_from_pose
+from ..core.se3 import matrix_of_pose_floats
 
 __all__ = ['InvalidMessage', 'JointMap', 'MAX_POSITION', 'Rejections', 'check_pose',
            'check_range']
@@ -34,11 +34,19 @@ class InvalidMessage(ValueError):
 
 
 class JointMap:
-    """Maps named joint positions onto the node's joint order."""
+    """
+    Maps named joint positions onto the node's joint order.
+
+    A driver sends the same names in the same order in every message (at up to 1 kHz), so
+    the mapping of the last names seen is kept and reused while they repeat: one list
+    comparison instead of the checks and the dictionary per message.
+    """
 
     def __init__(self, names: Sequence[str]):
         self.names = list(names)
         self.index: Dict[str, int] = {n: i for i, n in enumerate(self.names)}
+        self._seen: Optional[list] = None         # the names of the last message mapped
+        self._take: Optional[np.ndarray] = None   # their positions in the node's order
 
     def select(self, names: Sequence[str], values: Sequence[float]) -> Optional[np.ndarray]:
         """
@@ -53,6 +61,18 @@ class JointMap:
         if len(values) != len(names):
             raise InvalidMessage('length_mismatch',
                                  f'{len(names)} names but {len(values)} positions')
+        if names != self._seen:
+            self._take = self._mapping(names)
+            self._seen = names
+        if self._take is None:
+            return None
+        q = np.asarray(values, dtype=float)[self._take]
+        if not np.isfinite(q).all():
+            raise InvalidMessage('non_finite', f'non-finite joint positions {q.tolist()}')
+        return q
+
+    def _mapping(self, names: list) -> Optional[np.ndarray]:
+        """Return where the node's joints are in `names` (None: none of them), or refuse."""
         if len(set(names)) != len(names):
             raise InvalidMessage('duplicate_names', f'names {names} repeat a joint')
         where = {n: i for i, n in enumerate(names) if n in self.index}
@@ -61,10 +81,7 @@ class JointMap:
         if len(where) != len(self.names):
             missing = [n for n in self.names if n not in where]
             raise InvalidMessage('missing_names', f'missing joints {missing}')
-        q = np.asarray(values, dtype=float)[[where[n] for n in self.names]]
-        if not np.all(np.isfinite(q)):
-            raise InvalidMessage('non_finite', f'non-finite joint positions {q.tolist()}')
-        return q
+        return np.array([where[n] for n in self.names], dtype=np.intp)
 
     def positions(self, names: Sequence[str], values: Sequence[float]) -> np.ndarray:
         """
@@ -91,8 +108,7 @@ def check_range(q: np.ndarray, lower: np.ndarray, upper: np.ndarray, margin: flo
     The learners extrapolate polynomially outside the joint ranges: one joint state at 1000
     rad would wreck the model, one at 1e60 rad would fill it with NaN.
     """
-    outside = (q < lower - margin) | (q > upper + margin)
-    if np.any(outside):
+    if (q < lower - margin).any() or (q > upper + margin).any():
         raise InvalidMessage('out_of_range', f'joint positions {q.tolist()} more than '
                              f'{margin:g} rad outside the joint ranges')
 
@@ -107,16 +123,19 @@ def check_pose(msg, frame_id: str, quaternion_tolerance: float) -> np.ndarray:
     if msg.header.frame_id != frame_id:
         raise InvalidMessage('wrong_frame',
                              f'frame_id {msg.header.frame_id!r}, expected {frame_id!r}')
-    positions, quats = pose_arrays([msg.pose])
-    if not (np.all(np.isfinite(positions)) and np.all(np.isfinite(quats))):
+    # Python floats: one pose per message, where NumPy's per-call cost is most of the work.
+    p, o = msg.pose.position, msg.pose.orientation
+    position = (float(p.x), float(p.y), float(p.z))
+    quat = (float(o.x), float(o.y), float(o.z), float(o.w))
+    if not all(map(math.isfinite, position + quat)):
         raise InvalidMessage('non_finite', 'non-finite pose values')
-    if np.any(np.abs(positions) > MAX_POSITION):
+    if max(map(abs, position)) > MAX_POSITION:
         raise InvalidMessage('position_out_of_bounds',
-                             f'position {positions[0].tolist()} beyond {MAX_POSITION:g} m')
-    norm = float(np.linalg.norm(quats[0]))
+                             f'position {list(position)} beyond {MAX_POSITION:g} m')
+    norm = math.sqrt(sum(c * c for c in quat))
     if abs(norm - 1.0) > quaternion_tolerance:
         raise InvalidMessage('non_unit_quaternion', f'quaternion norm {norm:.6g}')
-    return matrix_from_pose(positions[0], quats[0] / norm)
+    return matrix_of_pose_floats(position, quat)
 
 
 class Rejections:

@@ -151,6 +151,7 @@ class PSOM:
         self._inv_diff = [_inverse_differences(nodes) for nodes in self.nodes]
         self._stacked = _stack_axes(self.nodes, self._inv_diff)
         self._split = _balanced_split(self.grid)
+        self._size = int(np.prod(self.grid))
         self.weights = np.zeros(self.grid + (12,))
         self.weights[..., [0, 5, 10]] = 1.0     # identity until trained
         self._last_basis = (None, None, None)
@@ -163,7 +164,7 @@ class PSOM:
     @property
     def size(self) -> int:
         """Return the number of neurons (grid nodes)."""
-        return int(np.prod(self.grid))
+        return self._size
 
     def training_inputs(self) -> np.ndarray:
         """All grid nodes, (size, k), in C order of the weight array."""
@@ -212,14 +213,18 @@ class PSOM:
         """
         key = q.tobytes()
         if self._last_basis[0] != key:
-            bases = [b[0] for b in self._bases(q[None])]
+            table = _basis_table(q, self._stacked)
+            bases = [table[j, :g] for j, g in enumerate(self.grid)]
             H = bases[0]
             for b in bases[1:]:
                 H = np.multiply.outer(H, b)
-            # The tensor-product basis is separable: its squared norm is a product of norms.
-            norm2 = float(np.prod([b @ b for b in bases]))
-            self._last_basis = (key, H.ravel(), norm2)
-        return self._last_basis[1], self._last_basis[2]
+            self._last_basis = (key, H.ravel(), bases)
+        _, H, bases = self._last_basis
+        return H, bases
+
+    def _squared_norm(self, bases: list) -> float:
+        """Return |H|^2 of a tensor basis from its per-joint bases (separable: a product)."""
+        return float(np.prod([b @ b for b in bases]))
 
     def basis(self, q: np.ndarray) -> np.ndarray:
         """
@@ -258,7 +263,7 @@ class PSOM:
         q = np.atleast_2d(np.asarray(q, dtype=float))
         if len(q) == 1:
             H, _ = self._tensor_basis(q[0])
-            return unflatten_poses((H @ self.weights.reshape(self.size, 12))[None])
+            return unflatten_poses((H @ self.weights.reshape(self._size, 12))[None])
         return unflatten_poses(self._contract(self._bases(q)))
 
     def derivative(self, q: np.ndarray) -> np.ndarray:
@@ -276,8 +281,9 @@ class PSOM:
         w_a += rate * H_a(q) * (x - y(q)) / sum_b H_b(q)^2, where y(q) = sum_a H_a(q) w_a and
         H_a is the tensor-product basis; then y(q) becomes y + rate * (x - y) exactly.
         """
-        H, norm2 = self._tensor_basis(np.asarray(q, dtype=float).ravel())
-        weights = self.weights.reshape(self.size, 12)
+        H, bases = self._tensor_basis(np.asarray(q, dtype=float).ravel())
+        norm2 = self._squared_norm(bases)
+        weights = self.weights.reshape(self._size, 12)
         error = flatten_poses(np.asarray(T, dtype=float)) - H @ weights
         weights += np.outer(H * (rate / norm2), error)
 

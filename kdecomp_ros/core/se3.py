@@ -8,6 +8,7 @@ and its derivative `gram_schmidt_tangent` do that here.
 """
 
 import math
+from typing import Sequence, Tuple
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -18,13 +19,20 @@ __all__ = [
     'identity',
     'invert',
     'matrix_from_pose',
+    'matrix_of_pose_floats',
     'pose_from_matrix',
     'quaternion_from_rotation',
+    'quaternion_of_rows',
     'random_rotations',
     'rotation_angle',
     'rotation_from_quaternion',
     'translation',
 ]
+
+
+# Up to this many transforms, `gram_schmidt` loops in Python floats (numpy's per-call cost
+# dominates small batches; past ~10 the vectorised path wins).
+_FEW_TRANSFORMS = 8
 
 
 def identity(*batch: int) -> np.ndarray:
@@ -70,20 +78,49 @@ def gram_schmidt(T: np.ndarray) -> np.ndarray:
     Orthonormalise the rotation part of transforms and reset the last row to (0, 0, 0, 1).
 
     The first column keeps its direction, the second is made orthogonal to it, and the third
-    is their cross product, so the result is always a proper rotation (det +1).
+    is their cross product, so the result is always a proper rotation (det +1).  A few
+    transforms (the chain outputs of one configuration: every joint state's answer) take
+    a Python-float path, 5x cheaper than the ~15 NumPy calls of the batch path and equal
+    to it.
     """
-    c0 = T[..., :3, 0]
-    c1 = T[..., :3, 1]
-    x, _ = _normalise(c0)
-    u = c1 - np.sum(x * c1, axis=-1, keepdims=True) * x
-    y, _ = _normalise(u)
-    out = np.zeros(np.broadcast_shapes(T.shape), dtype=float)
-    out[..., :3, 0] = x
-    out[..., :3, 1] = y
-    out[..., :3, 2] = _cross(x, y)
+    if T.size <= _FEW_TRANSFORMS * 16:
+        try:
+            return np.array([_gram_schmidt_one(m) for m in T.reshape(-1, 4, 4).tolist()],
+                            dtype=float).reshape(T.shape)
+        except ZeroDivisionError:
+            pass                # a zero column: NumPy's inf / nan, as for a batch
+    # Component planes first, (3, 2, ...) contiguous: each step is a product of whole slabs,
+    # not a reduction over a strided axis of length 3 (a third faster for 2 x 1000 poses).
+    (x0, y0), (x1, y1), (x2, y2) = np.ascontiguousarray(
+        np.moveaxis(T[..., :3, :2], (-2, -1), (0, 1)))
+    norm = np.sqrt(x0 * x0 + x1 * x1 + x2 * x2)
+    x0, x1, x2 = x0 / norm, x1 / norm, x2 / norm
+    dot = x0 * y0 + x1 * y1 + x2 * y2
+    y0, y1, y2 = y0 - dot * x0, y1 - dot * x1, y2 - dot * x2
+    norm = np.sqrt(y0 * y0 + y1 * y1 + y2 * y2)
+    y0, y1, y2 = y0 / norm, y1 / norm, y2 / norm
+    out = np.zeros(T.shape, dtype=float)
+    for row, (x, y, z) in enumerate(((x0, y0, x1 * y2 - x2 * y1), (x1, y1, x2 * y0 - x0 * y2),
+                                     (x2, y2, x0 * y1 - x1 * y0))):
+        out[..., row, 0] = x
+        out[..., row, 1] = y
+        out[..., row, 2] = z
     out[..., :3, 3] = T[..., :3, 3]
     out[..., 3, 3] = 1.0
     return out
+
+
+def _gram_schmidt_one(m: list) -> list:
+    """Return `gram_schmidt` of one transform given as nested lists, in Python floats."""
+    (a00, a01, _, a03), (a10, a11, _, a13), (a20, a21, _, a23), _ = m
+    norm = math.sqrt(a00 * a00 + a10 * a10 + a20 * a20)
+    x0, x1, x2 = a00 / norm, a10 / norm, a20 / norm
+    dot = x0 * a01 + x1 * a11 + x2 * a21
+    u0, u1, u2 = a01 - dot * x0, a11 - dot * x1, a21 - dot * x2
+    norm = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+    y0, y1, y2 = u0 / norm, u1 / norm, u2 / norm
+    return [[x0, y0, x1 * y2 - x2 * y1, a03], [x1, y1, x2 * y0 - x0 * y2, a13],
+            [x2, y2, x0 * y1 - x1 * y0, a23], [0.0, 0.0, 0.0, 1.0]]
 
 
 def gram_schmidt_tangent(T: np.ndarray, dT: np.ndarray) -> np.ndarray:
@@ -165,8 +202,18 @@ def quaternion_from_rotation(R: np.ndarray) -> np.ndarray:
 
 
 def _quaternion_from_one_rotation(R: np.ndarray) -> np.ndarray:
-    """Shepperd's method for a single matrix, in Python floats (the per-message case)."""
-    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = R.tolist()
+    """Shepperd's method for a single matrix (the per-message case)."""
+    return np.array(quaternion_of_rows(R.tolist()))
+
+
+def quaternion_of_rows(rows) -> Tuple[float, float, float, float]:
+    """
+    Return the unit quaternion (x, y, z, w), w >= 0, of one rotation given as 3 rows of floats.
+
+    Shepperd's method in Python floats: for the one pose of a message, cheaper than any
+    NumPy call (the rows may be those of a 4x4 transform: only 3 x 3 entries are read).
+    """
+    (m00, m01, m02, *_), (m10, m11, m12, *_), (m20, m21, m22, *_) = rows[:3]
     trace = m00 + m11 + m22
     if trace >= max(m00, m11, m22):
         w = 0.5 * math.sqrt(max(1.0 + trace, 0.0))
@@ -180,10 +227,10 @@ def _quaternion_from_one_rotation(R: np.ndarray) -> np.ndarray:
     else:
         z = 0.5 * math.sqrt(max(1.0 - m00 - m11 + m22, 0.0))
         q = ((m02 + m20) / (4 * z), (m12 + m21) / (4 * z), z, (m10 - m01) / (4 * z))
-    out = np.array(q)
-    if out[3] < 0:
-        out = -out
-    return out / math.sqrt(float(out @ out))
+    scale = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    if q[3] < 0:
+        scale = -scale
+    return q[0] / scale, q[1] / scale, q[2] / scale, q[3] / scale
 
 
 def rotation_from_quaternion(quaternion: np.ndarray) -> np.ndarray:
@@ -202,6 +249,24 @@ def rotation_from_quaternion(quaternion: np.ndarray) -> np.ndarray:
     R[..., 2, 1] = 2 * (y * z + x * w)
     R[..., 2, 2] = 1 - 2 * (x * x + y * y)
     return R
+
+
+def matrix_of_pose_floats(position: Sequence[float], quaternion: Sequence[float]
+                          ) -> np.ndarray:
+    """
+    Return the transform (4, 4) of one position (3,) and unit quaternion (x, y, z, w).
+
+    `matrix_from_pose` for the one pose of a message, in Python floats (its ~20 NumPy
+    calls cost more than the arithmetic); the quaternion is normalised first as there.
+    """
+    x, y, z, w = quaternion
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / norm, y / norm, z / norm, w / norm
+    px, py, pz = position
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w), px],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w), py],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y), pz],
+                     [0.0, 0.0, 0.0, 1.0]])
 
 
 def pose_from_matrix(T: np.ndarray):

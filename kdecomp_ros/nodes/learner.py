@@ -35,13 +35,14 @@ from ..core.factory import LEARNER_TYPES
 from ..core.training import MODES
 from ..ros import qos
 from ..ros.commands import command_publisher, OFFLINE_SPECS
-from ..ros.conversions import pose_stamped, stamp_ns
+from ..ros.conversions import stamp_ns
 from ..ros.description import DescriptionFollower
 from ..ros.diagnostics import make_status, OK, WARN
 from ..ros.drain import drain, SHEDDING_SPECS
 from ..ros.fk_query import serve_fk_queries
 from ..ros.params import (as_bool, as_float, as_float_list, as_int, as_int_or_list, as_str,
                           declare_parameters, on_set_parameters, ParamSpec)
+from ..ros.pose_cdr import PoseStampedCdr
 from ..ros.spin import run_in_thread, run_node
 from ..ros.stream_params import joint_specs, stream_specs
 
@@ -107,6 +108,8 @@ class Learner(Node):
         """Build the session for the chain of the robot description; then serve the graph."""
         p, log = self.params, self.get_logger()
         self.joints = JointMap(chain.joint_names)
+        self._answer = PoseStampedCdr(p['base_frame'])   # answers as CDR bytes, one pack
+        self._clock = self.get_clock()
         sample_pub, self.predicted_pub = (
             self.create_publisher(PoseStamped, topic, qos.SAMPLES)
             for topic in (contract.SAMPLE_PREDICTION, contract.PREDICTED_POSE))
@@ -138,7 +141,7 @@ class Learner(Node):
                  f'{self.session.phase}, mode {p["mode"]}')
 
     def _now(self) -> int:
-        return self.get_clock().now().nanoseconds
+        return self._clock.now().nanoseconds
 
     def _on_joints(self, msg: JointState) -> None:
         """Take this joint state and every one waiting (drained): the newest is answered."""
@@ -175,7 +178,7 @@ class Learner(Node):
 
     def _publish_pose(self, publisher, stamp: int, T: np.ndarray) -> None:
         """Publish the model pose T (4, 4) for the sample stamped `stamp` (ns)."""
-        publisher.publish(pose_stamped(T, stamp, self.params['base_frame']))
+        publisher.publish(self._answer.encode(stamp, T))
 
     async def _on_start_offline(self, request, response):
         """

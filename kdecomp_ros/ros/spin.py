@@ -10,7 +10,13 @@ watcher thread reading that pipe sets a flag and triggers a guard condition of t
 which wakes the executor even when nothing else is ready (e.g. under use_sim_time without
 /clock).  Only the main thread touches the executor: it spins one callback at a time until
 the flag is set, then shuts the executor down (running callbacks get up to `_DRAIN` s) and
-destroys the node and the context, in that order.  (Shutting the executor down from the
+destroys the node and the context, in that order.
+
+NumPy's BLAS runs on one thread in a node: its work is many small products (a 1 x 125
+basis against 125 x 12 weights per joint state, a 125 x 125 solve per online refit), where
+OpenBLAS's worker threads only add hand-offs and spin-waits on cores the driver and the
+other nodes need (a 125 x 125 solve measured 1.5-78 ms with two threads on the loaded
+2-core machine, 0.23 ms with one).  (Shutting the executor down from the
 watcher thread raced the spinning thread's wait set: an occasional exit 1.  And
 `spin_until_future_complete` is not used: it adds a done-callback to the future on every
 callback it runs, which grows without bound in a long-running node.)
@@ -27,6 +33,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.logging import get_logger
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
+from threadpoolctl import threadpool_limits
 
 from ..errors import UserInputError
 
@@ -76,6 +83,7 @@ def run_node(make_node: Callable[[], object], name: str, args=None,
     spinning stopped, before the node is destroyed (the recorder closes its bag there).
     """
     faulthandler.register(DUMP_SIGNAL, all_threads=True)
+    threadpool_limits(1, user_api='blas')
     read_fd, write_fd = os.pipe()
     os.set_blocking(write_fd, False)
     old_wakeup = signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
