@@ -11,7 +11,10 @@ Reported per target: joint states answered (% of those sent in the window), late
 a joint state's stamp to the reception of its answer (p50 / p99), poses learned (of the
 pairs the learner formed, and of the poses sent), what it shed (predictions_skipped /
 poses_skipped of its status, summed over the robots), CPU of the answering processes and
-of the evaluator + recorder (% of one core), and the ratio learner / raw.  The driver's own
+of the evaluator + recorder (% of one core), that CPU per message received (joint states +
+poses: the executor, DDS and the callbacks; lower than the cost of one message answered
+alone when the node drains batches), the 1-minute load average at the end of the row,
+and the ratio learner / raw.  The driver's own
 lateness (p99) is printed too: it is part of every latency.  Not a test: numbers depend on
 the machine and its load.
 
@@ -21,6 +24,7 @@ the machine and its load.
 
 import argparse
 from dataclasses import dataclass
+import os
 from pathlib import Path
 import struct
 import sys
@@ -262,7 +266,10 @@ def _row(load, target, spaces, sent, received, sampler, seconds) -> dict:
         latency.extend((answers[s] - s) / 1e6 for s in in_window[hits])
     cpu, counters = sampler.between(start, end)
     lat = np.array(latency)
+    messages_hz = (published + poses) / seconds
     return {'load': load.name, 'target': target, 'sent_hz': published / seconds,
+            'cpu_us_per_message': 1e4 * cpu / messages_hz if messages_hz else float('nan'),
+            'load_average': os.getloadavg()[0],
             'answered_pct': 100 * answered / max(published, 1),
             'p50_ms': np.percentile(lat, 50) if len(lat) else float('nan'),
             'p99_ms': np.percentile(lat, 99) if len(lat) else float('nan'),
@@ -298,16 +305,17 @@ def table(rows: List[dict]) -> str:
     """Format the rows as Markdown, each learner row followed by its ratio to raw."""
     lines = ['| load | target | sent (joint states/s) | answered | latency p50 / p99 (ms) '
              '| poses learned | skipped: predictions / poses | CPU (% of a core) | '
-             'evaluator + recorder CPU | driver late p99 (ms) |',
-             '|---|---|---:|---:|---:|---:|---:|---:|---:|---:|']
+             'CPU us / message | evaluator + recorder CPU | driver late p99 (ms) | '
+             'load average |',
+             '|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|']
     raw = {}
     for r in rows:
         lines.append(f'| {r["load"]} | {r["target"]} | {r["sent_hz"]:.0f} | '
                      f'{r["answered_pct"]:.1f} % | {_fmt(r["p50_ms"], ".2f")} / '
                      f'{_fmt(r["p99_ms"], ".2f")} | {_learned(r)} | {_skipped(r)} | '
-                     f'{_fmt(r["cpu_pct"], ".0f")} | '
+                     f'{_fmt(r["cpu_pct"], ".0f")} | {_fmt(r["cpu_us_per_message"], ".0f")} | '
                      f'{_fmt(r.get("support_cpu_pct"), ".0f")} | '
-                     f'{r["driver_late_p99_ms"]:.2f} |')
+                     f'{r["driver_late_p99_ms"]:.2f} | {r["load_average"]:.1f} |')
         if r['target'].startswith('raw'):
             raw[r['load']] = r
         elif r['load'] in raw:
@@ -315,7 +323,7 @@ def table(rows: List[dict]) -> str:
             answered = r['answered_pct'] / max(b['answered_pct'], 1e-9)
             lines.append(f'| | ratio to raw | | {answered:.3f} | '
                          f'{r["p50_ms"] / b["p50_ms"]:.1f}x / {r["p99_ms"] / b["p99_ms"]:.1f}x '
-                         f'| | | {r["cpu_pct"] / b["cpu_pct"]:.1f}x | | |')
+                         f'| | | {r["cpu_pct"] / b["cpu_pct"]:.1f}x | | | | |')
     return '\n'.join(lines)
 
 

@@ -13,6 +13,7 @@ from kdecomp_ros.core.online import OnlineLearner
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.se3 import identity
 from kdecomp_ros.core.training import fit_offline
+from kdecomp_ros.graph.motion import smooth_configuration
 import numpy as np
 import pytest
 
@@ -423,3 +424,29 @@ def test_predicted_pose_rate_caps_the_answers(model_file):
 def test_bad_shedding_settings_are_config_errors(change, match):
     with pytest.raises(ConfigError, match=match):
         CalibrationSession(make_config(**change))
+
+
+def test_the_time_offset_is_estimated_from_the_pairs(model_file):
+    """Tracker stamps 10 ms after capture, unknown to the session: found from pairs alone."""
+    session = trained(model_file, mode='frozen', estimate_time_offset=True,
+                      max_joint_speed=(10.0,))
+    lag = 10 * MS
+    joint_t = np.arange(0, 30_000, 4) * MS                     # 250 Hz
+    pose_t = np.arange(3, 30_000, 10) * MS                     # 100 Hz, off the joint ticks
+    q_joint = smooth_configuration(ROBOT.lower, ROBOT.upper, joint_t / 1e9)
+    T_pose = ROBOT.fk(smooth_configuration(ROBOT.lower, ROBOT.upper, pose_t / 1e9))
+    events = sorted([(int(t), 0, i) for i, t in enumerate(joint_t)]
+                    + [(int(t) + lag, 1, i) for i, t in enumerate(pose_t)])
+    next_tick = 0
+    for now, stream, i in events:
+        if stream == 0:
+            session.on_joint_state(now, q_joint[i], now, None)
+        else:
+            session.on_pose(now, T_pose[i], now)
+        if now >= next_tick:
+            session.tick(now)
+            next_tick += 500 * MS
+    values = session.status(events[-1][0]).values
+    assert values[contract.KEY_TIME_OFFSET_ESTIMATED]
+    assert abs(values[contract.KEY_TIME_OFFSET_MS] - 10.0) < 1.0
+    assert session.pairing.pairs > 0.99 * len(pose_t)
