@@ -11,8 +11,10 @@ machine than wall time) is reported per joint state and per pose, whole, and bro
 by step: each step is wrapped by a meter that adds up its CPU time in context (inclusive;
 `other` is the rest of the callback).  Steps missing from the code measured are left out,
 so the same script measures an older checkout (PYTHONPATH) for a before / after table.
-Then the executors' own cost per message: a no-op subscription on a loopback publisher,
-drained by SingleThreadedExecutor.spin_once and by EventsExecutor.  Fastest of `--rounds`.
+Then a few joint-state steps each alone in a loop (caches warm: what a step costs without
+the learning step and other processes evicting them between two messages), and the
+executors' own cost per message: a no-op subscription on a loopback publisher, drained by
+SingleThreadedExecutor.spin_once and by EventsExecutor.  Fastest of `--rounds`.
 `--profile FILE` writes a cProfile of one round of the stream.
 
     .venv/bin/python benchmarks/message_path.py [--seconds 2] [--rounds 3] [--profile out]
@@ -233,6 +235,34 @@ class Bench:
         node.destroy_node()
 
 
+def hot_steps(bench: Bench, rounds: int) -> List[tuple]:
+    """Return (step, CPU us) of the joint-state steps each alone in a loop (caches warm)."""
+    node = bench.node()
+    session = node.session
+    msgs = [deserialize_message(raw, JointState) for is_pose, raw in bench.events
+            if not is_pose]
+    qs = [node.joints.select(m.name, m.position) for m in msgs]
+    T = session.fk(qs[0][None])[0]
+    answer = getattr(node, '_answer', None)
+    steps = [('drain', lambda i: learner_module.drain(node.joint_sub, msgs[i])),
+             ('JointMap.select', lambda i: node.joints.select(msgs[i].name, msgs[i].position)),
+             ('prediction: session.fk', lambda i: session.fk(qs[i][None])),
+             ('publish predicted_pose', lambda i: node._publish_pose(node.predicted_pub, i, T))]
+    if answer is not None:
+        steps.append(('answer: CDR bytes', lambda i: answer.encode(i, T)))
+    rows = []
+    for label, step in steps:
+        best = np.inf
+        for _ in range(rounds):
+            start = time.process_time()
+            for i in range(len(msgs)):
+                step(i)
+            best = min(best, (time.process_time() - start) / len(msgs))
+        rows.append((f'hot loop: {label}', 1e6 * best))
+    node.destroy_node()
+    return rows
+
+
 def executor_cost(count: int) -> List[tuple]:
     """Return the executors' CPU us per message of a no-op JointState subscription."""
     rows = []
@@ -308,7 +338,7 @@ def main() -> int:
         _print(bench, args.rounds)
         if args.profile:
             bench.profile(args.profile)
-        for step, us in executor_cost(args.executor_messages):
+        for step, us in hot_steps(bench, args.rounds) + executor_cost(args.executor_messages):
             print(f'| {step} | message | {us:.1f} |')
     finally:
         rclpy.try_shutdown()

@@ -206,10 +206,11 @@ class PSOM:
 
     def _tensor_basis(self, q: np.ndarray):
         """
-        Return the full basis H (size,) at one input, and its squared norm.
+        Return the full basis H (size,) at one input, and the per-joint bases it is made of.
 
         Online learning predicts and then updates at the same input, so the last basis is
-        kept and reused.
+        kept and reused.  Its squared norm, which only `learn` needs, is left to
+        `_squared_norm`: a prediction does not pay for it.
         """
         key = q.tobytes()
         if self._last_basis[0] != key:
