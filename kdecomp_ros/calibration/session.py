@@ -92,6 +92,7 @@ class CalibrationSession:
         self.check_learning(config.mode, config.learning_rate)
         self.trained = False
         self._load_model()
+        self._keep_workspace()
         self.phase = contract.PHASE_ONLINE if self.trained else contract.PHASE_IDLE
         self.offline: Optional[OfflinePhase] = None
         self.pairing = TimePairing(config.pairing())
@@ -133,6 +134,11 @@ class CalibrationSession:
 
     def _learns_online(self) -> bool:
         return all(c.supports_online for c in self.decomp.chains)
+
+    def _keep_workspace(self) -> None:
+        """Keep the joint ranges of the model that every joint state is checked against."""
+        # Decomposition.lower / upper concatenate the chains' on every call: not per message.
+        self._lower, self._upper = self.decomp.lower, self.decomp.upper
 
     # -- model ---------------------------------------------------------------------------
 
@@ -230,7 +236,7 @@ class CalibrationSession:
     def _accept_joint_state(self, stamp: int, q: np.ndarray, now: int) -> bool:
         jumps = self.pairing.jumps
         try:
-            check_range(q, self.decomp.lower, self.decomp.upper, self.config.joint_range_margin)
+            check_range(q, self._lower, self._upper, self.config.joint_range_margin)
             pairs = self.pairing.add_joint_state(stamp, q, now)
         except InvalidMessage as exc:
             self.rejections(contract.JOINT_STATES, exc)
@@ -238,7 +244,6 @@ class CalibrationSession:
         self._after_jump(jumps, contract.JOINT_STATES, stamp)
         self.last_q = q
         self.stale.add_joint_state(now, q)
-        self.offset.add_joint_state(stamp, q)
         if self.offline is not None:
             self.offline.arm.add_joint_state(stamp, q)
         self._queue(pairs)
@@ -268,7 +273,6 @@ class CalibrationSession:
             self.rejections(contract.END_EFFECTOR_POSE, exc)
             return
         self._after_jump(jumps, contract.END_EFFECTOR_POSE, stamp)
-        self.offset.add_pose(stamp, T[:3, 3])
         if self.offline is not None:
             self.offline.arm.add_pose(stamp, T)
         self._queue(pairs)
@@ -280,12 +284,17 @@ class CalibrationSession:
                        'pair across it')
 
     def _queue(self, pairs: List[Pair]) -> None:
-        """Put completed pairs in the learning buffer; a stale pose's pair is counted only."""
+        """
+        Put completed pairs in the learning buffer; a stale pose's pair is counted only.
+
+        The time-offset estimator's window takes the same pairs (calibration.time_offset).
+        """
         for pair in pairs:
             if self.stale.is_frozen(pair.T, pair.q):
                 self.stale_poses += 1
             else:
                 self.waiting.extend([pair])
+                self.offset.add_pair(pair.stamp, pair.joint_stamp, pair.q, pair.T[:3, 3])
 
     def _learn_waiting(self, limit: int = LEARN_PER_BATCH) -> None:
         """Learn up to `limit` waiting pairs, oldest first (at most learn_buffer wait)."""
@@ -379,6 +388,7 @@ class CalibrationSession:
             return False, f'offline phase failed after {phase.arm.samples} observations: {error}'
 
         self.decomp = phase.decomp
+        self._keep_workspace()
         if self.online is not None:         # None: a learner type that learns offline only
             self.online.reset(self.decomp)
         self.trained = True
