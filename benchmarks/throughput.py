@@ -183,7 +183,10 @@ def _start_target(group: ProcessGroup, target: str, executor: str, ns: str, tmp:
     if target == 'raw':
         return [group.start('raw_echo', namespace=namespace, executable=sys.executable,
                             args=[str(BENCH / 'raw_probe.py'), '--executor', executor])], []
-    params = {'model_path': str(model), 'mode': 'concurrent', **DESCRIPTION}
+    # The load's poses are stamped at capture: the offset is given (0), not estimated, so
+    # every pair is learnable from the first (calibration/timing_gate.py).
+    params = {'model_path': str(model), 'mode': 'concurrent', 'estimate_time_offset': False,
+              **DESCRIPTION}
     if executor == 'events':
         learner = group.start('learner', params, namespace=namespace,
                               executable=sys.executable,
