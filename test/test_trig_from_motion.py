@@ -1,5 +1,6 @@
 """Trig decomposition from scratch from trajectory motion (core/trig_from_motion.py)."""
 
+from kdecomp_ros.core.arm import add_pose_noise
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.metrics import summarize
 from kdecomp_ros.core.robot import load_robot
@@ -37,6 +38,30 @@ def test_paper8_from_400_pairs_of_three_minutes_of_motion_is_exact():
     # The gauge is the decomposition's: chain 2 is the identity at its reference.
     N2 = model.chain_outputs(model.reference[None])[1][0]
     assert np.allclose(N2, np.eye(4), atol=1e-9)
+
+
+def test_paper8_with_pose_noise_from_2000_pairs_of_three_minutes_of_motion():
+    # 1 mm per axis / 0.5 deg pose noise: the chains fitted directly (81 features each)
+    # gave 3.1 mm here; through one chain per joint 0.37 mm (seeds 2, 3: 0.33, 0.32 mm).
+    q, T = _trajectory_pairs(PAPER8, 2000, 180.0)
+    T = add_pose_noise(T, 1e-3, np.radians(0.5), np.random.default_rng(101))
+    model = _untrained(PAPER8, [4, 4])
+    _, converged = fit_trig_from_motion(model, q, T)
+    assert converged
+    q_test = PAPER8.random_configurations(1000, np.random.default_rng(0))
+    assert summarize(model.predict(q_test), PAPER8.fk(q_test))['mean_mm'] <= 0.6
+
+
+def test_any_split_is_exact_even_from_fewer_pairs_than_a_chain_has_features():
+    # The fit goes through one chain per joint whatever the split, so a single chain of 5
+    # joints (243 features) is determined by 150 pairs, 12 numbers each.
+    robot = load_robot('paper5')
+    q, T = _trajectory_pairs(robot, 150, 60.0)
+    q_test = robot.random_configurations(200, np.random.default_rng(2))
+    for split in ([5], [3, 2], [1] * 5):
+        model = _untrained(robot, split)
+        fit_trig_from_motion(model, q, T)
+        assert summarize(model.predict(q_test), robot.fk(q_test))['mean_mm'] < 1e-6, split
 
 
 def test_fix_gauge_moves_a_rigid_transform_between_chains_and_keeps_the_model():

@@ -9,22 +9,37 @@ same pose for any constant rigid G.  It is fixed as the decomposition defines th
 (Section II, K form): every chain after the first is the identity at its reference
 configuration, so N1(q1) = K(q1, ref) and the model means what an offline-trained one does.
 
+One chain per joint first.  Section II applies the decomposition recursively, "n being the
+limit": a revolute joint's K2 is affine in (1, cos q, sin q), so the finest decomposition
+has 36 weights per joint where a k-joint trig chain has 12 * 3^k (paper8, 2 chains: 288
+instead of 1944).  Trajectory motion (a line through joint space per target) excites the
+3^k tensor-product features of a long chain poorly, and with noisy poses the unknowns the
+motion hardly determines take up the noise: paper8, 2000 pairs over 3 minutes, 1 mm / 0.5
+deg noise, a uniform test set: 3.1 mm fitting the two 4-joint chains directly, 0.37 mm
+through the one-joint chains.  Each of the decomposition's chains is then the product of its
+joints' factors, which lies in its own trig span (every entry multilinear in the joints'
+(1, cos, sin)), so it is fitted on its grid nodes with no loss beyond rounding.
+
 Initialisation: every chain at the identity.  The first ALS pass then fits N1 to all poses
 (each pose seen as if the later chains were at their reference), chain 2 to N1^-1 T, and so
 on: a model that is already right where the later chains sit near their reference, from
-which ALS converges (about 10-30 passes on paper8, 2 chains).
+which ALS converges (about 10-30 passes on paper8).
 """
 
 from typing import Tuple
 
 import numpy as np
 
-from .decomposition import Decomposition
+from .decomposition import compose, Decomposition
+from .learner import flatten_poses
 from .se3 import gram_schmidt, invert
 from .trig import refine_jointly, TrigLearner
 
 __all__ = ['fit_trig_from_motion', 'fix_gauge']
 
+# Nodes per joint of the one-joint chains: the fewest the trig learner takes (their nodes
+# only check the basis; no grid is visited).
+_JOINT_NODES = 3
 # ALS from the identity needs more passes than the refinement of a fitted model; it stops
 # when a pass lowers the weighted residual by less than this fraction.
 _PASSES = 100
@@ -118,22 +133,17 @@ def _extrapolate(decomp: Decomposition, q, T, before: list, scale) -> float:
     return best_cost
 
 
-def fit_trig_from_motion(decomp: Decomposition, q: np.ndarray, T: np.ndarray,
-                         max_passes: int = _PASSES,
-                         tolerance: float = _TOLERANCE) -> Tuple[int, bool]:
-    """
-    Fit every trig chain of `decomp` from scratch to observed pairs q (M, n), T (M, 4, 4).
+def _one_chain_per_joint(decomp: Decomposition) -> Decomposition:
+    """Return the finest decomposition of `decomp`'s joints: an untrained chain per joint."""
+    first = decomp.chains[0]
+    chains = [TrigLearner([lo], [hi], [_JOINT_NODES], first.spacing)
+              for lo, hi in zip(decomp.lower, decomp.upper)]
+    return Decomposition(chains, decomp.reference, decomp.joint_names, decomp.variant)
 
-    Any configurations do, as long as together they excite every chain's 3^k features
-    (else the least squares is singular: a ValueError that says so).  Each pass is one ALS
-    pass (`refine_jointly`) and a line search along it; it stops when a pass lowers the
-    cost by less than `tolerance` (relative).  Returns the number of passes and whether it
-    converged within `max_passes`.
-    """
-    if not all(isinstance(c, TrigLearner) for c in decomp.chains):
-        raise ValueError('fitting from motion needs trig learners for every chain')
-    q = np.atleast_2d(np.asarray(q, dtype=float))
-    T = np.asarray(T, dtype=float)
+
+def _alternate(decomp: Decomposition, q: np.ndarray, T: np.ndarray, max_passes: int,
+               tolerance: float) -> Tuple[int, bool]:
+    """Fit every chain from the identity by ALS passes with line search; (passes, converged)."""
     for chain in decomp.chains:
         chain.weights = _identity_weights(chain)
     converged = False
@@ -150,5 +160,51 @@ def fit_trig_from_motion(decomp: Decomposition, q: np.ndarray, T: np.ndarray,
         converged = cost - _extrapolate(decomp, q, T, before, scale) <= tolerance * cost
         if converged:
             break
+    return passes, converged
+
+
+def _compose_chains(decomp: Decomposition, joints: Decomposition, q: np.ndarray) -> None:
+    """
+    Set each chain of `decomp` to the product of its joints' chains in `joints`.
+
+    The product is in the chain's trig span, so the least squares on its grid nodes (a
+    full-rank design) reproduces it; the information matrix (the online RLS prior) is that
+    of the observed configurations, as a fit to them leaves it.
+    """
+    for chain, block in zip(decomp.chains, decomp.slices):
+        nodes = chain.training_inputs()
+        product = compose([gram_schmidt(joints.chains[i].predict(nodes[:, [k]]))
+                           for k, i in enumerate(range(block.start, block.stop))])
+        chain.weights = np.linalg.lstsq(_design(chain, nodes), flatten_poses(product),
+                                        rcond=None)[0]
+        phi = _design(chain, q[:, block])
+        floor = max(chain.ridge_used, chain.prior_information)
+        chain.information = phi.T @ phi + floor * np.eye(chain.features)
+
+
+def _design(chain: TrigLearner, x: np.ndarray) -> np.ndarray:
+    return np.array([chain.basis(xi) for xi in x])
+
+
+def fit_trig_from_motion(decomp: Decomposition, q: np.ndarray, T: np.ndarray,
+                         max_passes: int = _PASSES,
+                         tolerance: float = _TOLERANCE) -> Tuple[int, bool]:
+    """
+    Fit every trig chain of `decomp` from scratch to observed pairs q (M, n), T (M, 4, 4).
+
+    Any configurations do, as long as together they move every joint through 3 distinct
+    values (else the least squares is singular: a ValueError that says so).  The fit is on
+    one chain per joint (module docstring): each pass is one ALS pass (`refine_jointly`)
+    and a line search along it; it stops when a pass lowers the cost by less than
+    `tolerance` (relative).  Returns the number of passes and whether it converged within
+    `max_passes`.
+    """
+    if not all(isinstance(c, TrigLearner) for c in decomp.chains):
+        raise ValueError('fitting from motion needs trig learners for every chain')
+    q = np.atleast_2d(np.asarray(q, dtype=float))
+    T = np.asarray(T, dtype=float)
+    joints = _one_chain_per_joint(decomp)
+    passes, converged = _alternate(joints, q, T, max_passes, tolerance)
+    _compose_chains(decomp, joints, q)
     fix_gauge(decomp)
     return passes, converged

@@ -36,8 +36,10 @@ _MAX_OFFSET = 0.25
 # Rounds of (estimate the lag, refit), and the change (s) below which the lag has settled.
 _OFFSET_ROUNDS = 3
 _OFFSET_SETTLED = 2e-4
-# Fewest training pairs per unknown of the trig chains' least squares.
-_PAIRS_PER_FEATURE = 1.0
+# Fewest training pairs per joint for trig: the fit has a chain per joint, 36 unknowns,
+# and each pair gives 12 numbers; 3 pairs per joint would determine it exactly, leaving
+# nothing to average the noise over.
+_PAIRS_PER_JOINT = 10
 
 
 def _fit(learner: str, robot: Robot, q, T, grid, chains, split, ridge):
@@ -47,11 +49,9 @@ def _fit(learner: str, robot: Robot, q, T, grid, chains, split, ridge):
         return calibrate_dh(robot, q, T), [robot.n], [], 0
     sizes, model = _user_decomposition('trig', robot, grid or '3', chains, split, None,
                                        ridge=ridge)
-    features = max(c.features for c in model.chains)
-    if len(q) < _PAIRS_PER_FEATURE * features:
+    if len(q) < _PAIRS_PER_JOINT * robot.n:
         raise UserInputError(f'the bag gives {len(q)} training pairs; trig needs at least '
-                             f'{int(_PAIRS_PER_FEATURE * features)} for {features} features '
-                             'per chain')
+                             f'{_PAIRS_PER_JOINT * robot.n} ({_PAIRS_PER_JOINT} per joint)')
     try:
         passes, _ = fit_trig_from_motion(model, q, T)
     except ValueError as exc:
