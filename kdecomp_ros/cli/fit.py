@@ -6,13 +6,14 @@ import sys
 import tempfile
 
 from .common import (add_experiment_options, add_robot_arguments, chain_split, load_cli_robot,
-                     non_negative_float, positive_int, print_result)
+                     non_negative_float, positive_float, positive_int, print_result)
 from ..contract import ERROR_KEYS
 from ..core.factory import LEARNER_TYPES
 from ..core.grid import SPACINGS
 from ..core.robot import RobotFileError
 from ..errors import UserInputError
 from ..experiments.bag_fit import BAG_LEARNERS, fit_bag
+from ..experiments.bag_psom import learner_settling
 from ..experiments.dh_calibration import load_truth
 from ..experiments.fit_adapt import fit_experiment
 from ..recording.recover import needs_recovery, recover
@@ -64,6 +65,9 @@ def add_arguments(parser) -> None:
     parser.add_argument('--pose-time-offset', type=float, metavar='MS',
                         help='--bag: lag of the pose stamps behind their capture, ms '
                              '(default: estimated)')
+    parser.add_argument('--settle-tolerance', type=positive_float, metavar='RAD',
+                        help='--bag --learner psom: the settle_tolerance the learner ran its '
+                             'offline phase with (default: the learner default)')
     parser.add_argument('--save', metavar='MODEL', type=Path,
                         help='write the trained model (.npz) for the learner node model_path')
     add_experiment_options(parser)
@@ -93,9 +97,11 @@ def _run_bag(args) -> int:
         raise UserInputError(f'--learner {args.learner} with --bag: use one of '
                              f'{", ".join(BAG_LEARNERS)}')
     offset = None if args.pose_time_offset is None else args.pose_time_offset / 1000.0
+    settle = None if args.settle_tolerance is None else learner_settling(args.settle_tolerance)
     options = {'learner': args.learner, 'holdout': args.holdout, 'pose_time_offset': offset,
                'grid': args.grid, 'chains': args.chains, 'split': chain_split(args),
-               'ridge': args.ridge, 'save': args.save}
+               'ridge': args.ridge, 'save': args.save, 'spacing': args.spacing,
+               'settle': settle}
     if not needs_recovery(args.bag):
         result = fit_bag(args.bag, args.robot, **options)
     else:

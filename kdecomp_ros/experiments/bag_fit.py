@@ -8,7 +8,9 @@ of `fit_experiment`.
 * trig: from scratch from whatever the robot did (core/trig_from_motion.py).
 * dh: the nominal description (a DH robot YAML) calibrated on the training pairs; `save`
   writes the calibrated DH YAML.
-* psom: needs the grid observations of a recorded offline phase; refused (see the error).
+* psom: trained again on the grid observations of the offline phase recorded in the bag
+  (experiments/bag_psom.py), or refused when the bag has none; scored on the held-out pairs
+  outside that phase (at its nodes the model is exact by construction).
 
 Time offset: given (s), or estimated as the learner does (calibration/time_offset.py) with
 the model fitted at offset 0, and the pairs then rebuilt at the estimate and refitted.
@@ -20,9 +22,11 @@ from typing import Optional, Sequence
 
 import yaml
 
+from .bag_psom import fit_psom_from_phase
 from .fit_adapt import _user_decomposition, evaluate, write_model
 from ..calibration.bag_pairs import holdout_split, pair_streams, read_streams
 from ..calibration.bag_test_set import BagError
+from ..calibration.settling import SettleConfig
 from ..calibration.time_offset import fit_offset
 from ..core.robot import Robot
 from ..core.trig_from_motion import fit_trig_from_motion
@@ -72,12 +76,14 @@ def estimate_offset(streams, model) -> Optional[float]:
 def fit_bag(bag, robot: Robot, learner: str = 'trig', holdout: float = 0.2,
             pose_time_offset: Optional[float] = None, grid=None, chains: int = 2,
             split: Optional[Sequence[int]] = None, ridge: Optional[float] = None,
-            save=None) -> dict:
-    """Fit `learner` to the bag's pairs, score it on the held-out time blocks."""
-    if learner == 'psom':
-        raise UserInputError('--learner psom from a bag needs the grid observations of a '
-                             'recorded offline phase, which this build does not extract; '
-                             'use --learner trig (any motion) or dh')
+            save=None, spacing: str = 'chebyshev',
+            settle: Optional[SettleConfig] = None) -> dict:
+    """
+    Fit `learner` to the bag's pairs, score it on the held-out time blocks.
+
+    psom trains on the bag's offline phase instead (`settle`: when its targets counted as
+    reached; default the learner node's settings), with the given offset or 0.
+    """
     streams = read_streams(bag, robot.joint_names)
     offset = 0.0 if pose_time_offset is None else pose_time_offset
     start = time.perf_counter()
@@ -85,10 +91,20 @@ def fit_bag(bag, robot: Robot, learner: str = 'trig', holdout: float = 0.2,
     train, held = holdout_split(stamps, holdout)
     if not held.any() or train.sum() < 2:
         raise BagError(f'{bag}: {len(q)} pairs are too few for a held-out split')
-    model, sizes, grids, passes = _fit(learner, robot, q[train], T[train], grid, chains,
-                                       split, ridge)
+    extra = {}
+    if learner == 'psom':
+        phase = fit_psom_from_phase(streams, robot, grid, chains, split, spacing, settle,
+                                    offset)
+        model, sizes, passes = phase.model, phase.sizes, 0
+        grids = [list(c.grid) for c in model.chains]
+        samples = phase.report.samples
+        extra['largest_residual_rad'] = phase.largest_residual
+    else:
+        model, sizes, grids, passes = _fit(learner, robot, q[train], T[train], grid, chains,
+                                           split, ridge)
     # The lag estimated with a model fitted at the previous estimate; each round's model
-    # is closer to the robot, so the estimate is too (a few rounds until it settles).
+    # is closer to the robot, so the estimate is too (a few rounds until it settles).  The
+    # psom model comes from settled windows, which the lag hardly moves: not refitted.
     for _ in range(_OFFSET_ROUNDS if pose_time_offset is None else 0):
         estimate = estimate_offset(streams, model)
         if estimate is None or abs(estimate - offset) < _OFFSET_SETTLED:
@@ -96,16 +112,25 @@ def fit_bag(bag, robot: Robot, learner: str = 'trig', holdout: float = 0.2,
         offset = estimate
         stamps, q, T = _pairs(streams, offset)
         train, held = holdout_split(stamps, holdout)
-        model, sizes, grids, passes = _fit(learner, robot, q[train], T[train], grid, chains,
-                                           split, ridge)
+        if learner != 'psom':
+            model, sizes, grids, passes = _fit(learner, robot, q[train], T[train], grid,
+                                               chains, split, ridge)
     fit_seconds = time.perf_counter() - start
+    if learner == 'psom':
+        first, last = phase.window_ns
+        held &= (stamps < first) | (stamps > last)
+        if not held.any():
+            raise BagError(f'{bag}: no held-out pairs outside the offline phase '
+                           f'({len(q)} pairs) to measure the error on')
+    else:
+        samples = int(train.sum())
     if save is not None:
         _save(save, learner, model)
     result = {
         'robot': robot.name, 'learner': learner, 'chains': len(sizes), 'split': sizes,
-        'grid': grids, 'samples': int(train.sum()), 'test_size': int(held.sum()),
+        'grid': grids, 'samples': samples, 'test_size': int(held.sum()),
         'pose_time_offset_ms': offset * 1000.0, 'pairs': len(q),
-        'skipped': streams.skipped,
+        'skipped': streams.skipped, **extra,
     }
     if learner == 'trig':
         result['als_passes'] = passes
