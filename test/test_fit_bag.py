@@ -130,6 +130,23 @@ def test_bad_bags_and_options_are_one_line(bag, tmp_path, capsys):
     assert '--grid is required' in _one_line_error(capsys, '--robot', 'paper5')
 
 
+def test_a_time_range_of_the_bag_is_fitted_alone(bag, capsys):
+    code, whole, err = _fit(capsys, '--robot', 'paper5', '--bag', str(bag),
+                            '--pose-time-offset', str(LAG_MS))
+    assert code == 0, err
+    code, half, err = _fit(capsys, '--robot', 'paper5', '--bag', str(bag),
+                           '--pose-time-offset', str(LAG_MS), '--start', '10', '--end', '30')
+    assert code == 0, err
+    assert 0.4 < half['pairs'] / whole['pairs'] < 0.6
+    assert half['mean_mm'] < 1e-2
+    assert 'no joint_states or no end_effector_pose between' in _one_line_error(
+        capsys, '--robot', 'paper5', '--bag', str(bag), '--start', '100')
+    assert 'must be before --end' in _one_line_error(
+        capsys, '--robot', 'paper5', '--bag', str(bag), '--start', '30', '--end', '10')
+    assert 'only with --bag' in _one_line_error(
+        capsys, '--robot', 'paper5', '--grid', '3', '--start', '1')
+
+
 def test_evaluate_writes_error_plots_and_report(bag, tmp_path, capsys):
     model = tmp_path / 'model.npz'
     assert main(['fit', '--robot', 'paper5', '--bag', str(bag), '--pose-time-offset',

@@ -9,9 +9,9 @@ The held-out split is by time blocks, not random rows: neighbouring pairs of a t
 are nearly equal, so a random split would measure interpolation between twins.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Dict, Sequence, Tuple
+from typing import Dict, Optional, Sequence, Tuple
 
 import numpy as np
 from rosbags.highlevel import AnyReader
@@ -32,13 +32,36 @@ _BLOCKS = 10
 
 @dataclass
 class RecordedStreams:
-    """Both streams of a bag, stamps in ns, and the count of messages skipped per reason."""
+    """
+    Both streams of a bag, stamps in ns, and the count of messages skipped per reason.
+
+    `bag_start_ns` is the bag's first message (its recording time), the origin of the
+    times `kdecomp analyze` reports.
+    """
 
     joint_stamps: np.ndarray
     q: np.ndarray
     pose_stamps: np.ndarray
     T: np.ndarray
     skipped: Dict[str, int] = field(default_factory=dict)
+    bag_start_ns: int = 0
+
+    def between(self, start: Optional[float], end: Optional[float]) -> 'RecordedStreams':
+        """
+        Return the messages stamped from `start` to `end` s after the bag's start (None: open).
+
+        BagError when a stream has nothing left there.
+        """
+        lo = -np.inf if start is None else self.bag_start_ns + start * 1e9
+        hi = np.inf if end is None else self.bag_start_ns + end * 1e9
+        joints = (self.joint_stamps >= lo) & (self.joint_stamps <= hi)
+        poses = (self.pose_stamps >= lo) & (self.pose_stamps <= hi)
+        if not joints.any() or not poses.any():
+            raise BagError(f'no joint_states or no end_effector_pose between {start} s and '
+                           f'{end} s of the bag ({joints.sum()} and {poses.sum()} messages)')
+        return RecordedStreams(self.joint_stamps[joints], self.q[joints],
+                               self.pose_stamps[poses], self.T[poses], dict(self.skipped),
+                               self.bag_start_ns)
 
 
 def _connections(reader, suffix: str) -> list:
@@ -60,6 +83,7 @@ def read_streams(path, joint_names: Sequence[str]) -> RecordedStreams:
     frame = None
     try:
         with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+            bag_start = int(reader.start_time)
             groups = [_connections(reader, topic) for topic in TOPICS]
             poses = {c.id for c in groups[1]}
             chosen = [c for group in groups for c in group]
@@ -94,14 +118,24 @@ def read_streams(path, joint_names: Sequence[str]) -> RecordedStreams:
         raise BagError(f'{path}: no usable end_effector_pose message (skipped: '
                        f'{skipped or "none"})')
     return RecordedStreams(np.array(rows[0], dtype=np.int64), np.stack(rows[1]),
-                           np.array(rows[2], dtype=np.int64), np.stack(rows[3]), skipped)
+                           np.array(rows[2], dtype=np.int64), np.stack(rows[3]), skipped,
+                           bag_start)
 
 
-def pair_streams(streams: RecordedStreams, time_offset: float
+def pair_streams(streams: RecordedStreams, time_offset: float,
+                 max_joint_speed: Optional[float] = None
                  ) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Return pose stamps (M,) ns, q (M, n), T (M, 4, 4) paired at `time_offset` (s)."""
+    """
+    Return pose stamps (M,) ns, q (M, n), T (M, 4, 4) paired at `time_offset` (s).
+
+    `max_joint_speed` (rad/s) is the learner's parameter of that name: faster joint states
+    are refused as glitches (default: the learner's default).
+    """
+    config = PairingConfig(time_offset=time_offset)
+    if max_joint_speed is not None:
+        config = replace(config, max_joint_speed=max_joint_speed)
     pairs, _ = pair_recorded(streams.joint_stamps, streams.q, streams.pose_stamps, streams.T,
-                             PairingConfig(time_offset=time_offset))
+                             config)
     if not pairs:
         raise BagError('no joint_states/end_effector_pose pairs: no pose lies between two '
                        'joint states close enough in time')

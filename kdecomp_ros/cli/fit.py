@@ -65,6 +65,14 @@ def add_arguments(parser) -> None:
     parser.add_argument('--pose-time-offset', type=float, metavar='MS',
                         help='--bag: lag of the pose stamps behind their capture, ms '
                              '(default: estimated)')
+    parser.add_argument('--start', type=non_negative_float, metavar='SEC',
+                        help='--bag: use the messages from SEC after the start of the bag (the '
+                             'times of kdecomp analyze), e.g. one segment of a run')
+    parser.add_argument('--end', type=non_negative_float, metavar='SEC',
+                        help='--bag: use the messages up to SEC after the start of the bag')
+    parser.add_argument('--max-joint-speed', type=positive_float, metavar='RAD_S',
+                        help='--bag: max_joint_speed of the learner: faster joint states are '
+                             'refused as glitches when pairing (default: the learner default)')
     parser.add_argument('--settle-tolerance', type=positive_float, metavar='RAD',
                         help='--bag --learner psom: the settle_tolerance the learner ran its '
                              'offline phase with (default: the learner default)')
@@ -101,7 +109,8 @@ def _run_bag(args) -> int:
     options = {'learner': args.learner, 'holdout': args.holdout, 'pose_time_offset': offset,
                'grid': args.grid, 'chains': args.chains, 'split': chain_split(args),
                'ridge': args.ridge, 'save': args.save, 'spacing': args.spacing,
-               'settle': settle}
+               'settle': settle, 'start': args.start, 'end': args.end,
+               'max_joint_speed': args.max_joint_speed}
     if not needs_recovery(args.bag):
         result = fit_bag(args.bag, args.robot, **options)
     else:
@@ -121,7 +130,15 @@ def run(args) -> int:
         args.learner = 'psom' if args.bag is None else 'trig'
     args.robot = load_cli_robot(args, args.learner)
     if args.bag is not None:
+        if args.start is not None and args.end is not None and not args.start < args.end:
+            raise UserInputError(f'--start {args.start:g} must be before --end {args.end:g}')
         return _run_bag(args)
+    bag_only = [option for option, value in (('--start', args.start), ('--end', args.end),
+                                             ('--max-joint-speed', args.max_joint_speed),
+                                             ('--settle-tolerance', args.settle_tolerance))
+                if value is not None]
+    if bag_only:
+        raise UserInputError(f'{", ".join(bag_only)}: only with --bag')
     if args.grid is None:
         raise UserInputError('--grid is required (unless --bag)')
     split = chain_split(args)

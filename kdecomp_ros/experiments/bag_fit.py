@@ -77,17 +77,25 @@ def fit_bag(bag, robot: Robot, learner: str = 'trig', holdout: float = 0.2,
             pose_time_offset: Optional[float] = None, grid=None, chains: int = 2,
             split: Optional[Sequence[int]] = None, ridge: Optional[float] = None,
             save=None, spacing: str = 'chebyshev',
-            settle: Optional[SettleConfig] = None) -> dict:
+            settle: Optional[SettleConfig] = None, start: Optional[float] = None,
+            end: Optional[float] = None, max_joint_speed: Optional[float] = None) -> dict:
     """
     Fit `learner` to the bag's pairs, score it on the held-out time blocks.
 
-    psom trains on the bag's offline phase instead (`settle`: when its targets counted as
-    reached; default the learner node's settings), with the given offset or 0.
+    Only the messages from `start` to `end` s after the bag's start are used (None: all),
+    paired with the learner's `max_joint_speed` (rad/s, default its default).  psom trains
+    on the bag's offline phase instead (`settle`: when its targets counted as reached;
+    default the learner node's settings), with the given offset or 0.
     """
     streams = read_streams(bag, robot.joint_names)
+    if start is not None or end is not None:
+        try:
+            streams = streams.between(start, end)
+        except BagError as exc:
+            raise BagError(f'{bag}: {exc}') from None
     offset = 0.0 if pose_time_offset is None else pose_time_offset
     start = time.perf_counter()
-    stamps, q, T = _pairs(streams, offset)
+    stamps, q, T = _pairs(streams, offset, max_joint_speed)
     train, held = holdout_split(stamps, holdout)
     if not held.any() or train.sum() < 2:
         raise BagError(f'{bag}: {len(q)} pairs are too few for a held-out split')
@@ -110,7 +118,7 @@ def fit_bag(bag, robot: Robot, learner: str = 'trig', holdout: float = 0.2,
         if estimate is None or abs(estimate - offset) < _OFFSET_SETTLED:
             break
         offset = estimate
-        stamps, q, T = _pairs(streams, offset)
+        stamps, q, T = _pairs(streams, offset, max_joint_speed)
         train, held = holdout_split(stamps, holdout)
         if learner != 'psom':
             model, sizes, grids, passes = _fit(learner, robot, q[train], T[train], grid,
@@ -139,9 +147,9 @@ def fit_bag(bag, robot: Robot, learner: str = 'trig', holdout: float = 0.2,
     return result
 
 
-def _pairs(streams, offset: float):
+def _pairs(streams, offset: float, max_joint_speed: Optional[float]):
     try:
-        return pair_streams(streams, offset)
+        return pair_streams(streams, offset, max_joint_speed)
     except BagError as exc:
         raise BagError(f'{exc} (time offset {offset * 1000:.1f} ms)') from None
 
