@@ -1,5 +1,9 @@
 """
-Compare every learner (psom, gmm, trig, dh) on one run: the tables of docs/LEARNERS.md.
+Compare every learner (psom, gmm, trig, dh) and the peers on one run: docs/LEARNERS.md.
+
+The peers are what a user would try instead on recorded (q, pose) pairs: scikit-learn's
+Gaussian process (ARD RBF kernel) and MLP (128, 128) regressors of the position, trained
+on uniform random configurations (a dev/benchmark dependency, requirements-dev.txt).
 
 Usage: .venv/bin/python benchmarks/learners.py [--write]
 
@@ -20,10 +24,17 @@ from kdecomp_ros.core.metrics import pose_errors
 from kdecomp_ros.core.recipes import recipe_rng, train_offline
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.training import learn_sample
+from kdecomp_ros.core.trig_from_motion import fit_trig_from_motion
 from kdecomp_ros.experiments.dh_calibration import calibrate_dh, DeformedRobot, robot_with_offsets
-from kdecomp_ros.experiments.fit_adapt import (adapt_experiment, evaluate, fit_experiment,
-                                               parse_deformation)
+from kdecomp_ros.experiments.fit_adapt import (adapt_experiment, evaluate, evaluation_set,
+                                               fit_experiment, parse_deformation)
 import numpy as np
+from sklearn.compose import TransformedTargetRegressor
+from sklearn.gaussian_process import GaussianProcessRegressor
+from sklearn.gaussian_process.kernels import ConstantKernel, RBF
+from sklearn.neural_network import MLPRegressor
+from sklearn.pipeline import make_pipeline
+from sklearn.preprocessing import StandardScaler
 from timing import median_seconds
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -34,6 +45,12 @@ LEARNERS = ('psom', 'gmm', 'trig', 'dh')
 LADDER = {'psom': (3, 4, 5, 6), 'gmm': (3, 4, 5), 'trig': (3,), 'dh': (3,)}
 NOISE = {'noise_position_mm': 1.0, 'noise_orientation_deg': 0.5}
 ADAPT_SAMPLES = 1000
+# Peers: sample counts (uniform random configurations of paper8), GP only up to 1250 (its
+# cost grows as the cube of the samples).
+PEER_SAMPLES = (162, 1250, 5000, 20000)
+GP_SAMPLES = 1250
+# Our 2-chain PSOM at the grids with these sample counts (paper8: 162 = grid 3, 1250 = 5).
+PSOM_GRIDS = {162: 3, 1250: 5}
 DEFORMATIONS = (('tool:0.4', 'n2_only'), ('encoder:10', 'concurrent'))
 
 
@@ -186,6 +203,52 @@ def dh_vs_model_free(paper8):
     return rows
 
 
+def _mlp():
+    """Return the MLP peer: inputs and outputs standardised, (128, 128) ReLU, Adam."""
+    network = MLPRegressor(hidden_layer_sizes=(128, 128), max_iter=2000, tol=1e-7,
+                           n_iter_no_change=20, random_state=0)
+    return TransformedTargetRegressor(make_pipeline(StandardScaler(), network),
+                                      transformer=StandardScaler())
+
+
+def _gp(n: int):
+    """Return the GP peer: an ARD RBF kernel (one length scale per joint), fitted by ML-II."""
+    kernel = ConstantKernel(1.0) * RBF(length_scale=np.ones(n), length_scale_bounds=(1e-2, 1e3))
+    return GaussianProcessRegressor(kernel, alpha=1e-8, normalize_y=True,
+                                    n_restarts_optimizer=1, random_state=0)
+
+
+def peers(paper8):
+    """
+    Position error of the peers and of ours on paper8: mean mm on the 1000-point test set.
+
+    Peers and trig get the same uniform random configurations (trig fitted from scratch,
+    core/trig_from_motion.py); the PSOM column is ours on its own grid of that size.
+    """
+    q_test, T_test = evaluation_set(paper8, paper8, 1000, 0)
+    rows = []
+    for m in PEER_SAMPLES:
+        q = paper8.random_configurations(m, np.random.default_rng(11))
+        T = paper8.fk(q)
+        row = [m]
+        for make in (_mlp, lambda: _gp(paper8.n)):
+            if make is not _mlp and m > GP_SAMPLES:
+                row.append('-')
+                continue
+            start = time.perf_counter()
+            model = make().fit(q, T[:, :3, 3])
+            error = np.linalg.norm(model.predict(q_test) - T_test[:, :3, 3], axis=1) * 1000.0
+            row.append(f'{_fmt(error.mean())} ({time.perf_counter() - start:.0f} s)')
+        trig = make_decomposition('trig', paper8.joint_names, paper8.lower, paper8.upper, 3)
+        fit_trig_from_motion(trig, q, T)
+        row.append(_fmt(evaluate(trig, q_test, T_test)['mean_mm']))
+        grid = PSOM_GRIDS.get(m)
+        row.append('-' if grid is None else
+                   _fmt(fit_experiment(paper8, 'psom', grid=str(grid), seed=0)['mean_mm']))
+        rows.append(row)
+    return rows
+
+
 def main(argv=None) -> int:
     """Run everything and print (and with --write, store) the tables."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
@@ -200,6 +263,7 @@ def main(argv=None) -> int:
     query, update = timings(paper5, paper8)
     ik = ik_errors(paper8)
     rows = dh_vs_model_free(paper8)
+    peer_rows = peers(paper8)
 
     needs = {'psom': 'no (joint ranges)', 'gmm': 'no (joint ranges)',
              'trig': 'no (joint ranges; joints revolute)', 'dh': 'yes (nominal DH + tool)'}
@@ -241,6 +305,11 @@ def main(argv=None) -> int:
                  f'{v[6]:.0%}', f'{v[7] * 1000:.0f} ms'] for k, v in ik.items()]),
         '### DH calibration vs model-free learners (paper8, same sweep samples, mean mm)',
         _table(['truth', 'grid', 'samples', 'dh', 'trig', 'psom'], rows),
+        '### Peers: scikit-learn GP (ARD RBF) and MLP (128, 128) (paper8, position mean mm, '
+        'fit time in brackets)',
+        _table(['samples', 'MLP (128, 128), uniform samples', 'GP (ARD RBF), uniform samples',
+                'trig, 2 chains, same uniform samples', 'psom, 2 chains, its grid'],
+               peer_rows),
         f'_Generated by `benchmarks/learners.py` in {time.perf_counter() - started:.0f} s._',
     ]
     text = '\n\n'.join(parts)
