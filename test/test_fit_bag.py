@@ -115,6 +115,10 @@ def test_bad_bags_and_options_are_one_line(bag, tmp_path, capsys):
                      poses_topic='/tracker/other_pose')
     assert 'end_effector_pose' in _one_line_error(
         capsys, '--robot', 'paper5', '--bag', str(tmp_path / 'no_poses'))
+    write_stream_bag(tmp_path / 'no_joints', ROBOT.joint_names, joint_ns, q, pose_ns, T,
+                     joints_topic='/driver/positions')
+    assert 'needs exactly one joint_states topic' in _one_line_error(
+        capsys, '--robot', 'paper5', '--bag', str(tmp_path / 'no_joints'))
     # Poses all before the first joint state: nothing to pair.
     write_stream_bag(tmp_path / 'apart', ROBOT.joint_names, joint_ns + 10 ** 11, q,
                      pose_ns, T)
