@@ -34,11 +34,9 @@ def test_trig_from_the_intact_segment_is_within_1_5x_of_the_learner(demo_bag, ca
     inside = (data.test_set.t >= online_at) & (data.test_set.t < tool_at) & np.isfinite(mean)
     assert inside.any(), 'no test-set evaluation of the intact online segment'
     learner_mm = float(mean[inside][-1])
-    # The demo's arm jumps to a new target every tick, so the learner runs with
-    # max_joint_speed 1e4 rad/s (scenario.py); the tracker lag is estimated.
+    # The demo's realistic streams: the fit pairs them as the learner does, lag estimated.
     code = main(['fit', '--bag', str(demo_bag), '--robot', 'paper5', '--json',
-                 '--start', str(online_at + MARGIN), '--end', str(tool_at - MARGIN),
-                 '--max-joint-speed', '1e4'])
+                 '--start', str(online_at + MARGIN), '--end', str(tool_at - MARGIN)])
     out, err = capsys.readouterr()
     assert code == 0, err
     result = json.loads(out)
