@@ -2,7 +2,8 @@
 Online learning on trajectory data never diverges: the long runs of issue 11.
 
 Usage: .venv/bin/python benchmarks/online_motion.py [--samples 100000] [--robots paper5 ...]
-       [--learners psom trig] [--stamps 4 -4]
+       [--learners psom trig] [--stamps 4 -4] [--deformations none tool:0.1 encoder:5]
+       [--modes concurrent n2_only n1_only]
 
 For each robot, learner, deformation (intact, tool +0.1 m, encoders +5 deg), mode
 (concurrent, n2_only, n1_only) and stamp error, runs `adapt_experiment` on a trajectory
@@ -51,6 +52,8 @@ def main(argv=None) -> int:
     parser.add_argument('--robots', nargs='+', default=['paper5', 'paper8', 'ur5', 'puma560'])
     parser.add_argument('--learners', nargs='+', default=['psom', 'trig'])
     parser.add_argument('--stamps', nargs='+', type=float, default=[4.0, -4.0])
+    parser.add_argument('--deformations', nargs='+', default=list(DEFORMATIONS))
+    parser.add_argument('--modes', nargs='+', default=list(MODES), choices=MODES)
     args = parser.parse_args(argv)
     print(f'{args.samples} trajectory samples, 0.2 mm / 0.05 deg noise, mean error in mm')
     print('| robot | learner | deformation | mode | stamp ms | start | worst | final | bound '
@@ -60,8 +63,8 @@ def main(argv=None) -> int:
     for name in args.robots:
         robot = load_robot(name)
         for learner in args.learners:
-            for deformation in DEFORMATIONS:
-                for mode in MODES:
+            for deformation in args.deformations:
+                for mode in args.modes:
                     for stamp in args.stamps:
                         r = run_one(robot, learner, deformation, mode, args.samples, stamp)
                         failures += not r['ok']

@@ -2,7 +2,7 @@
 
 from kdecomp_ros.core.arm import SimulatedArm
 from kdecomp_ros.core.factory import make_decomposition
-from kdecomp_ros.core.joint_refit import refit_chains
+from kdecomp_ros.core.joint_refit import gauss_newton_refit, refit_chains
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.training import fit_offline
 import numpy as np
@@ -54,5 +54,32 @@ def test_a_non_finite_solution_leaves_the_model_unchanged():
     T[3, 0, 3] = np.nan
     before = [c.weights.copy() for c in decomp.chains]
     assert not refit_chains(decomp, q, T, [0, 1], _ridge(decomp, 1e-6))
+    for b, c in zip(before, decomp.chains):
+        np.testing.assert_array_equal(c.weights, b)
+
+
+def test_gauss_newton_converges_where_alternating_least_squares_creeps():
+    deformed = ROBOT.with_encoder_offset(np.radians(5.0))
+    q = ROBOT.random_configurations(400, np.random.default_rng(3))
+    T = deformed.fk(q)
+    joint, alternating = _trained('trig', '3'), _trained('trig', '3')
+    before = _error_mm(joint, q, T)
+    for _ in range(2):
+        assert gauss_newton_refit(joint, q, T, [0, 1], _ridge(joint, 1e-6))
+        assert refit_chains(alternating, q, T, [0, 1], _ridge(alternating, 1e-6))
+    # trig represents the shifted chains exactly: two joint steps (Newton's convergence)
+    # take the 5 deg encoder shift to a tiny fraction of its error, two alternating
+    # passes (each chain with the other fixed) stay far from it.
+    assert _error_mm(joint, q, T) < 1e-4 * before
+    assert _error_mm(joint, q, T) < 0.1 * _error_mm(alternating, q, T)
+
+
+def test_gauss_newton_keeps_the_model_when_it_cannot_improve_it():
+    decomp = _trained('trig', '3')
+    q = ROBOT.random_configurations(30, np.random.default_rng(4))
+    T = ROBOT.fk(q)
+    T[5, 1, 3] = np.nan
+    before = [c.weights.copy() for c in decomp.chains]
+    assert not gauss_newton_refit(decomp, q, T, [0, 1], _ridge(decomp, 1e-6))
     for b, c in zip(before, decomp.chains):
         np.testing.assert_array_equal(c.weights, b)

@@ -3,6 +3,7 @@
 from kdecomp_ros.core.arm import SimulatedArm
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.online import OnlineLearner
+from kdecomp_ros.core.replay import ReplayMemory
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.training import fit_offline
 from kdecomp_ros.experiments.fit_adapt import adapt_experiment
@@ -92,6 +93,21 @@ def test_trig_concurrent_never_diverges_with_stamp_error(paper5):
     errors = _errors(result)
     assert np.all(np.isfinite(errors))
     assert errors[1:].max() <= max(2.0 * errors[0], errors[0] + 0.5)
+
+
+@pytest.fixture(scope='module')
+def trig_encoder_runs(paper5):
+    """trig, encoders +5 deg, concurrent, noise, 10,000 samples: trajectory and i.i.d."""
+    return {motion: _run(paper5, 'trig', 'encoder:5', 'concurrent', 10000, motion=motion)
+            for motion in ('trajectory', 'random')}
+
+
+def test_concurrent_follows_an_encoder_shift_on_a_trajectory(trig_encoder_runs):
+    # Joint Gauss-Newton refits towards a weakly trusted anchor after the shift
+    # (core.online); the same anchor with full trust stalled at 5 mm.
+    trajectory = trig_encoder_runs['trajectory']
+    assert trajectory['curve'][0][1] > 50.0
+    assert trajectory['mean_mm'] <= 2.0 * trig_encoder_runs['random']['mean_mm']
 
 
 def _trained(paper5, learner='psom'):
@@ -189,6 +205,22 @@ def test_reset_takes_a_new_model(paper5):
     assert online.counters['updates'] == 0
     q = paper5.random_configurations(1, np.random.default_rng(5))[0]
     assert online.learn(q, paper5.with_tool([0.01, 0, 0]).fk(q[None])[0], 'n2_only')
+
+
+def test_memory_keeps_a_pose_taken_at_rest_over_the_moving_ones_for_a_while():
+    memory = ReplayMemory(np.zeros(2), np.ones(2), bins=2, max_age=100)
+    rest, moving = np.eye(4), 2.0 * np.eye(4)
+    assert memory.add(np.array([0.1, 0.1]), rest, weight=1.0)
+    # The arm leaves the cell moving: its lighter samples do not replace the one at rest...
+    assert not memory.add(np.array([0.2, 0.1]), moving, weight=0.02)
+    q, T, weights = memory.samples(10)
+    assert np.array_equal(T[0], rest) and weights[0] == 1.0
+    # ...until age has discounted it below them (1 - age / max_age < 0.02).
+    for _ in range(97):
+        memory.add(np.array([0.9, 0.9]), moving, weight=0.02)
+    assert memory.add(np.array([0.2, 0.1]), moving, weight=0.02)
+    q, T, weights = memory.samples(10)
+    assert len(q) == 2 and np.all(weights == 0.02)
 
 
 def test_concurrent_refits_the_memory_jointly_every_few_samples(paper5):

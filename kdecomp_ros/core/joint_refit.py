@@ -6,34 +6,51 @@ Per-sample normalised LMS moves each chain towards a target computed with the ot
 as they were, which on a trajectory re-fits one small region at a time.  A refit over a
 workspace-balanced memory of samples instead solves, chain after chain with the others
 fixed (alternating least squares, as trig's offline `refine_jointly`), the linear problem
-min_W sum_i |h(q_i)^T W - target_i|^2 + ridge |W - W_now|^2: every visited region gets its
-weight at once, and the ridge towards the current weights keeps the directions the samples
-do not excite (regions not visited) where they are.
+min_W sum_i w_i |h(q_i)^T W - target_i|^2 + ridge |W - W_anchor|^2: every visited region
+gets its weight at once, and the ridge towards the anchor keeps the directions the samples do
+not excite (regions not visited) where they are.  The row weights w_i are the samples'
+precisions.  The anchor is the current model by default; a caller that refits the same
+samples again and again passes a fixed anchor instead, so that the repeated refits converge
+to one regularised solution rather than, step by step, to the plain least squares of the
+samples (which amplifies their noise in the directions they barely excite).
+
+`gauss_newton_refit` solves the same problem for all learning chains at once on the composed
+pose (the exact Jacobian of N1 ... Nd, Gram-Schmidt included): alternating least squares
+zig-zags when the chains' corrections are coupled, as after an encoder shift, while a joint
+step converges like Newton's method.  Its dense normal matrix has 12 sum_j p_j rows, so it
+suits small chains (paper5: 1800 weights for PSOM grid 5, 432 for trig).
 """
 
-from typing import Sequence
+from typing import Optional, Sequence
 
 import numpy as np
 
 from .decomposition import compose, Decomposition
 from .learner import flatten_poses
-from .se3 import invert
+from .se3 import gram_schmidt, gram_schmidt_tangent, invert
 
-__all__ = ['refit_chains']
+__all__ = ['gauss_newton_refit', 'refit_chains']
 
 
 def refit_chains(decomp: Decomposition, q: np.ndarray, T: np.ndarray, chains: Sequence[int],
-                 ridge: Sequence[np.ndarray], passes: int = 1) -> bool:
+                 ridge: Sequence[np.ndarray], passes: int = 1,
+                 anchors: Optional[Sequence[np.ndarray]] = None,
+                 weights: Optional[np.ndarray] = None) -> bool:
     """
     Refit `chains` to the samples q (M, n), T (M, 4, 4) by alternating least squares.
 
-    `ridge[k]` (weights of chain chains[k],) is the diagonal of the pull towards the current
-    weights.  Returns False, leaving the model unchanged, when a solution is not finite.
+    `ridge[k]` (weights of chain chains[k],) is the diagonal of the pull towards
+    `anchors[k]` (that chain's weights, (p, 12); default its current weights); `weights`
+    (M,) weighs the samples (default 1 each).  Returns False, leaving the model unchanged,
+    when a solution is not finite.
     """
     eye = np.broadcast_to(np.eye(4), (len(q), 4, 4))
     saved = [decomp.chains[j].weights.copy() for j in chains]
+    if anchors is None:
+        anchors = [w.reshape(-1, 12) for w in saved]
+    rows = np.ones(len(q)) if weights is None else np.asarray(weights, dtype=float)
     for _ in range(passes):
-        for j, pull in zip(chains, ridge):
+        for j, pull, anchor in zip(chains, ridge, anchors):
             outputs = decomp.chain_outputs(q)
             prefix = compose([eye] + outputs[:j])
             suffix = compose([eye] + outputs[j + 1:])
@@ -41,17 +58,109 @@ def refit_chains(decomp: Decomposition, q: np.ndarray, T: np.ndarray, chains: Se
             chain = decomp.chains[j]
             x = q[:, decomp.slices[j]]
             H = np.array([chain.basis(xi) for xi in x])
-            W = chain.weights.reshape(-1, 12)
-            A = H.T @ H
+            Hw = H * rows[:, None]
+            A = Hw.T @ H
             A[np.diag_indices_from(A)] += pull
             with np.errstate(all='ignore'):
                 try:
-                    W_new = np.linalg.solve(A, H.T @ targets + pull[:, None] * W)
+                    W_new = np.linalg.solve(A, Hw.T @ targets + pull[:, None] * anchor)
                 except np.linalg.LinAlgError:
-                    W_new = np.full_like(W, np.nan)
+                    W_new = np.full(anchor.shape, np.nan)
             if not np.all(np.isfinite(W_new)):
-                for k, weights in zip(chains, saved):
-                    decomp.chains[k].weights = weights
+                for k, before in zip(chains, saved):
+                    decomp.chains[k].weights = before
                 return False
             chain.weights = W_new.reshape(chain.weights.shape)
     return True
+
+
+def _chain_jacobians(decomp: Decomposition, q: np.ndarray, chains: Sequence[int]):
+    """
+    Return the composed pose's residual map per learning chain and the chains' bases.
+
+    For chain j, L_j (M, 12, 12) maps a change of its raw output (12 numbers) to the change
+    of the composed pose, Gram-Schmidt included: prefix GS'(Y_j)[dY] suffix.
+    """
+    raw = [c.predict(q[:, s]) for c, s in zip(decomp.chains, decomp.slices)]
+    outputs = [gram_schmidt(r) for r in raw]
+    eye = np.broadcast_to(np.eye(4), (len(q), 4, 4))
+    units = np.zeros((12, 4, 4))
+    units.reshape(12, 16)[:, :12] = np.eye(12)
+    maps, bases = [], []
+    for j in chains:
+        prefix = compose([eye] + outputs[:j])
+        suffix = compose([eye] + outputs[j + 1:])
+        tangent = gram_schmidt_tangent(raw[j][:, None], units[None])
+        dT = prefix[:, None] @ tangent @ suffix[:, None]
+        maps.append(flatten_poses(dT).transpose(0, 2, 1))
+        chain = decomp.chains[j]
+        bases.append(np.array([chain.basis(x) for x in q[:, decomp.slices[j]]]))
+    return compose(outputs), maps, bases
+
+
+def gauss_newton_refit(decomp: Decomposition, q: np.ndarray, T: np.ndarray,
+                       chains: Sequence[int], ridge: Sequence[np.ndarray],
+                       anchors: Optional[Sequence[np.ndarray]] = None,
+                       weights: Optional[np.ndarray] = None, halvings: int = 4) -> bool:
+    """
+    One joint Gauss-Newton step of all `chains` on the composed pose's residual.
+
+    Minimises sum_i w_i |T_i - N1 ... Nd (q_i)|^2 + sum_j ridge_j |W_j - anchor_j|^2 (the
+    anchors default to the current weights) over
+    every learning chain's weights at once, so corrections two chains share (the bilinear
+    coupling that makes alternating least squares zig-zag) are found in one step.  The
+    step is halved until the cost falls (at most `halvings` times), else nothing changes;
+    returns whether the model changed.
+    """
+    rows = np.ones(len(q)) if weights is None else np.asarray(weights, dtype=float)
+    predicted, maps, bases = _chain_jacobians(decomp, q, chains)
+    residual = flatten_poses(T) - flatten_poses(predicted)
+    sizes = [12 * b.shape[1] for b in bases]
+    offsets = np.cumsum([0] + sizes)
+    G = np.zeros((offsets[-1], offsets[-1]))
+    g = np.zeros(offsets[-1])
+    for a, (La, Ha) in enumerate(zip(maps, bases)):
+        Hw = Ha * rows[:, None]
+        g[offsets[a]:offsets[a + 1]] = np.einsum('ia,iko,ik->ao', Hw, La, residual).ravel()
+        for b in range(a, len(maps)):
+            Lb, Hb = maps[b], bases[b]
+            # sum_i w_i (h_a h_b^T) kron (L_a^T L_b) as one matrix product over the samples.
+            pairs = (Hw[:, :, None] * Hb[:, None, :]).reshape(len(q), -1)
+            maps_ab = np.einsum('iko,ikp->iop', La, Lb).reshape(len(q), 144)
+            block = (pairs.T @ maps_ab).reshape(Ha.shape[1], Hb.shape[1], 12, 12)
+            block = block.transpose(0, 2, 1, 3).reshape(sizes[a], sizes[b])
+            G[offsets[a]:offsets[a + 1], offsets[b]:offsets[b + 1]] = block
+            G[offsets[b]:offsets[b + 1], offsets[a]:offsets[a + 1]] = block.T
+    saved = [decomp.chains[j].weights.copy() for j in chains]
+    if anchors is None:
+        anchors = [w.reshape(-1, 12) for w in saved]
+    # The pull towards the anchors enters the gradient at the current weights.
+    offset = [saved[k].reshape(-1, 12) - anchors[k] for k in range(len(chains))]
+    g -= np.concatenate([(ridge[k][:, None] * offset[k]).ravel() for k in range(len(chains))])
+    G[np.diag_indices_from(G)] += np.concatenate([np.repeat(r, 12) for r in ridge])
+    with np.errstate(all='ignore'):
+        try:
+            step = np.linalg.solve(G, g)
+        except np.linalg.LinAlgError:
+            return False
+    if not np.all(np.isfinite(step)):
+        return False
+    start = float(np.sum(rows * np.sum(residual ** 2, axis=1))) + sum(
+        float(np.sum(ridge[k][:, None] * offset[k] ** 2)) for k in range(len(chains)))
+    scale = 1.0
+    for _ in range(halvings + 1):
+        penalty = 0.0
+        for k, j in enumerate(chains):
+            delta = scale * step[offsets[k]:offsets[k + 1]].reshape(-1, 12)
+            penalty += float(np.sum(ridge[k][:, None] * (offset[k] + delta) ** 2))
+            decomp.chains[j].weights = (saved[k].reshape(-1, 12) + delta).reshape(
+                saved[k].shape)
+        with np.errstate(all='ignore'):
+            r = flatten_poses(T) - flatten_poses(decomp.predict(q))
+            cost = float(np.sum(rows * np.sum(r ** 2, axis=1))) + penalty
+        if np.isfinite(cost) and cost < start:
+            return True
+        scale /= 2.0
+    for j, W in zip(chains, saved):
+        decomp.chains[j].weights = W
+    return False

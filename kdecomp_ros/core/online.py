@@ -25,12 +25,23 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
   are learned per sample.  Chains above 1000 weights (a single 5^5 PSOM) take this path too:
   the O(p^2) Kalman step is too slow for them.
 * Joint refit (concurrent): every `refit_every` samples the learning chains are refitted
-  together to the whole memory by alternating least squares with a ridge towards the
-  current weights (core.joint_refit): per-sample NLMS gives a cell the weight of the few
-  steps drawn while it is new, the refit all of its sample at once; the ridge keeps the
-  directions the memory does not excite.  paper5, encoders +5 deg, concurrent, noise,
-  10,000 trajectory samples: trig 2.74 -> 0.65 mm, PSOM 14.5 -> 11.1 mm (with 12 bins,
-  which leave a trajectory's samples in many more cells than 4 do).
+  together to the memory (at most `refit_samples` of it).  Two chains small enough
+  (<= 2400 weights in all: paper5 PSOM and trig) take one Gauss-Newton step on the
+  composed pose's residual over both chains' weights at once
+  (core.joint_refit.gauss_newton_refit); larger ones alternating least squares, which
+  zig-zags between the chains (paper5 trig, encoders +5 deg: two joint steps reach 1e-6 of
+  the error, two alternating passes 2e-3).  The ridge pulls towards an *anchor*, the
+  model when the memory began (moved on every replay_age / 2 samples, before the memory
+  forgets the samples since the anchor), not the current weights: refitting the same
+  memory again and again then converges to one regularised solution instead of creeping
+  towards the memory's plain least squares, whose noise the barely excited directions
+  amplify (paper5 trig, intact, concurrent, noise, 10,000 trajectory samples: 0.98 ->
+  0.2 mm).  The ridge is refit_ridge E|h|^2 (the trust of a fresh model, as in the Kalman
+  path), `shift_ridge` times that right after a persistent shift: adaptation is fast, the
+  adapted model becomes the anchor and the trust doubles at every move of the anchor.
+  Rows are weighted by the samples' precisions (below) relative to their mean, and a
+  cell keeps a weightier older sample over a newer one (core.replay), so the poses taken
+  at rest carry the fit when the joint states are a few ms off.
 * Fixed gauge: concurrent learning can only determine N1 C^-1 and C N2 (Appendix A); after
   each concurrent step the constant C = N_j(reference) of every chain that is the identity
   at the reference in the decomposition's form is moved into its neighbour, so C cannot
@@ -44,7 +55,8 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
   the first sample is such a shift too, while small errors are averaged, not re-fitted.
 * Moving samples: a timing error of `stamp_periods` sample periods makes a pose error of
   about that times the model's step since the last sample, so the Kalman noise grows with
-  it (capped at 100x): samples at rest weigh more than fast ones.
+  it (capped at 100x): samples at rest weigh more than fast ones.  The concurrent path
+  weighs its replayed steps and refit rows by the same precision.
 * An update that would make any weight non-finite is refused and the model kept.
   Refusals are counted in `counters` (`updates_refused` and one key per reason).
 """
@@ -55,7 +67,7 @@ from typing import Dict, List, Optional, Sequence
 import numpy as np
 
 from .decomposition import compose, Decomposition
-from .joint_refit import refit_chains
+from .joint_refit import gauss_newton_refit, refit_chains
 from .learner import flatten_poses
 from .replay import ReplayMemory
 from .se3 import invert
@@ -71,6 +83,11 @@ _STEP_NOISE_MAX = 100.0
 # Residual norms kept for the outlier test, and how many are needed before it is applied.
 _RESIDUAL_WINDOW = 512
 _RESIDUAL_MIN = 16
+# Above this many weights in all learning chains a joint Gauss-Newton refit (a dense solve
+# over all of them) is too slow for a live stream: alternating least squares instead.
+_GAUSS_NEWTON_MAX = 2400
+# Samples over which the running level of the sample weights is averaged.
+_WEIGHT_WINDOW = 500
 
 
 class OnlineLearner:
@@ -86,8 +103,10 @@ class OnlineLearner:
     `replay_bins` (memory cells per joint), `replay_age` (samples a memory entry lives),
     `stamp_periods` (timing error, in sample periods, that moving samples are weighted for),
     `refit_every` (concurrent samples between joint refits over the memory, 0: none),
-    `refit_ridge` (pull of a refit towards the current weights, in units of E|h|^2),
-    `refit_samples` (memory samples a refit uses at most: bounds its cost).
+    `refit_ridge` (pull of a refit towards the anchor, in units of E|h|^2),
+    `refit_samples` (memory samples a refit uses at most: bounds its cost),
+    `shift_ridge` (factor on refit_ridge right after a persistent shift, doubled at every
+    move of the anchor until back to 1).
     """
 
     def __init__(self, decomp: Decomposition, prior_std: float = 0.1,
@@ -95,7 +114,8 @@ class OnlineLearner:
                  outlier_factor: float = 8.0, outlier_floor: float = 0.02,
                  shift_run: int = 5, gauge: bool = True, replay: int = 3,
                  replay_bins: int = 12, replay_age: int = 6000, stamp_periods: float = 1.0,
-                 refit_every: int = 25, refit_ridge: float = 1.0, refit_samples: int = 600):
+                 refit_every: int = 50, refit_ridge: float = 4.0, refit_samples: int = 500,
+                 shift_ridge: float = 0.0025):
         for name, value in (('prior_std', prior_std), ('noise_std', noise_std),
                             ('memory', memory)):
             if not (np.isfinite(value) and value > 0.0):
@@ -132,6 +152,10 @@ class OnlineLearner:
         if int(refit_samples) < 1:
             raise ValueError(f'refit_samples must be >= 1, got {refit_samples}')
         self.refit_samples = int(refit_samples)
+        self._anchor_every = max(1, int(replay_age) // 2)
+        if not (np.isfinite(shift_ridge) and shift_ridge > 0.0):
+            raise ValueError(f'shift_ridge must be a finite number > 0, got {shift_ridge}')
+        self.shift_ridge = float(shift_ridge)
         self.counters: Dict[str, int] = {}
         self.reset(decomp)
 
@@ -163,8 +187,18 @@ class OnlineLearner:
         self._last = None
         self._constants: Dict[int, np.ndarray] = {}
         self._since_refit = 0
-        self.memory = ReplayMemory(self.decomp.lower, self.decomp.upper,
-                                   *self._replay_settings)
+        # The concurrent refits' anchor: the model (in the fixed gauge) when the memory
+        # began, taken at the first concurrent sample after a reset or a shift.
+        self._anchor: Optional[List[np.ndarray]] = None
+        self._since_anchor = 0
+        # Trust in the anchor, a factor on refit_ridge: 1 for a fresh model, shift_ridge
+        # right after a persistent shift, doubled every time the anchor moves on.
+        self._trust = 1.0
+        # Running level of the sample weights: replayed steps are weighted relative to it,
+        # so that weighting changes the samples' shares, not Algorithm 3's rates.
+        self._weight_level: Optional[float] = None
+        self.replay_memory = ReplayMemory(self.decomp.lower, self.decomp.upper,
+                                          *self._replay_settings)
         self.counters = {'updates': 0, 'updates_refused': 0, 'refused_outlier': 0,
                          'refused_non_finite': 0, 'shifts': 0}
 
@@ -195,8 +229,12 @@ class OnlineLearner:
                 return False
             # A persistent shift: the recent history no longer describes the robot.
             self.counters['shifts'] += 1
+            # The pre-shift model is a poor anchor: concurrent refits pull weakly towards
+            # it, and the trust grows again as the adapted model becomes the anchor.
+            self._trust = self.shift_ridge
+            self._anchor = None
             self._residuals.clear()
-            self.memory.clear()
+            self.replay_memory.clear()
             self.covariance = np.diag(self._prior)
         self._suspicious = 0
         self._fresh = False
@@ -235,15 +273,15 @@ class OnlineLearner:
         residual = float(np.linalg.norm(flatten_poses(T) - predicted))
         if not self._screen(residual):
             return self._refuse('refused_outlier')
+        # Capped at 100x the noise variance: i.i.d. samples (a jump per sample) must not
+        # weigh less than a fast trajectory sample does.
+        noise = self.noise_std ** 2 * (1.0 + min(
+            self.stamp_periods ** 2 * step / 12.0 / self.noise_std ** 2, _STEP_NOISE_MAX))
         if len(chains) == 1 and len(self._prior[self._blocks[chains[0]]]) <= _KALMAN_MAX:
-            # Capped at 100x the noise variance: i.i.d. samples (a jump per sample) must not
-            # weigh less than a fast trajectory sample does.
-            noise = self.noise_std ** 2 * (1.0 + min(
-                self.stamp_periods ** 2 * step / 12.0 / self.noise_std ** 2, _STEP_NOISE_MAX))
             learned = self._kalman(q, T, outputs, chains[0], 1.0 if rates is None
                                    else rates[chains[0]], noise)
         else:
-            learned = self._replayed(q, T, outputs, mode, rates)
+            learned = self._replayed(q, T, mode, rates, self.noise_std ** 2 / noise)
         if not learned:
             return self._refuse('refused_non_finite')
         self.counters['updates'] += 1
@@ -270,34 +308,46 @@ class OnlineLearner:
         self.covariance[block, block] = P_new
         return True
 
-    def _replayed(self, q: np.ndarray, T: np.ndarray, outputs: List[np.ndarray], mode: str,
-                  rates: Optional[Sequence[float]]) -> bool:
+    def _replayed(self, q: np.ndarray, T: np.ndarray, mode: str,
+                  rates: Optional[Sequence[float]], weight: float) -> bool:
         """
-        Algorithm 3 (normalised LMS, rates 1/d) on samples replayed from the memory.
+        Algorithm 3 (normalised LMS, rates 1/d) on replayed samples, and joint refits.
 
         Several chains learning at once is bilinear: a covariance of one chain, built while
         the others had other values, goes stale and a Kalman step then diverges on
         trajectories.  Algorithm 3 is stable on i.i.d. samples, and the replayed memory
-        makes the stream about i.i.d.
+        makes the stream about i.i.d.; each replayed step is scaled by its sample's
+        `weight` (precision: a moving sample with a timing error is a noisier measurement)
+        relative to the recent weights, never above Algorithm 3's rate.  Every
+        `refit_every` samples the learning chains are refitted to the memory (`_refit`).
         """
         decomp = self.decomp
         chains = learning_chains(mode, decomp.d)
         rates = default_rates(mode, decomp.d) if rates is None else rates
+        if self._anchor is None:
+            if self.gauge:
+                self._fix_gauge()
+            self._anchor = [self._weights(j).copy() for j in range(decomp.d)]
+            self._since_anchor = 0
         saved = [self._weights(j).copy() for j in chains]
+        if self._weight_level is None:
+            self._weight_level = weight
+        self._weight_level += (weight - self._weight_level) / _WEIGHT_WINDOW
         # The sample joins the memory and is learned only when drawn, like every cell: a
         # region the arm dwells in gets no more weight than one it passed through.
-        self.memory.add(q, T)
-        for qi, Ti in self.memory.draw(self.replay):
+        self.replay_memory.add(q, T, weight)
+        for qi, Ti, wi in self.replay_memory.draw(self.replay):
+            share = min(1.0, wi / self._weight_level)
             targets = chain_targets(decomp, qi, Ti)
             for j in chains:
                 h = decomp.chains[j].basis(qi[decomp.slices[j]])
                 W = self._weights(j)
                 error = flatten_poses(targets[j]) - h @ W
-                self._set_weights(j, W + np.outer(h * (rates[j] / (h @ h)), error))
+                self._set_weights(j, W + np.outer(h * (rates[j] * share / (h @ h)), error))
         if not all(np.all(np.isfinite(self._weights(j))) for j in chains):
             for j, W in zip(chains, saved):
                 self._set_weights(j, W)
-            self.memory.undo_add()
+            self.replay_memory.undo_add()
             return False
         self._since_refit += 1
         if self.refit_every and self._since_refit >= self.refit_every:
@@ -305,17 +355,45 @@ class OnlineLearner:
             self._refit(chains)
         if self.gauge:
             self._fix_gauge()
+        self._since_anchor += 1
+        if self._since_anchor >= self._anchor_every:
+            # The memory drops samples older than replay_age: the anchor moves on to the
+            # model that holds them before the first sample since the anchor goes.
+            self._since_anchor = 0
+            self._anchor = [self._weights(j).copy() for j in range(decomp.d)]
+            # The new anchor holds the samples since the old one: more trusted (after a
+            # shift, full trust returns after log2(1 / shift_ridge) moves).
+            self._trust = min(1.0, 2.0 * self._trust)
         return True
 
     def _refit(self, chains: List[int]) -> None:
-        """Joint least squares of the learning chains over the memory (core.joint_refit)."""
-        q, T = self.memory.samples(self.refit_samples)
+        """
+        Refit the learning chains to the memory, with a ridge towards the anchor.
+
+        Jointly by Gauss-Newton on the composed pose when the chains are small enough
+        (core.joint_refit.gauss_newton_refit: the chains' shared corrections in one step,
+        where alternating least squares zig-zags), else by alternating least squares.
+        The ridge pulls towards the anchor (the model when the memory began), not the
+        current weights: refitting the same memory every few samples then converges to one
+        regularised solution instead of creeping towards the memory's plain least squares,
+        whose noise the directions the memory barely excites amplify (the do-no-harm case).
+        Rows are weighted by the samples' weights relative to their mean, so moving samples
+        count less than samples at rest while the ridge keeps its strength.
+        """
+        q, T, weights = self.replay_memory.samples(self.refit_samples)
+        if not len(q):
+            return
         # Ridge refit_ridge * E|h|^2 on every weight (the basis scale differs between PSOM
-        # and trig); the prior variance per weight is prior_std^2 / E|h|^2.
-        ridge = [self.refit_ridge * self.prior_std ** 2 / self._prior[self._blocks[j]]
-                 for j in chains]
-        if len(q):
-            refit_chains(self.decomp, q, T, chains, ridge)
+        # and trig; the prior variance per weight is prior_std^2 / E|h|^2), times the trust
+        # in the anchor.
+        trust = self.refit_ridge * self._trust
+        ridge = [trust * self.prior_std ** 2 / self._prior[self._blocks[j]] for j in chains]
+        anchors = [self._anchor[j] for j in chains]
+        rows = weights / np.mean(weights)
+        if sum(12 * len(r) for r in ridge) <= _GAUSS_NEWTON_MAX:
+            gauss_newton_refit(self.decomp, q, T, chains, ridge, anchors=anchors, weights=rows)
+        else:
+            refit_chains(self.decomp, q, T, chains, ridge, anchors=anchors, weights=rows)
 
     def _fix_gauge(self) -> None:
         """Move C = N_j(reference) of each identity-at-reference chain into its neighbour."""
