@@ -15,7 +15,7 @@ to one regularised solution rather than, step by step, to the plain least square
 samples (which amplifies their noise in the directions they barely excite).
 
 `gauss_newton_refit` solves the same problem for all learning chains at once on the composed
-pose (the exact Jacobian of N1 ... Nd, Gram-Schmidt included): alternating least squares
+pose (the product of the raw chain outputs, bilinear): alternating least squares
 zig-zags when the chains' corrections are coupled, as after an encoder shift, while a joint
 step converges like Newton's method.  Its dense normal matrix has 12 sum_j p_j rows, so it
 suits small chains (paper5: 1800 weights for PSOM grid 5, 432 for trig).
@@ -27,7 +27,7 @@ import numpy as np
 
 from .decomposition import compose, Decomposition
 from .learner import flatten_poses
-from .se3 import gram_schmidt, gram_schmidt_tangent, invert
+from .se3 import invert
 
 __all__ = ['gauss_newton_refit', 'refit_chains']
 
@@ -74,28 +74,31 @@ def refit_chains(decomp: Decomposition, q: np.ndarray, T: np.ndarray, chains: Se
     return True
 
 
+def _raw_pose(decomp: Decomposition, q: np.ndarray) -> np.ndarray:
+    """Return the product of the chains' raw outputs (not orthonormalised), (M, 4, 4)."""
+    return compose([c.predict(q[:, s]) for c, s in zip(decomp.chains, decomp.slices)])
+
+
 def _chain_jacobians(decomp: Decomposition, q: np.ndarray, chains: Sequence[int]):
     """
-    Return the composed pose's residual map per learning chain and the chains' bases.
+    Return the raw composed pose, its linear map per learning chain and the chains' bases.
 
     For chain j, L_j (M, 12, 12) maps a change of its raw output (12 numbers) to the change
-    of the composed pose, Gram-Schmidt included: prefix GS'(Y_j)[dY] suffix.
+    of the raw product Y_1 ... Y_d: prefix dY suffix.
     """
     raw = [c.predict(q[:, s]) for c, s in zip(decomp.chains, decomp.slices)]
-    outputs = [gram_schmidt(r) for r in raw]
     eye = np.broadcast_to(np.eye(4), (len(q), 4, 4))
     units = np.zeros((12, 4, 4))
     units.reshape(12, 16)[:, :12] = np.eye(12)
     maps, bases = [], []
     for j in chains:
-        prefix = compose([eye] + outputs[:j])
-        suffix = compose([eye] + outputs[j + 1:])
-        tangent = gram_schmidt_tangent(raw[j][:, None], units[None])
-        dT = prefix[:, None] @ tangent @ suffix[:, None]
+        prefix = compose([eye] + raw[:j])
+        suffix = compose([eye] + raw[j + 1:])
+        dT = prefix[:, None] @ units[None] @ suffix[:, None]
         maps.append(flatten_poses(dT).transpose(0, 2, 1))
         chain = decomp.chains[j]
         bases.append(np.array([chain.basis(x) for x in q[:, decomp.slices[j]]]))
-    return compose(outputs), maps, bases
+    return compose(raw), maps, bases
 
 
 def gauss_newton_refit(decomp: Decomposition, q: np.ndarray, T: np.ndarray,
@@ -105,10 +108,13 @@ def gauss_newton_refit(decomp: Decomposition, q: np.ndarray, T: np.ndarray,
     """
     One joint Gauss-Newton step of all `chains` on the composed pose's residual.
 
-    Minimises sum_i w_i |T_i - N1 ... Nd (q_i)|^2 + sum_j ridge_j |W_j - anchor_j|^2 (the
-    anchors default to the current weights) over
-    every learning chain's weights at once, so corrections two chains share (the bilinear
-    coupling that makes alternating least squares zig-zag) are found in one step.  The
+    Minimises sum_i w_i |T_i - Y1 ... Yd (q_i)|^2 + sum_j ridge_j |W_j - anchor_j|^2 (the
+    anchors default to the current weights) over every learning chain's weights at once,
+    so corrections two chains share (the bilinear coupling that makes alternating least
+    squares zig-zag) are found in one step.  Y_j are the raw chain outputs: fitting their
+    product keeps all 12 numbers of each near a rigid transform (Gram-Schmidt would leave
+    the third rotation column and the column lengths free, and the gauge fix, which
+    multiplies raw outputs by a rotation, would mix those into the model).  The
     step is halved until the cost falls (at most `halvings` times), else nothing changes;
     returns whether the model changed.
     """
@@ -156,7 +162,7 @@ def gauss_newton_refit(decomp: Decomposition, q: np.ndarray, T: np.ndarray,
             decomp.chains[j].weights = (saved[k].reshape(-1, 12) + delta).reshape(
                 saved[k].shape)
         with np.errstate(all='ignore'):
-            r = flatten_poses(T) - flatten_poses(decomp.predict(q))
+            r = flatten_poses(T) - flatten_poses(_raw_pose(decomp, q))
             cost = float(np.sum(rows * np.sum(r ** 2, axis=1))) + penalty
         if np.isfinite(cost) and cost < start:
             return True

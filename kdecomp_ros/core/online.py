@@ -27,7 +27,7 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
 * Joint refit (concurrent): every `refit_every` samples the learning chains are refitted
   together to the memory (at most `refit_samples` of it).  Two chains small enough
   (<= 2400 weights in all: paper5 PSOM and trig) take one Gauss-Newton step on the
-  composed pose's residual over both chains' weights at once
+  product of the raw chain outputs over both chains' weights at once
   (core.joint_refit.gauss_newton_refit); larger ones alternating least squares, which
   zig-zags between the chains (paper5 trig, encoders +5 deg: two joint steps reach 1e-6 of
   the error, two alternating passes 2e-3).  The ridge pulls towards an *anchor*, the
@@ -45,7 +45,7 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
 * Fixed gauge: concurrent learning can only determine N1 C^-1 and C N2 (Appendix A); after
   each concurrent step the constant C = N_j(reference) of every chain that is the identity
   at the reference in the decomposition's form is moved into its neighbour, so C cannot
-  drift.
+  drift.  The anchor is re-expressed in the new gauge too.
 * Guards: the residual of the composed model at the sample is compared with the median of
   the recent accepted residuals.  A sample `outlier_factor` times above it (and above
   `outlier_floor`) is refused; `shift_run` such samples in a row are a persistent shift (a
@@ -412,8 +412,22 @@ class OnlineLearner:
                 self._transform(j + 1, left=C)
 
     def _transform(self, j: int, left: np.ndarray = None, right: np.ndarray = None) -> None:
-        """Re-express chain j as left @ N_j or N_j @ right (rigid), exactly in its weights."""
-        W = self._weights(j).reshape(-1, 3, 4)
+        """
+        Re-express chain j as left @ N_j or N_j @ right (rigid), exactly in its weights.
+
+        The refits' anchor is re-expressed with it: the ridge then measures how far the
+        model is from the anchor's kinematics, not how far the gauge has moved (a gauge
+        move is flat for the data only to first order, and a ridge across it stalls the
+        refits).
+        """
+        self._set_weights(j, self._transformed(j, self._weights(j), left, right))
+        if self._anchor is not None:
+            self._anchor[j] = self._transformed(j, self._anchor[j], left, right)
+
+    def _transformed(self, j: int, weights: np.ndarray, left: Optional[np.ndarray],
+                     right: Optional[np.ndarray]) -> np.ndarray:
+        """Return chain j's weights (p, 12) for left @ N_j or N_j @ right."""
+        W = weights.reshape(-1, 3, 4)
         if right is not None:
             W = W @ right
         else:
@@ -421,7 +435,7 @@ class OnlineLearner:
             # basis(q) @ u = 1, so the translation of `left` is added through u.
             W = left[:3, :3] @ W + self._constant(j)[:, None, None] * \
                 np.concatenate([np.zeros((3, 3)), left[:3, 3:]], axis=1)
-        self._set_weights(j, W.reshape(-1, 12))
+        return W.reshape(-1, 12)
 
     def _constant(self, j: int) -> np.ndarray:
         """Return weights u with basis(q) @ u = 1 for every q of chain j (cached)."""
