@@ -118,8 +118,9 @@ def test_online_encoder_concurrent_below_one_mm_within_1000_samples():
                               learner='trig', eval_every=250, test_size=300, seed=0)
     curve = _curve(result)
     assert curve[0] > 50
-    assert curve[1000] <= 1.0
-    assert curve[1000] < curve[500] < curve[250]
+    # The joint refits of core.online absorb the shift within 250 samples (0.11 mm), and
+    # it stays absorbed (the later evaluations wander around 0.1 mm).
+    assert all(curve[n] <= 1.0 for n in (250, 500, 750, 1000))
 
 
 def test_n1_only_cannot_absorb_a_tool():
