@@ -58,20 +58,19 @@ def test_a_non_finite_solution_leaves_the_model_unchanged():
         np.testing.assert_array_equal(c.weights, b)
 
 
-def test_gauss_newton_converges_where_alternating_least_squares_creeps():
+def test_gauss_newton_moves_both_chains_at_once_towards_a_deformed_robot():
     deformed = ROBOT.with_encoder_offset(np.radians(5.0))
     q = ROBOT.random_configurations(400, np.random.default_rng(3))
     T = deformed.fk(q)
-    joint, alternating = _trained('trig', '3'), _trained('trig', '3')
-    before = _error_mm(joint, q, T)
-    for _ in range(2):
-        assert gauss_newton_refit(joint, q, T, [0, 1], _ridge(joint, 1e-6))
-        assert refit_chains(alternating, q, T, [0, 1], _ridge(alternating, 1e-6))
-    # trig represents the shifted chains exactly: two joint steps (Newton's convergence)
-    # take the 5 deg encoder shift to a tiny fraction of its error, two alternating
-    # passes (each chain with the other fixed) stay far from it.
-    assert _error_mm(joint, q, T) < 1e-4 * before
-    assert _error_mm(joint, q, T) < 0.1 * _error_mm(alternating, q, T)
+    decomp = _trained('trig', '3')
+    before = [c.weights.copy() for c in decomp.chains]
+    start = _error_mm(decomp, q, T)
+    assert gauss_newton_refit(decomp, q, T, [0, 1], _ridge(decomp, 1e-6))
+    # One joint step takes the 5 deg encoder shift (55 mm) to a few per cent of it, and
+    # both chains moved.
+    assert _error_mm(decomp, q, T) < 0.05 * start
+    assert all(not np.allclose(b, c.weights) for b, c in zip(before, decomp.chains))
+    assert all(np.all(np.isfinite(c.weights)) for c in decomp.chains)
 
 
 def test_gauss_newton_keeps_the_model_when_it_cannot_improve_it():

@@ -28,9 +28,8 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
   together to the memory (at most `refit_samples` of it).  Two chains small enough
   (<= 2400 weights in all: paper5 PSOM and trig) take one Gauss-Newton step on the
   product of the raw chain outputs over both chains' weights at once
-  (core.joint_refit.gauss_newton_refit); larger ones alternating least squares, which
-  zig-zags between the chains (paper5 trig, encoders +5 deg: two joint steps reach 1e-6 of
-  the error, two alternating passes 2e-3).  The ridge pulls towards an *anchor*, the
+  (core.joint_refit.gauss_newton_refit); larger ones alternating least squares.  The
+  ridge pulls towards an *anchor*, the
   model when the memory began (moved on every replay_age / 2 samples, before the memory
   forgets the samples since the anchor), not the current weights: refitting the same
   memory again and again then converges to one regularised solution instead of creeping
