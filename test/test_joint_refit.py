@@ -2,7 +2,7 @@
 
 from kdecomp_ros.core.arm import SimulatedArm
 from kdecomp_ros.core.factory import make_decomposition
-from kdecomp_ros.core.joint_refit import refit_chains
+from kdecomp_ros.core.joint_refit import gauss_newton_refit, refit_chains
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.training import fit_offline
 import numpy as np
@@ -54,5 +54,31 @@ def test_a_non_finite_solution_leaves_the_model_unchanged():
     T[3, 0, 3] = np.nan
     before = [c.weights.copy() for c in decomp.chains]
     assert not refit_chains(decomp, q, T, [0, 1], _ridge(decomp, 1e-6))
+    for b, c in zip(before, decomp.chains):
+        np.testing.assert_array_equal(c.weights, b)
+
+
+def test_gauss_newton_moves_both_chains_at_once_towards_a_deformed_robot():
+    deformed = ROBOT.with_encoder_offset(np.radians(5.0))
+    q = ROBOT.random_configurations(400, np.random.default_rng(3))
+    T = deformed.fk(q)
+    decomp = _trained('trig', '3')
+    before = [c.weights.copy() for c in decomp.chains]
+    start = _error_mm(decomp, q, T)
+    assert gauss_newton_refit(decomp, q, T, [0, 1], _ridge(decomp, 1e-6))
+    # One joint step takes the 5 deg encoder shift (55 mm) to a few per cent of it, and
+    # both chains moved.
+    assert _error_mm(decomp, q, T) < 0.05 * start
+    assert all(not np.allclose(b, c.weights) for b, c in zip(before, decomp.chains))
+    assert all(np.all(np.isfinite(c.weights)) for c in decomp.chains)
+
+
+def test_gauss_newton_keeps_the_model_when_it_cannot_improve_it():
+    decomp = _trained('trig', '3')
+    q = ROBOT.random_configurations(30, np.random.default_rng(4))
+    T = ROBOT.fk(q)
+    T[5, 1, 3] = np.nan
+    before = [c.weights.copy() for c in decomp.chains]
+    assert not gauss_newton_refit(decomp, q, T, [0, 1], _ridge(decomp, 1e-6))
     for b, c in zip(before, decomp.chains):
         np.testing.assert_array_equal(c.weights, b)
