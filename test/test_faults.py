@@ -45,8 +45,9 @@ TEST_SIZE = 200
 # About faults, not timing: an idealised arm that jumps to each target (an offline phase of
 # ~5 s) with a pose of every joint state at its stamp, and a learner that takes such jumps.
 SIM_PARAMS = {'joint_state_rate_hz': 50.0, 'max_joint_velocity': 0.0, 'tracker_rate_hz': 0.0}
-# (and a short settle_time: the idealised arm is exactly at each target at once)
-JUMPING = {'max_joint_speed': [1e4], 'settle_time': 0.05}
+# (and a short settle_time: the idealised arm is exactly at each target at once; its
+# stamps are exact, so the offset is given, 0, and no pair waits for an estimate)
+JUMPING = {'max_joint_speed': [1e4], 'settle_time': 0.05, 'estimate_time_offset': False}
 # Started before sim_arm, the learner and evaluator get the robot it will publish by parameter.
 DESCRIPTION = {'robot_description': ROBOT.description}
 SETTLE_TIMEOUT = 2.0

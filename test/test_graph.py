@@ -39,8 +39,9 @@ EVALUATOR = 'evaluator'
 # with a pose of every joint state at its stamp (test_real_streams.py has the real set-up),
 # and a learner that takes such jumps.
 FAST_ARM = {'joint_state_rate_hz': 100.0, 'max_joint_velocity': 0.0, 'tracker_rate_hz': 0.0}
-# (and a short settle_time: the idealised arm is exactly at each target at once)
-JUMPING = {'max_joint_speed': [1e4], 'settle_time': 0.05}
+# (and a short settle_time: the idealised arm is exactly at each target at once; its
+# stamps are exact, so the offset is given, 0, and no pair waits for an estimate)
+JUMPING = {'max_joint_speed': [1e4], 'settle_time': 0.05, 'estimate_time_offset': False}
 # For a learner or evaluator without sim_arm: what sim_arm would publish on robot_description.
 PAPER5 = {'robot_description': load_robot('paper5').description}
 
