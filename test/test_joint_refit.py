@@ -6,6 +6,7 @@ from kdecomp_ros.core.joint_refit import gauss_newton_refit, refit_chains
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.training import fit_offline
 import numpy as np
+import pytest
 
 ROBOT = load_robot('paper5')
 
@@ -47,13 +48,16 @@ def test_a_strong_ridge_keeps_the_model_and_only_learning_chains_change():
     np.testing.assert_allclose(decomp.chains[1].weights, before[1], atol=1e-6)
 
 
-def test_a_non_finite_solution_leaves_the_model_unchanged():
+@pytest.mark.parametrize('refit, count, seed, bad', [
+    (refit_chains, 20, 2, (3, 0, 3)), (gauss_newton_refit, 30, 4, (5, 1, 3))])
+def test_a_refit_that_cannot_improve_the_model_leaves_it_unchanged(refit, count, seed, bad):
+    """A non-finite pose: alternating least squares and Gauss-Newton both keep the model."""
     decomp = _trained('trig', '3')
-    q = ROBOT.random_configurations(20, np.random.default_rng(2))
+    q = ROBOT.random_configurations(count, np.random.default_rng(seed))
     T = ROBOT.fk(q)
-    T[3, 0, 3] = np.nan
+    T[bad] = np.nan
     before = [c.weights.copy() for c in decomp.chains]
-    assert not refit_chains(decomp, q, T, [0, 1], _ridge(decomp, 1e-6))
+    assert not refit(decomp, q, T, [0, 1], _ridge(decomp, 1e-6))
     for b, c in zip(before, decomp.chains):
         np.testing.assert_array_equal(c.weights, b)
 
@@ -71,14 +75,3 @@ def test_gauss_newton_moves_both_chains_at_once_towards_a_deformed_robot():
     assert _error_mm(decomp, q, T) < 0.05 * start
     assert all(not np.allclose(b, c.weights) for b, c in zip(before, decomp.chains))
     assert all(np.all(np.isfinite(c.weights)) for c in decomp.chains)
-
-
-def test_gauss_newton_keeps_the_model_when_it_cannot_improve_it():
-    decomp = _trained('trig', '3')
-    q = ROBOT.random_configurations(30, np.random.default_rng(4))
-    T = ROBOT.fk(q)
-    T[5, 1, 3] = np.nan
-    before = [c.weights.copy() for c in decomp.chains]
-    assert not gauss_newton_refit(decomp, q, T, [0, 1], _ridge(decomp, 1e-6))
-    for b, c in zip(before, decomp.chains):
-        np.testing.assert_array_equal(c.weights, b)
