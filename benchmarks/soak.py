@@ -4,8 +4,10 @@ Soak and load of the live graph: whether the learner keeps up, stays fast, stays
 Part 1, soak (`--minutes`, default 10): sim_arm at `--rate` Hz (default 1000, paper5, arm
 moving at 1 rad/s to a new random target every 1.5 s, as a program drives it), a learner
 from a trained paper5 model learning online in mode concurrent, an evaluator every second.
-Printed per minute: samples learned as a share of the joint states published in that
-minute, latency of `learner/predicted_pose` (receive time minus the joint state's stamp:
+Printed per minute (a minute runs from one learner status to the next, and the joint
+states in it are counted by stamp): samples learned as a share of the joint states
+published, pairs shed because the learner was behind and pairs refused by its online
+guards, latency of `learner/predicted_pose` (receive time minus the joint state's stamp:
 transport + prediction + transport) p50/p99, the learner's RSS, error-level diagnostics;
 then RSS at start and end and the growth.
 Part 2, load: 8 sim_arm + 8 learners in 8 namespaces on this machine, every arm at each of
@@ -55,6 +57,10 @@ ONE_POSE_PER_STATE = {'tracker_rate_hz': 0.0}
 # Those stamps are exact: the learners take the offset as given (0), so no pair waits for an
 # estimate (calibration/timing_gate.py).
 EXACT_STAMPS = {'estimate_time_offset': False}
+# Counted per window from the learner status: learned, shed (the learner was behind) and
+# refused by the online guards; the three explain where the published samples went.
+WINDOW_COUNTS = (contract.KEY_SAMPLES_LEARNED, contract.KEY_POSES_SKIPPED,
+                 contract.KEY_UPDATES_REFUSED)
 
 
 def trained_model(path: Path) -> Path:
@@ -70,12 +76,15 @@ class Probe:
 
     def __init__(self, client: GraphClient, namespace: str = ''):
         node = client.node
+        self.namespace = namespace
         prefix = f'{namespace}/' if namespace else ''
         self.lock = threading.Lock()
         self.joint_states = 0
+        self.stamps = []              # joint-state stamps (ns), to count them per status window
         self.predicted = 0
         self.latencies = []
         self.learned = None          # newest samples_learned of the learner status
+        self.counted_at = None       # (status stamp ns, {key: count}) of the newest status
         self.rejected = None
         self.errors = []              # (status name, message) at level ERROR
         node.create_subscription(JointState, f'{prefix}joint_states', self._on_joints,
@@ -90,6 +99,8 @@ class Probe:
     def _on_joints(self, msg) -> None:
         with self.lock:
             self.joint_states += 1
+            if not self.namespace:
+                self.stamps.append(stamp_ns(msg.header.stamp))
 
     def _on_predicted(self, msg) -> None:
         latency = (time.time_ns() - stamp_ns(msg.header.stamp)) / 1e6
@@ -105,9 +116,18 @@ class Probe:
                 if (status.name == contract.LEARNER_STATUS
                         and contract.KEY_SAMPLES_LEARNED in values):
                     self.learned = int(values[contract.KEY_SAMPLES_LEARNED])
+                    self.counted_at = (stamp_ns(msg.header.stamp),
+                                       {k: int(values.get(k, 0)) for k in WINDOW_COUNTS})
                     self.rejected = int(values[contract.KEY_SAMPLES_REJECTED])
                 if int(level) == ERROR:
                     self.errors.append((status.name, status.message))
+
+    def published_between(self, start_ns: int, end_ns: int) -> int:
+        """Count the joint states stamped in (start_ns, end_ns]; forget those before end_ns."""
+        with self.lock:
+            stamps = np.sort(np.asarray(self.stamps, dtype=np.int64))
+            self.stamps = stamps[stamps > end_ns].tolist()
+        return int(np.count_nonzero((stamps > start_ns) & (stamps <= end_ns)))
 
     def take(self):
         """Return (joint states, predicted, latencies, learned, rejected, errors); reset."""
@@ -171,22 +191,31 @@ def soak(args, tmp: Path) -> dict:
             proc = psutil.Process(learner.popen.pid)
             rss_start = proc.memory_info().rss
             probe.take()
-            last_learned = probe.learned
+            # A window runs from one learner status to another, and the joint states counted
+            # in it are those stamped between the two: the 1 Hz status and the window's edges
+            # then cannot disagree by up to a second of samples.
+            last_stamp, last_counts = probe.counted_at
             window = 60.0 if args.minutes >= 2 else args.minutes * 20   # s: a row per window
             start = time.monotonic()
             for k in range(1, round(args.minutes * 60 / window) + 1):
                 time.sleep(max(0.0, start + k * window - time.monotonic()))
                 group.check()
-                seen, _, lat, learned, rejected, errors = probe.take()
+                _, _, lat, _, rejected, errors = probe.take()
+                stamp, counts = probe.counted_at
+                seen = probe.published_between(last_stamp, stamp)
+                delta = {k: counts[k] - last_counts[k] for k in WINDOW_COUNTS}
                 rss = proc.memory_info().rss
                 rows.append({'t_min': round((time.monotonic() - start) / 60, 2),
-                             'published': seen, 'learned': learned - last_learned,
-                             'learned_pct': 100.0 * (learned - last_learned) / max(seen, 1),
+                             'published': seen, 'learned': delta[contract.KEY_SAMPLES_LEARNED],
+                             'learned_pct': 100.0 * delta[contract.KEY_SAMPLES_LEARNED]
+                             / max(seen, 1),
+                             'shed': delta[contract.KEY_POSES_SKIPPED],
+                             'refused': delta[contract.KEY_UPDATES_REFUSED],
                              'rejected_total': rejected,
                              'p50_ms': percentile(lat, 50), 'p99_ms': percentile(lat, 99),
                              'rss_mb': rss / 2 ** 20, 'errors': len(errors),
                              'error_examples': sorted({f'{n}: {m}' for n, m in errors})[:3]})
-                last_learned = learned
+                last_stamp, last_counts = stamp, counts
                 print(format_row(rows[-1]), flush=True)
             rss_end = proc.memory_info().rss
             saved = client.trigger('/learner/save_model', 10.0)
@@ -209,7 +238,8 @@ def soak(args, tmp: Path) -> dict:
 def format_row(row: dict) -> str:
     """Render one soak window as a table row."""
     return (f'| {row["t_min"]:6.2f} | {row["published"]:8d} | {row["learned"]:8d} | '
-            f'{row["learned_pct"]:6.2f} | {row["p50_ms"]:7.2f} | {row["p99_ms"]:7.2f} | '
+            f'{row["learned_pct"]:6.2f} | {row["shed"]:6d} | {row["refused"]:7d} | '
+            f'{row["p50_ms"]:7.2f} | {row["p99_ms"]:7.2f} | '
             f'{row["rss_mb"]:7.1f} | {row["errors"]:3d} |')
 
 
@@ -286,9 +316,9 @@ def main(argv=None) -> int:
         if not args.no_soak:
             print(f'## Soak: paper5, concurrent, sim_arm {args.rate:g} Hz, '
                   f'{args.minutes:g} min')
-            print('| t (min) | published | learned | learned % | p50 ms | p99 ms | '
-                  'RSS MB | errors |')
-            print('|---|---|---|---|---|---|---|---|')
+            print('| t (min) | published | learned | learned % | shed | refused | p50 ms | '
+                  'p99 ms | RSS MB | errors |')
+            print('|---|---|---|---|---|---|---|---|---|---|')
             result['soak'] = soak(args, tmp)
             s = result['soak']
             print(f'RSS start {s["rss_start_mb"]:.1f} MB, end {s["rss_end_mb"]:.1f} MB, '

@@ -26,8 +26,12 @@ def test_short_soak(tmp_path):
     assert len(soak['rows']) == 3
     for row in soak['rows']:
         assert row['published'] > 0
-        # learned counts come from the learner's 1 Hz status: +-1 s of samples at the edges.
         assert row['learned_pct'] > 80.0, row
+        # Every published sample is learned, shed or refused, and counted: a window runs
+        # from one learner status to the next, so only the pairs in flight at its edges
+        # (a few ms of samples) may fall on the other side.
+        accounted = row['learned'] + row['shed'] + row['refused']
+        assert abs(accounted - row['published']) <= 0.03 * row['published'], row
         assert row['errors'] == 0, row
     assert soak['saved'] and soak['model_finite']
     assert soak['exit_codes'] == {'sim_arm': 0, 'learner': 0, 'evaluator': 0}
