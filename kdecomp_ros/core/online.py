@@ -335,14 +335,18 @@ class OnlineLearner:
         # The sample joins the memory and is learned only when drawn, like every cell: a
         # region the arm dwells in gets no more weight than one it passed through.
         self.replay_memory.add(q, T, weight)
-        for qi, Ti, wi in self.replay_memory.draw(self.replay):
-            share = min(1.0, wi / self._weight_level)
-            targets = chain_targets(decomp, qi, Ti)
-            for j in chains:
-                h = decomp.chains[j].basis(qi[decomp.slices[j]])
-                W = self._weights(j)
-                error = flatten_poses(targets[j]) - h @ W
-                self._set_weights(j, W + np.outer(h * (rates[j] * share / (h @ h)), error))
+        # A step that overflows is undone below: the finiteness check is the guard, so the
+        # NaN/inf arithmetic after it stays silent.
+        with np.errstate(over='ignore', invalid='ignore'):
+            for qi, Ti, wi in self.replay_memory.draw(self.replay):
+                share = min(1.0, wi / self._weight_level)
+                targets = chain_targets(decomp, qi, Ti)
+                for j in chains:
+                    h = decomp.chains[j].basis(qi[decomp.slices[j]])
+                    W = self._weights(j)
+                    error = flatten_poses(targets[j]) - h @ W
+                    self._set_weights(j, W + np.outer(h * (rates[j] * share / (h @ h)),
+                                                      error))
         if not all(np.all(np.isfinite(self._weights(j))) for j in chains):
             for j, W in zip(chains, saved):
                 self._set_weights(j, W)
