@@ -1,8 +1,10 @@
 """Joint least-squares refit of the learning chains (concurrent learning on trajectories)."""
 
 from kdecomp_ros.core.arm import SimulatedArm
+from kdecomp_ros.core.decomposition import compose
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.joint_refit import gauss_newton_refit, refit_chains
+from kdecomp_ros.core.learner import flatten_poses
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.training import fit_offline
 import numpy as np
@@ -75,3 +77,38 @@ def test_gauss_newton_moves_both_chains_at_once_towards_a_deformed_robot():
     assert _error_mm(decomp, q, T) < 0.05 * start
     assert all(not np.allclose(b, c.weights) for b, c in zip(before, decomp.chains))
     assert all(np.all(np.isfinite(c.weights)) for c in decomp.chains)
+
+
+def _raw(decomp, q):
+    return compose([c.predict(q[:, s]) for c, s in zip(decomp.chains, decomp.slices)])
+
+
+@pytest.mark.parametrize('chains', [[0, 1], [0], [1]])
+def test_gauss_newton_takes_the_step_of_the_dense_normal_equations(chains):
+    """The step equals the dense (J^T W J + ridge) step, J by differences of the raw pose."""
+    decomp = _trained('psom', '3')
+    q = ROBOT.random_configurations(60, np.random.default_rng(5))
+    T = ROBOT.with_encoder_offset(np.radians(3.0)).fk(q)
+    rows = np.random.default_rng(6).uniform(0.5, 2.0, len(q))
+    ridge = [np.linspace(1e-3, 3e-3, len(decomp.chains[j].weights.reshape(-1, 12)))
+             for j in chains]
+    anchors = [decomp.chains[j].weights.reshape(-1, 12) + 1e-3 for j in chains]
+    start = [decomp.chains[j].weights.copy() for j in chains]
+    base = flatten_poses(_raw(decomp, q))
+    columns = []
+    for j in chains:
+        flat = decomp.chains[j].weights.reshape(-1)
+        for k in range(len(flat)):
+            flat[k] += 1.0       # the raw pose is linear in each chain's weights
+            columns.append((flatten_poses(_raw(decomp, q)) - base).ravel())
+            flat[k] -= 1.0
+    J = np.array(columns).T
+    W = np.repeat(rows, 12)
+    R = np.concatenate([np.repeat(r, 12) for r in ridge])
+    offset = np.concatenate([(s.reshape(-1, 12) - a).ravel() for s, a in zip(start, anchors)])
+    expected = np.linalg.solve(J.T @ (W[:, None] * J) + np.diag(R),
+                               J.T @ (W * (flatten_poses(T) - base).ravel()) - R * offset)
+    assert gauss_newton_refit(decomp, q, T, chains, ridge, anchors=anchors, weights=rows)
+    step = np.concatenate([(decomp.chains[j].weights - s).ravel()
+                           for j, s in zip(chains, start)])
+    np.testing.assert_allclose(step, expected, rtol=1e-6, atol=1e-9 * np.abs(expected).max())

@@ -17,13 +17,16 @@ samples (which amplifies their noise in the directions they barely excite).
 `gauss_newton_refit` solves the same problem for all learning chains at once on the composed
 pose (the product of the raw chain outputs, bilinear): alternating least squares
 zig-zags when the chains' corrections are coupled, as after an encoder shift, while a joint
-step converges like Newton's method.  Its dense normal matrix has 12 sum_j p_j rows, so it
-suits small chains (paper5: 1800 weights for PSOM grid 5, 432 for trig).
+step converges like Newton's method.  Its normal matrix has 12 sum_j p_j rows, so it suits
+small chains (paper5: 1800 weights for PSOM grid 5, 432 for trig); the base chain's block
+splits into three equal ones, which makes the step about eight times cheaper than a
+dense solve.
 """
 
 from typing import Optional, Sequence
 
 import numpy as np
+from scipy.linalg import cho_factor, cho_solve, LinAlgError
 
 from .decomposition import compose, Decomposition
 from .learner import flatten_poses
@@ -57,7 +60,7 @@ def refit_chains(decomp: Decomposition, q: np.ndarray, T: np.ndarray, chains: Se
             targets = flatten_poses(invert(prefix) @ T @ invert(suffix))
             chain = decomp.chains[j]
             x = q[:, decomp.slices[j]]
-            H = np.array([chain.basis(xi) for xi in x])
+            H = chain.design(x)
             Hw = H * rows[:, None]
             A = Hw.T @ H
             A[np.diag_indices_from(A)] += pull
@@ -97,7 +100,7 @@ def _chain_jacobians(decomp: Decomposition, q: np.ndarray, chains: Sequence[int]
         dT = prefix[:, None] @ units[None] @ suffix[:, None]
         maps.append(flatten_poses(dT).transpose(0, 2, 1))
         chain = decomp.chains[j]
-        bases.append(np.array([chain.basis(x) for x in q[:, decomp.slices[j]]]))
+        bases.append(chain.design(q[:, decomp.slices[j]]))
     return compose(raw), maps, bases
 
 
@@ -123,31 +126,18 @@ def gauss_newton_refit(decomp: Decomposition, q: np.ndarray, T: np.ndarray,
     residual = flatten_poses(T) - flatten_poses(predicted)
     sizes = [12 * b.shape[1] for b in bases]
     offsets = np.cumsum([0] + sizes)
-    G = np.zeros((offsets[-1], offsets[-1]))
-    g = np.zeros(offsets[-1])
-    for a, (La, Ha) in enumerate(zip(maps, bases)):
-        Hw = Ha * rows[:, None]
-        g[offsets[a]:offsets[a + 1]] = np.einsum('ia,iko,ik->ao', Hw, La, residual).ravel()
-        for b in range(a, len(maps)):
-            Lb, Hb = maps[b], bases[b]
-            # sum_i w_i (h_a h_b^T) kron (L_a^T L_b) as one matrix product over the samples.
-            pairs = (Hw[:, :, None] * Hb[:, None, :]).reshape(len(q), -1)
-            maps_ab = np.einsum('iko,ikp->iop', La, Lb).reshape(len(q), 144)
-            block = (pairs.T @ maps_ab).reshape(Ha.shape[1], Hb.shape[1], 12, 12)
-            block = block.transpose(0, 2, 1, 3).reshape(sizes[a], sizes[b])
-            G[offsets[a]:offsets[a + 1], offsets[b]:offsets[b + 1]] = block
-            G[offsets[b]:offsets[b + 1], offsets[a]:offsets[a + 1]] = block.T
+    g = np.concatenate([((H * rows[:, None]).T @ np.einsum('iko,ik->io', L, residual)).ravel()
+                        for L, H in zip(maps, bases)])
     saved = [decomp.chains[j].weights.copy() for j in chains]
     if anchors is None:
         anchors = [w.reshape(-1, 12) for w in saved]
     # The pull towards the anchors enters the gradient at the current weights.
     offset = [saved[k].reshape(-1, 12) - anchors[k] for k in range(len(chains))]
     g -= np.concatenate([(ridge[k][:, None] * offset[k]).ravel() for k in range(len(chains))])
-    G[np.diag_indices_from(G)] += np.concatenate([np.repeat(r, 12) for r in ridge])
     with np.errstate(all='ignore'):
         try:
-            step = np.linalg.solve(G, g)
-        except np.linalg.LinAlgError:
+            step = _newton_step(maps, bases, rows, ridge, g, first_is_base=chains[0] == 0)
+        except LinAlgError:
             return False
     if not np.all(np.isfinite(step)):
         return False
@@ -170,3 +160,66 @@ def gauss_newton_refit(decomp: Decomposition, q: np.ndarray, T: np.ndarray,
     for j, W in zip(chains, saved):
         decomp.chains[j].weights = W
     return False
+
+
+def _normal_block(La: np.ndarray, Ha: np.ndarray, Lb: np.ndarray, Hb: np.ndarray,
+                  rows: np.ndarray) -> np.ndarray:
+    """sum_i w_i (h_a h_b^T) kron (L_a^T L_b), (12 p_a, 12 p_b), as one product over samples."""
+    pairs = ((Ha * rows[:, None])[:, :, None] * Hb[:, None, :]).reshape(len(rows), -1)
+    maps_ab = np.einsum('iko,ikp->iop', La, Lb).reshape(len(rows), 144)
+    block = (pairs.T @ maps_ab).reshape(Ha.shape[1], Hb.shape[1], 12, 12)
+    return block.transpose(0, 2, 1, 3).reshape(12 * Ha.shape[1], 12 * Hb.shape[1])
+
+
+def _newton_step(maps, bases, rows: np.ndarray, ridge: Sequence[np.ndarray], g: np.ndarray,
+                 first_is_base: bool) -> np.ndarray:
+    """
+    Solve (J^T W J + ridge) x = g for the learning chains' weights, the first one eliminated.
+
+    The first learning chain's block is solved for first and its Schur complement leaves a
+    small system for the others.  When that chain is the base chain (nothing before it in
+    the product), a change of its output's row r moves only row r of the pose: its block
+    is I_3 kron A with A (4p, 4p) = sum_i w_i (h h^T) kron (S S^T), S the product after it,
+    so it is solved three times at a ninth of the size (paper5 PSOM: 500 instead of 1500
+    unknowns), where a dense solve of all the chains' 12 sum p_j unknowns dominated the
+    learner's CPU.  Raises LinAlgError when the system is not positive definite.
+    """
+    L0, H0 = maps[0], bases[0]
+    p0 = H0.shape[1]
+    pull0 = ridge[0]
+    if first_is_base:
+        # S[i, c', c] = dT[r, c] / dY[r, c'] for every row r (here r = 0).
+        S = L0[:, :4, :4].transpose(0, 2, 1)
+        SS = S @ S.transpose(0, 2, 1)
+        # sum_i w_i h_a SS_cd h_b as one matrix product over the samples.
+        Hw_SS = (H0 * rows[:, None])[:, :, None] * SS.reshape(len(rows), 1, 16)
+        A = (Hw_SS.reshape(len(rows), 16 * p0).T @ H0).reshape(p0, 4, 4, p0)
+        A = A.transpose(0, 1, 3, 2).reshape(4 * p0, 4 * p0)
+        A[np.diag_indices_from(A)] += np.repeat(pull0, 4)
+        factor = cho_factor(A, check_finite=False)
+
+        def solve_first(V: np.ndarray) -> np.ndarray:
+            # (p0, 3, 4, m) -> A's (p0, 4) layout, the three rows side by side.
+            m = V.shape[1]
+            V = V.reshape(p0, 3, 4, m).transpose(0, 2, 1, 3).reshape(4 * p0, 3 * m)
+            X = cho_solve(factor, V, check_finite=False)
+            return X.reshape(p0, 4, 3, m).transpose(0, 2, 1, 3).reshape(12 * p0, m)
+    else:
+        G00 = _normal_block(L0, H0, L0, H0, rows)
+        G00[np.diag_indices_from(G00)] += np.repeat(pull0, 12)
+        factor = cho_factor(G00, check_finite=False)
+
+        def solve_first(V: np.ndarray) -> np.ndarray:
+            return cho_solve(factor, V, check_finite=False)
+    g0, g1 = g[:12 * p0, None], g[12 * p0:, None]
+    if not len(g1):
+        return solve_first(g0)[:, 0]
+    G01 = np.concatenate([_normal_block(L0, H0, L, H, rows)
+                          for L, H in zip(maps[1:], bases[1:])], axis=1)
+    G11 = np.block([[_normal_block(La, Ha, Lb, Hb, rows) for Lb, Hb in zip(maps[1:], bases[1:])]
+                    for La, Ha in zip(maps[1:], bases[1:])])
+    G11[np.diag_indices_from(G11)] += np.concatenate([np.repeat(r, 12) for r in ridge[1:]])
+    Z = solve_first(G01)
+    x1 = cho_solve(cho_factor(G11 - G01.T @ Z, check_finite=False), g1 - Z.T @ g0,
+                   check_finite=False)
+    return np.concatenate([solve_first(g0) - Z @ x1, x1])[:, 0]

@@ -82,7 +82,7 @@ _STEP_NOISE_MAX = 100.0
 # Residual norms kept for the outlier test, and how many are needed before it is applied.
 _RESIDUAL_WINDOW = 512
 _RESIDUAL_MIN = 16
-# Above this many weights in all learning chains a joint Gauss-Newton refit (a dense solve
+# Above this many weights in all learning chains a joint Gauss-Newton refit (a solve
 # over all of them) is too slow for a live stream: alternating least squares instead.
 _GAUSS_NEWTON_MAX = 2400
 # Samples over which the running level of the sample weights is averaged.
@@ -171,7 +171,7 @@ class OnlineLearner:
         # |h| <= 1, trig |phi|^2 ~ 3^k).
         prior = []
         for chain in self.decomp.chains:
-            H = np.array([chain.basis(x) for x in chain.training_inputs()])
+            H = chain.design(chain.training_inputs())
             scale = float(np.mean(np.sum(H ** 2, axis=1)))
             prior.append(np.full(len(H[0]), self.prior_std ** 2 / scale))
         self._prior = np.concatenate(prior)
@@ -444,6 +444,6 @@ class OnlineLearner:
         """Return weights u with basis(q) @ u = 1 for every q of chain j (cached)."""
         if j not in self._constants:
             chain = self.decomp.chains[j]
-            H = np.array([chain.basis(x) for x in chain.training_inputs()])
+            H = chain.design(chain.training_inputs())
             self._constants[j] = np.linalg.lstsq(H, np.ones(len(H)), rcond=None)[0]
         return self._constants[j]

@@ -235,6 +235,10 @@ class PSOM:
         """
         return self._tensor_basis(np.asarray(q, dtype=float).ravel())[0]
 
+    def design(self, q: np.ndarray) -> np.ndarray:
+        """Return the bases H (N, size) at inputs q (N, k) at once: raw outputs H @ weights."""
+        return _tensor_rows(self._bases(np.atleast_2d(np.asarray(q, dtype=float))))
+
     def _contract(self, bases: list) -> np.ndarray:
         """
         Contract the weights with per-joint bases, (N, 12), in query batches.

@@ -188,6 +188,10 @@ class TrigLearner:
         """Return the features phi (3^k,) at one input q (k,): the raw output is phi @ weights."""
         return self._features(np.asarray(q, dtype=float).reshape(1, -1))[0]
 
+    def design(self, q: np.ndarray) -> np.ndarray:
+        """Return the features Phi (N, 3^k) at inputs q (N, k) at once: raw outputs Phi @ W."""
+        return self._features(np.atleast_2d(np.asarray(q, dtype=float)))
+
     def training_inputs(self) -> np.ndarray:
         """Return the grid nodes (3 or more per joint), (prod(grid), k): a full-rank design."""
         return grid_points(self.nodes)

@@ -175,15 +175,11 @@ def _compose_chains(decomp: Decomposition, joints: Decomposition, q: np.ndarray)
         nodes = chain.training_inputs()
         product = compose([gram_schmidt(joints.chains[i].predict(nodes[:, [k]]))
                            for k, i in enumerate(range(block.start, block.stop))])
-        chain.weights = np.linalg.lstsq(_design(chain, nodes), flatten_poses(product),
+        chain.weights = np.linalg.lstsq(chain.design(nodes), flatten_poses(product),
                                         rcond=None)[0]
-        phi = _design(chain, q[:, block])
+        phi = chain.design(q[:, block])
         floor = max(chain.ridge_used, chain.prior_information)
         chain.information = phi.T @ phi + floor * np.eye(chain.features)
-
-
-def _design(chain: TrigLearner, x: np.ndarray) -> np.ndarray:
-    return np.array([chain.basis(xi) for xi in x])
 
 
 def fit_trig_from_motion(decomp: Decomposition, q: np.ndarray, T: np.ndarray,

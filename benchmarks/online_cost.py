@@ -1,0 +1,83 @@
+"""
+CPU per learned sample of the online learner on a trajectory: what a live learner pays.
+
+paper5, trained offline (PSOM grid 5, trig grid 3), then `--samples` trajectory samples
+(a new random target every 1.5 s, 1 rad/s per joint, 117 Hz) of the robot after a 5 deg
+encoder shift through `OnlineLearner.learn`, as the learner node calls it, in each mode.
+Printed per learner and mode: the CPU time per sample (mean, p50, p99, max; ms) and the
+share of it spent in the concurrent joint refits (every `refit_every` samples).  Process
+CPU time, one BLAS thread, so other jobs on a shared machine stretch it less than wall
+time.  Not a test.
+
+    OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/online_cost.py [--samples 1500]
+"""
+
+import argparse
+import sys
+import time
+
+from kdecomp_ros.core import online
+from kdecomp_ros.core.arm import SimulatedArm
+from kdecomp_ros.core.factory import make_decomposition
+from kdecomp_ros.core.online import OnlineLearner
+from kdecomp_ros.core.robot import load_robot
+from kdecomp_ros.core.training import fit_offline
+from kdecomp_ros.experiments.motion import Motion, motion_stream
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+GRID = {'psom': '5', 'trig': '3'}
+MODES = ('concurrent', 'n2_only')
+
+
+def measure(robot, learner: str, mode: str, samples: int) -> dict:
+    """Learn `samples` trajectory samples; return the per-sample CPU times (s) and refits'."""
+    decomp = make_decomposition(learner, robot.joint_names, robot.lower, robot.upper,
+                                GRID[learner])
+    fit_offline(decomp, SimulatedArm(robot))
+    state = OnlineLearner(decomp)
+    q, _ = motion_stream(Motion('trajectory'), robot, samples, np.random.default_rng(0))
+    T = robot.with_encoder_offset(np.radians(5.0)).fk(q)
+    refits = []
+    refit = state._refit
+
+    def timed_refit(chains):
+        start = time.process_time()
+        refit(chains)
+        refits.append(time.process_time() - start)
+    state._refit = timed_refit
+    times = np.empty(samples)
+    for k in range(samples):
+        start = time.process_time()
+        state.learn(q[k], T[k], mode)
+        times[k] = time.process_time() - start
+    return {'times': times, 'refit_s': float(np.sum(refits)), 'refits': len(refits)}
+
+
+def main(argv=None) -> int:
+    """Print one Markdown row per learner and mode."""
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--samples', type=int, default=1500)
+    args = parser.parse_args(argv)
+    if args.samples < 1:
+        parser.error('--samples must be positive')
+    robot = load_robot('paper5')
+    print(f'## Online learning CPU per sample: paper5, encoders +5 deg, trajectory, '
+          f'{args.samples} samples (Gauss-Newton refits up to '
+          f'{online._GAUSS_NEWTON_MAX} weights)')
+    print('| learner | mode | mean ms | p50 ms | p99 ms | max ms | refits | refit share |')
+    print('|---|---|---:|---:|---:|---:|---:|---:|')
+    with threadpool_limits(1):
+        for learner in GRID:
+            for mode in MODES:
+                r = measure(robot, learner, mode, args.samples)
+                t = r['times'] * 1e3
+                share = r['refit_s'] / max(float(np.sum(r['times'])), 1e-12)
+                print(f'| {learner} | {mode} | {t.mean():.3f} | {np.percentile(t, 50):.3f} | '
+                      f'{np.percentile(t, 99):.3f} | {t.max():.1f} | {r["refits"]} | '
+                      f'{100 * share:.0f} % |', flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
