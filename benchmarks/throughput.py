@@ -177,7 +177,7 @@ class _Sampler:
 
 
 def _start_target(group: ProcessGroup, target: str, executor: str, ns: str, tmp: Path,
-                  model: Path) -> list:
+                  model: Path, learner_params: dict) -> list:
     """Start one robot's processes; return (the answering one, evaluator and recorder)."""
     namespace = f'/{ns}' if ns else None
     if target == 'raw':
@@ -186,7 +186,7 @@ def _start_target(group: ProcessGroup, target: str, executor: str, ns: str, tmp:
     # The load's poses are stamped at capture: the offset is given (0), not estimated, so
     # every pair is learnable from the first (calibration/timing_gate.py).
     params = {'model_path': str(model), 'mode': 'concurrent', 'estimate_time_offset': False,
-              **DESCRIPTION}
+              **DESCRIPTION, **learner_params}
     if executor == 'events':
         learner = group.start('learner', params, namespace=namespace,
                               executable=sys.executable,
@@ -203,7 +203,8 @@ def _learner_status(ns: str) -> str:
     return contract.status_name(contract.LEARNER_NODE, contract.STATUS_LEARNER, ns)
 
 
-def run_once(load: Load, target: str, executor: str, seconds: float, model: Path) -> dict:
+def run_once(load: Load, target: str, executor: str, seconds: float, model: Path,
+             learner_params: dict) -> dict:
     """Run one load against one target; return its row."""
     tmp = Path(tempfile.mkdtemp(prefix=f'kdecomp_rates_{target}_'))
     group = ProcessGroup(allocate_domain_id(), tmp)
@@ -213,7 +214,8 @@ def run_once(load: Load, target: str, executor: str, seconds: float, model: Path
     probe = AnswerProbe(group.domain_id, [_topic(ns, answer) for ns in spaces])
     sampler = support_sampler = None
     try:
-        started = [_start_target(group, target, executor, ns, tmp, model) for ns in spaces]
+        started = [_start_target(group, target, executor, ns, tmp, model, learner_params)
+                   for ns in spaces]
         handles = [h for answering, _ in started for h in answering]
         support = [h for _, others in started for h in others]
         statuses = [_learner_status(ns) for ns in spaces] if target == 'learner' else []
@@ -338,7 +340,11 @@ def main() -> int:
     parser.add_argument('--targets', default='raw,learner')
     parser.add_argument('--executor', choices=('single', 'events'), default='single')
     parser.add_argument('--seconds', type=float, default=10.0, help='measured window')
+    parser.add_argument('--answer-window', type=float,
+                        help="the learner's answer_window, s (default: its default)")
     args = parser.parse_args()
+    learner_params = {} if args.answer_window is None else {
+        'answer_window': args.answer_window}
     tmp = Path(tempfile.mkdtemp(prefix='kdecomp_rates_model_'))
     robot = load_robot(ROBOT)
     decomp = make_decomposition('psom', robot.joint_names, robot.lower, robot.upper, 5)
@@ -347,7 +353,8 @@ def main() -> int:
     rows = []
     for key in args.loads.split(','):
         for target in args.targets.split(','):
-            row = run_once(LOADS[key], target, args.executor, args.seconds, tmp / 'model.npz')
+            row = run_once(LOADS[key], target, args.executor, args.seconds, tmp / 'model.npz',
+                           learner_params)
             row['target'] = f'{target} ({args.executor})'
             rows.append(row)
             print(table(rows[-1:]), flush=True)

@@ -68,6 +68,10 @@ learner:
     # Most predicted_pose answers per second (0: every joint state; the newest of those that
     # arrived together when behind).
     predicted_pose_rate_hz: 0.0
+    # When behind, the joint states of a drained batch stamped within this many s of its newest
+    # are answered too, oldest first (0: the newest only; ignored with predicted_pose_rate_hz); the
+    # older ones are skipped.
+    answer_window: 0.002
     # Pairs waiting to be learned, at most: when more complete at once (the learner was behind)
     # the oldest are skipped (poses_skipped).
     learn_buffer: 50

@@ -378,8 +378,11 @@ def test_ik_on_the_model(model_file):
     assert 'mm' in session.solve_ik(far)[1]
 
 
-def test_a_drained_batch_is_paired_whole_and_only_its_newest_answered(model_file):
-    session = CalibrationSession(make_config(model_path=str(model_file)))
+@pytest.mark.parametrize('window, first', [(0.0, 9), (0.0035, 6), (0.005, 4)])
+def test_a_drained_batch_is_paired_whole_and_only_its_newest_answered(
+        model_file, window, first):
+    session = CalibrationSession(make_config(model_path=str(model_file),
+                                             answer_window=window))
     rng = np.random.default_rng(3)
     q = rng.uniform(ROBOT.lower, ROBOT.upper, size=(2, 5))
     # A backlog: 10 joint states 1 ms apart moving from q[0] to q[1], then poses between them.
@@ -387,11 +390,13 @@ def test_a_drained_batch_is_paired_whole_and_only_its_newest_answered(model_file
     batch = [(k * MS, path[k]) for k in range(10)]
     answered = []
     session.on_joint_states(batch, 10 * MS, lambda stamp, T: answered.append((stamp, T)))
-    assert [stamp for stamp, _ in answered] == [9 * MS]
-    np.testing.assert_allclose(answered[0][1], session.fk(path[-1][None]))
+    # Those stamped within answer_window of the newest, oldest first, each its own pose.
+    assert [stamp for stamp, _ in answered] == [k * MS for k in range(first, 10)]
+    for (stamp, T), k in zip(answered, range(first, 10)):
+        np.testing.assert_allclose(T, session.fk(path[k][None]))
     values = session.status(10 * MS).values
-    assert values[contract.KEY_PREDICTIONS] == 1
-    assert values[contract.KEY_PREDICTIONS_SKIPPED] == 9
+    assert values[contract.KEY_PREDICTIONS] == 10 - first
+    assert values[contract.KEY_PREDICTIONS_SKIPPED] == first
     # Every joint state of the batch is in the pairing: a pose at 2.5 ms is bracketed.
     session.on_poses([(int(2.5 * MS), ROBOT.fk(path[2:3])[0])], 10 * MS)
     values = session.status(10 * MS).values
@@ -443,6 +448,7 @@ def test_predicted_pose_rate_caps_the_answers(model_file):
 
 @pytest.mark.parametrize('change, match', [
     ({'predicted_pose_rate_hz': -1.0}, 'predicted_pose_rate_hz'),
+    ({'answer_window': -0.001}, 'answer_window'), ({'answer_window': np.nan}, 'answer_window'),
     ({'learn_buffer': 0}, 'learn_buffer')])
 def test_bad_shedding_settings_are_config_errors(change, match):
     with pytest.raises(ConfigError, match=match):

@@ -4,7 +4,7 @@ Live: a learner overloaded by a 4 kHz driver sheds load (counted) with bounded l
 A learner with a trained model in the namespace /arm1 (its status name must carry it),
 fed for a few seconds by benchmarks/driver_load.py at 4 kHz joint states + a 250 Hz
 tracker: more than one Python process answers one message at a time on this machine, so
-it must drain its backlog and answer the newest joint state of each batch.  Checked: the
+it must drain its backlog and answer only the newest joint states of each batch.  Checked: the
 status counts predictions_skipped, the learner still learns, and the answers arrive with
 a latency (joint state stamp to receipt here) far below what a served-oldest-first
 history gave (seconds).  Loose bounds only: the machine is shared.

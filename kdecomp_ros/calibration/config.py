@@ -54,6 +54,7 @@ class SessionConfig:
     clock_jump_threshold: float = 1.0
     tracker_timeout: float = 1.0
     predicted_pose_rate_hz: float = 0.0      # 0: answer the newest of every batch
+    answer_window: float = 0.002             # s: also answer those this close to the newest
     learn_buffer: int = 50                   # pairs waiting to be learned, at most
     settle_tolerance: float = 1e-4
     settle_time: float = 0.3
@@ -112,7 +113,8 @@ class SessionConfig:
     def shedding(self) -> Tuple[PredictionThrottle, PairBuffer]:
         """Return the load shedding of a session's samples; ConfigError if invalid."""
         try:
-            return PredictionThrottle(self.predicted_pose_rate_hz), PairBuffer(self.learn_buffer)
+            return (PredictionThrottle(self.predicted_pose_rate_hz, self.answer_window),
+                    PairBuffer(self.learn_buffer))
         except ValueError as exc:
             raise ConfigError(f'parameter {exc}') from None
 

@@ -211,26 +211,26 @@ class CalibrationSession:
     def on_joint_states(self, batch: Sequence[Tuple[int, np.ndarray]], now: int,
                         publish: Optional[Callable[[int, np.ndarray], None]]) -> None:
         """
-        Take joint states (stamp, q (n,)), oldest first, that arrived together; answer one.
+        Take joint states (stamp, q (n,)), oldest first, that arrived together; answer some.
 
         Every accepted joint state is paired (and observed by a running offline phase);
-        only the newest is answered, `publish(stamp, T (1, 4, 4))`, unless
-        predicted_pose_rate_hz holds it back: the others are counted as skipped predictions
+        those stamped within answer_window of the newest are answered, `publish(stamp,
+        T (1, 4, 4))` each, oldest first (with predicted_pose_rate_hz: the newest, unless the
+        rate holds it back): the others are counted as skipped predictions
         (shedding, calibration.shedding).  `publish` None: nobody listens, nothing is
         predicted (nor counted as skipped).  A refused joint state (out of range, a stamp
         rule, an implied joint speed above max_joint_speed) is counted and neither
         predicted, paired nor used by the offline phase; the poses it would have bracketed
         wait for the next accepted one.  The pairs completed are then learned.
         """
-        newest = None
-        accepted = 0
-        for stamp, q in batch:
-            if self._accept_joint_state(stamp, q, now):
-                newest = (stamp, q)
-                accepted += 1
-        if publish is not None and self.throttle.take(accepted, now):
-            publish(newest[0], self.fk(newest[1][None]))
-            self.predictions += 1
+        accepted = [(stamp, q) for stamp, q in batch if self._accept_joint_state(stamp, q, now)]
+        if publish is not None:
+            chosen = [accepted[k] for k in self.throttle.take([s for s, _ in accepted], now)]
+            if chosen:
+                poses = self.fk(np.array([q for _, q in chosen]))
+                for (stamp, _), T in zip(chosen, poses):
+                    publish(stamp, T[None])
+                self.predictions += len(chosen)
         self._learn_waiting()
 
     def _accept_joint_state(self, stamp: int, q: np.ndarray, now: int) -> bool:

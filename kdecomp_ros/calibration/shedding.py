@@ -4,15 +4,18 @@ Load shedding of the sample streams, newest wins (ROS-free).
 A driver at 1 kHz or more can outrun the learner on a loaded machine.  Then the node takes
 every joint state and pose waiting at once (ros/drain.py) and hands them here as one
 batch: every one of them still reaches the pairing (interpolation needs them all), but only
-the newest joint state is answered, at most `predicted_pose_rate_hz` times a second, and
-of the pairs waiting to be learned only the newest `learn_buffer` are kept (a batch learns a
-few of them, the session's LEARN_PER_BATCH, so that the next answer is not held back).  What was
-skipped is counted (`predictions_skipped`, `poses_skipped` in the status) rather than
-queued, so the latency of an answer stays bounded by one batch, not by the history depth.
+the newest joint states are answered (those stamped within `answer_window` of the newest:
+one learning step at 1 kHz leaves one or two waiting, still fresh; a refit leaves fifty,
+most of them stale), or just the newest at most `predicted_pose_rate_hz` times a second,
+and of the pairs waiting to be learned only the newest `learn_buffer` are kept (a batch
+learns a few of them, the session's LEARN_PER_BATCH, so that the next answer is not held
+back).  What was skipped is counted (`predictions_skipped`, `poses_skipped` in the
+status) rather than queued, so the latency of an answer stays bounded by one batch, not by
+the history depth.
 """
 
 from collections import deque
-from typing import Deque, Generic, Iterable, Iterator, TypeVar
+from typing import Deque, Generic, Iterable, Iterator, List, Sequence, TypeVar
 
 __all__ = ['PairBuffer', 'PredictionThrottle']
 
@@ -21,28 +24,42 @@ T = TypeVar('T')
 
 class PredictionThrottle:
     """
-    Decides which joint state of a batch is answered: the newest, and not too often.
+    Decides which joint states of a batch are answered: the newest, and not too often.
 
-    `rate_hz` 0 answers the newest of every batch; otherwise at most one per 1 / rate_hz s
-    of the receive clock.  `skipped` counts every accepted joint state left unanswered.
+    `rate_hz` 0 answers every joint state of a batch stamped within `window_s` of its
+    newest (0: the newest only); otherwise only the newest, at most one per 1 / rate_hz s
+    of the receive clock.  The window is measured between stamps of the batch, so a
+    driver's clock offset does not matter.  `skipped` counts every accepted joint state
+    left unanswered.
     """
 
-    def __init__(self, rate_hz: float):
+    def __init__(self, rate_hz: float, window_s: float = 0.0):
         if rate_hz < 0:
             raise ValueError(f'predicted_pose_rate_hz: {rate_hz} is negative')
+        if not window_s >= 0:
+            raise ValueError(f'answer_window: {window_s} is not a time >= 0')
         self.period_ns = int(round(1e9 / rate_hz)) if rate_hz > 0 else 0
+        self.window_ns = int(round(window_s * 1e9))
         self.skipped = 0
         self._last_ns = None
 
-    def take(self, count: int, now: int) -> bool:
-        """Return whether to answer the newest of `count` accepted joint states at `now` ns."""
-        if count <= 0:
-            return False
+    def take(self, stamps: Sequence[int], now: int) -> List[int]:
+        """Return the indices of the accepted joint states (`stamps`, ns) to answer at `now`."""
+        if not len(stamps):
+            return []
         due = self._last_ns is None or now - self._last_ns >= self.period_ns
+        if not due:
+            chosen = []
+        elif self.period_ns:
+            chosen = [len(stamps) - 1]
+        else:
+            oldest = stamps[-1] - self.window_ns
+            chosen = [k for k, stamp in enumerate(stamps) if stamp >= oldest]
+            chosen[-1:] = [len(stamps) - 1]        # the newest, even if stamps go back
         if due:
             self._last_ns = now
-        self.skipped += count - 1 if due else count
-        return due
+        self.skipped += len(stamps) - len(chosen)
+        return chosen
 
 
 class PairBuffer(Generic[T]):

@@ -7,7 +7,7 @@ Its joints are taken by name from any joint_states message (others ignored); eac
 paired with the joints interpolated at its capture time and learned online in `mode`
 (Algorithm 3 or its N2-only / N1-only restrictions, or not at all when `frozen`), its
 prediction before the update published on `~/sample_prediction`; joint states are answered
-on `~/predicted_pose` (when behind, the newest of a drained batch: ros/drain.py,
+on `~/predicted_pose` (when behind, the newest few of a drained batch: ros/drain.py,
 calibration/shedding.py).  `~/start_offline_phase` runs the learner type's offline recipe
 through a CommandedArm that commands `joint_command` or `joint_trajectory` (command_type)
 and waits for settled observations; online learning pauses meanwhile, and the new model
@@ -144,7 +144,7 @@ class Learner(Node):
         return self._clock.now().nanoseconds
 
     def _on_joints(self, msg: JointState) -> None:
-        """Take this joint state and every one waiting (drained): the newest is answered."""
+        """Take this joint state and every one waiting (drained): the newest are answered."""
         batch = []
         for m in drain(self.joint_sub, msg):
             try:
