@@ -166,6 +166,23 @@ def test_persistent_shift_is_accepted_after_a_short_run(paper5):
     assert error.mean() < 0.01                      # adapted from 100 mm
 
 
+def test_regions_not_yet_adapted_after_a_shift_are_learned_not_new_shifts(paper5):
+    """On a trajectory after an encoder shift, entering an unvisited region is adaptation."""
+    decomp = _trained(paper5)
+    online = OnlineLearner(decomp)                      # anchor period: 3000 samples
+    q, _ = motion_stream(Motion('trajectory'), paper5, 3600, np.random.default_rng(7))
+    shifted = paper5.with_encoder_offset(np.radians(5.0))
+    for qi, Ti in zip(q[:3000], shifted.fk(q[:3000])):
+        online.learn(qi, Ti, 'concurrent')
+    assert online.counters['shifts'] == 1
+    assert online.counters['new_regions'] >= 1, online.counters
+    # After the anchor period a new deformation is a shift again.
+    tool = shifted.with_tool([0.1, 0.0, 0.0])
+    for qi, Ti in zip(q[3000:], tool.fk(q[3000:])):
+        online.learn(qi, Ti, 'concurrent')
+    assert online.counters['shifts'] == 2, online.counters
+
+
 @pytest.mark.parametrize('mode', ['n2_only', 'concurrent'])
 def test_model_never_leaves_finite_values(paper5, mode):
     decomp = _trained(paper5)

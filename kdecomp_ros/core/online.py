@@ -49,9 +49,12 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
   the recent accepted residuals.  A sample `outlier_factor` times above it (and above
   `outlier_floor`) is refused; `shift_run` such samples in a row are a persistent shift (a
   deformation): accepted, and P and the replay memory are reset so that adaptation runs at
-  full speed at once.  A fresh model (after `reset`) is trusted to noise_std, and until
-  the residual history fills only `outlier_floor` is tested, so a deformation present from
-  the first sample is such a shift too, while small errors are averaged, not re-fitted.
+  full speed at once.  For one anchor period (replay_age / 2 samples) after a shift, such a
+  run is not another shift but a region not yet adapted (a trajectory keeps entering
+  them): it is learned, counted in `new_regions`.  A fresh model (after `reset`) is
+  trusted to noise_std, and until the residual history fills only `outlier_floor` is
+  tested, so a deformation present from the first sample is such a shift too, while small
+  errors are averaged, not re-fitted.
 * Moving samples: a timing error of `stamp_periods` sample periods makes a pose error of
   about that times the model's step since the last sample, so the Kalman noise grows with
   it (capped at 100x): samples at rest weigh more than fast ones.  The concurrent path
@@ -182,6 +185,8 @@ class OnlineLearner:
         self.covariance = np.diag(self._prior) * (self.noise_std / self.prior_std) ** 2
         self._residuals = deque(maxlen=_RESIDUAL_WINDOW)
         self._suspicious = 0
+        # Samples since the last persistent shift: a fresh model may shift at once.
+        self._since_shift = self._anchor_every
         self._fresh = True
         self._last = None
         self._constants: Dict[int, np.ndarray] = {}
@@ -199,7 +204,7 @@ class OnlineLearner:
         self.replay_memory = ReplayMemory(self.decomp.lower, self.decomp.upper,
                                           *self._replay_settings)
         self.counters = {'updates': 0, 'updates_refused': 0, 'refused_outlier': 0,
-                         'refused_non_finite': 0, 'shifts': 0}
+                         'refused_non_finite': 0, 'shifts': 0, 'new_regions': 0}
 
     def _weights(self, j: int) -> np.ndarray:
         return self.decomp.chains[j].weights.reshape(-1, 12)
@@ -214,7 +219,17 @@ class OnlineLearner:
         return False
 
     def _screen(self, residual: float) -> bool:
-        """Return True when the sample may be learned; resets P on a persistent shift."""
+        """
+        Return True when the sample may be learned; resets P on a persistent shift.
+
+        For `_anchor_every` samples after a shift, a run of suspicious samples is not a new
+        shift but adaptation still to do: on a trajectory the arm keeps entering regions
+        it has not visited since the shift, where the model is still the old one and every
+        residual is large, and treating each as a shift cleared the memory of the regions
+        already adapted (paper5 PSOM, encoders +5 deg: 13 shifts in 10,000 samples).  Such
+        a run is learned from its `shift_run`-th sample on, as long as it lasts.
+        """
+        self._since_shift += 1
         if len(self._residuals) >= _RESIDUAL_MIN:
             limit = max(self.outlier_floor,
                         self.outlier_factor * float(np.median(self._residuals)))
@@ -222,23 +237,32 @@ class OnlineLearner:
             # No recent distribution yet: right after a reset only the floor can tell a
             # deformation from the model's own error; right after a shift, learn.
             limit = self.outlier_floor if self._fresh else np.inf
-        if residual > limit:
+        if residual <= limit:
+            self._suspicious = 0
+        else:
             self._suspicious += 1
             if self._suspicious < self.shift_run:
                 return False
-            # A persistent shift: the recent history no longer describes the robot.
-            self.counters['shifts'] += 1
-            # The pre-shift model is a poor anchor: concurrent refits pull weakly towards
-            # it, and the trust grows again as the adapted model becomes the anchor.
-            self._trust = self.shift_ridge
-            self._anchor = None
-            self._residuals.clear()
-            self.replay_memory.clear()
-            self.covariance = np.diag(self._prior)
-        self._suspicious = 0
+            if self._since_shift >= self._anchor_every:
+                self._shift()
+            elif self._suspicious == self.shift_run:
+                self.counters['new_regions'] += 1
         self._fresh = False
         self._residuals.append(residual)
         return True
+
+    def _shift(self) -> None:
+        """A persistent shift: the recent history no longer describes the robot."""
+        self.counters['shifts'] += 1
+        self._since_shift = 0
+        self._suspicious = 0
+        # The pre-shift model is a poor anchor: concurrent refits pull weakly towards it,
+        # and the trust grows again as the adapted model becomes the anchor.
+        self._trust = self.shift_ridge
+        self._anchor = None
+        self._residuals.clear()
+        self.replay_memory.clear()
+        self.covariance = np.diag(self._prior)
 
     def learn(self, q: np.ndarray, T: np.ndarray, mode: str,
               rates: Optional[Sequence[float]] = None,
