@@ -252,7 +252,7 @@ class OnlineLearner:
         return True
 
     def _shift(self) -> None:
-        """A persistent shift: the recent history no longer describes the robot."""
+        """Start over after a persistent shift: the history no longer describes the robot."""
         self.counters['shifts'] += 1
         self._since_shift = 0
         self._suspicious = 0
