@@ -7,9 +7,13 @@ encoder shift through `OnlineLearner.learn`, as the learner node calls it, in ea
 Printed per learner and mode: the CPU time per sample (mean, p50, p99, max; ms) and the
 share of it spent in the concurrent joint refits (every `refit_every` samples).  Process
 CPU time, one BLAS thread, so other jobs on a shared machine stretch it less than wall
-time.  Not a test.
+time.  With `--background` the refits run on a worker thread (the learner's
+`background_refit`); `--clock wall` gives the wall time a `learn` call holds its caller
+instead (what an answer on the node's thread waits), the only fair measure then.  Not a
+test.
 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/online_cost.py [--samples 1500]
+        [--background] [--clock {cpu,wall}]
 """
 
 import argparse
@@ -30,27 +34,28 @@ GRID = {'psom': '5', 'trig': '3'}
 MODES = ('concurrent', 'n2_only')
 
 
-def measure(robot, learner: str, mode: str, samples: int) -> dict:
-    """Learn `samples` trajectory samples; return the per-sample CPU times (s) and refits'."""
+def measure(robot, learner: str, mode: str, samples: int, background: bool,
+            clock) -> dict:
+    """Learn `samples` trajectory samples; return the per-sample times (s) and refits'."""
     decomp = make_decomposition(learner, robot.joint_names, robot.lower, robot.upper,
                                 GRID[learner])
     fit_offline(decomp, SimulatedArm(robot))
-    state = OnlineLearner(decomp)
+    state = OnlineLearner(decomp, background=background)
     q, _ = motion_stream(Motion('trajectory'), robot, samples, np.random.default_rng(0))
     T = robot.with_encoder_offset(np.radians(5.0)).fk(q)
     refits = []
     refit = state._refit
 
     def timed_refit(chains):
-        start = time.process_time()
+        start = clock()
         refit(chains)
-        refits.append(time.process_time() - start)
+        refits.append(clock() - start)
     state._refit = timed_refit
     times = np.empty(samples)
     for k in range(samples):
-        start = time.process_time()
+        start = clock()
         state.learn(q[k], T[k], mode)
-        times[k] = time.process_time() - start
+        times[k] = clock() - start
     return {'times': times, 'refit_s': float(np.sum(refits)), 'refits': len(refits)}
 
 
@@ -58,11 +63,18 @@ def main(argv=None) -> int:
     """Print one Markdown row per learner and mode."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--samples', type=int, default=1500)
+    parser.add_argument('--background', action='store_true',
+                        help='refits on a worker thread')
+    parser.add_argument('--clock', choices=('cpu', 'wall'), default='cpu',
+                        help='process CPU time (default) or wall time per learn call')
     args = parser.parse_args(argv)
+    clock = time.process_time if args.clock == 'cpu' else time.perf_counter
     if args.samples < 1:
         parser.error('--samples must be positive')
     robot = load_robot('paper5')
-    print(f'## Online learning CPU per sample: paper5, encoders +5 deg, trajectory, '
+    what = (f'{"CPU" if args.clock == "cpu" else "wall time"} per learn call, refits '
+            f'{"on a worker thread" if args.background else "in place"}')
+    print(f'## Online learning, {what}: paper5, encoders +5 deg, trajectory, '
           f'{args.samples} samples (Gauss-Newton refits up to '
           f'{online._GAUSS_NEWTON_MAX} weights)')
     print('| learner | mode | mean ms | p50 ms | p99 ms | max ms | refits | refit share |')
@@ -70,7 +82,7 @@ def main(argv=None) -> int:
     with threadpool_limits(1):
         for learner in GRID:
             for mode in MODES:
-                r = measure(robot, learner, mode, args.samples)
+                r = measure(robot, learner, mode, args.samples, args.background, clock)
                 t = r['times'] * 1e3
                 share = r['refit_s'] / max(float(np.sum(r['times'])), 1e-12)
                 print(f'| {learner} | {mode} | {t.mean():.3f} | {np.percentile(t, 50):.3f} | '

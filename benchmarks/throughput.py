@@ -49,6 +49,7 @@ import psutil
 import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+import yaml
 
 BENCH = Path(__file__).resolve().parent
 WARMUP = 3.0            # s of load before the measured window (discovery, first samples)
@@ -340,11 +341,16 @@ def main() -> int:
     parser.add_argument('--targets', default='raw,learner')
     parser.add_argument('--executor', choices=('single', 'events'), default='single')
     parser.add_argument('--seconds', type=float, default=10.0, help='measured window')
-    parser.add_argument('--answer-window', type=float,
-                        help="the learner's answer_window, s (default: its default)")
+    parser.add_argument('--param', action='append', default=[], metavar='NAME=VALUE',
+                        help='a learner parameter (YAML value), e.g. answer_window=0.005 or '
+                        'background_refit=false; repeatable')
     args = parser.parse_args()
-    learner_params = {} if args.answer_window is None else {
-        'answer_window': args.answer_window}
+    learner_params = {}
+    for item in args.param:
+        name, sep, value = item.partition('=')
+        if not sep or not name:
+            parser.error(f'--param needs NAME=VALUE, got {item!r}')
+        learner_params[name] = yaml.safe_load(value)
     tmp = Path(tempfile.mkdtemp(prefix='kdecomp_rates_model_'))
     robot = load_robot(ROBOT)
     decomp = make_decomposition('psom', robot.joint_names, robot.lower, robot.upper, 5)

@@ -75,6 +75,10 @@ learner:
     # Pairs waiting to be learned, at most: when more complete at once (the learner was behind)
     # the oldest are skipped (poses_skipped).
     learn_buffer: 50
+    # Run the concurrent refits of the replay memory on a worker thread, their corrections applied
+    # when done, so that answers do not wait for one: for a machine with a core to spare (on 2
+    # shared cores it measured worse, docs/BENCHMARKS.md); false: in place, deterministic.
+    background_refit: false
     # No end_effector_pose for this long while joint states arrive is a WARN (tracker_silent), s.
     tracker_timeout: 1.0
     # Offline phase: a target is reached when every joint stays this close to it for settle_time,

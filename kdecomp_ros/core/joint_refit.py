@@ -26,7 +26,6 @@ dense solve.
 from typing import Optional, Sequence
 
 import numpy as np
-from scipy.linalg import cho_factor, cho_solve, LinAlgError
 
 from .decomposition import compose, Decomposition
 from .learner import flatten_poses
@@ -137,7 +136,7 @@ def gauss_newton_refit(decomp: Decomposition, q: np.ndarray, T: np.ndarray,
     with np.errstate(all='ignore'):
         try:
             step = _newton_step(maps, bases, rows, ridge, g, first_is_base=chains[0] == 0)
-        except LinAlgError:
+        except np.linalg.LinAlgError:
             return False
     if not np.all(np.isfinite(step)):
         return False
@@ -166,7 +165,7 @@ def _normal_block(La: np.ndarray, Ha: np.ndarray, Lb: np.ndarray, Hb: np.ndarray
                   rows: np.ndarray) -> np.ndarray:
     """sum_i w_i (h_a h_b^T) kron (L_a^T L_b), (12 p_a, 12 p_b), as one product over samples."""
     pairs = ((Ha * rows[:, None])[:, :, None] * Hb[:, None, :]).reshape(len(rows), -1)
-    maps_ab = np.einsum('iko,ikp->iop', La, Lb).reshape(len(rows), 144)
+    maps_ab = (La.transpose(0, 2, 1) @ Lb).reshape(len(rows), 144)
     block = (pairs.T @ maps_ab).reshape(Ha.shape[1], Hb.shape[1], 12, 12)
     return block.transpose(0, 2, 1, 3).reshape(12 * Ha.shape[1], 12 * Hb.shape[1])
 
@@ -182,7 +181,9 @@ def _newton_step(maps, bases, rows: np.ndarray, ridge: Sequence[np.ndarray], g: 
     is I_3 kron A with A (4p, 4p) = sum_i w_i (h h^T) kron (S S^T), S the product after it,
     so it is solved three times at a ninth of the size (paper5 PSOM: 500 instead of 1500
     unknowns), where a dense solve of all the chains' 12 sum p_j unknowns dominated the
-    learner's CPU.  Raises LinAlgError when the system is not positive definite.
+    learner's CPU.  numpy's solver, not scipy's Cholesky: it releases the GIL, so a refit
+    on a worker thread (core.background_refit) does not stall the learner's thread.
+    Raises LinAlgError when a system is singular.
     """
     L0, H0 = maps[0], bases[0]
     p0 = H0.shape[1]
@@ -196,21 +197,19 @@ def _newton_step(maps, bases, rows: np.ndarray, ridge: Sequence[np.ndarray], g: 
         A = (Hw_SS.reshape(len(rows), 16 * p0).T @ H0).reshape(p0, 4, 4, p0)
         A = A.transpose(0, 1, 3, 2).reshape(4 * p0, 4 * p0)
         A[np.diag_indices_from(A)] += np.repeat(pull0, 4)
-        factor = cho_factor(A, check_finite=False)
 
         def solve_first(V: np.ndarray) -> np.ndarray:
             # (p0, 3, 4, m) -> A's (p0, 4) layout, the three rows side by side.
             m = V.shape[1]
             V = V.reshape(p0, 3, 4, m).transpose(0, 2, 1, 3).reshape(4 * p0, 3 * m)
-            X = cho_solve(factor, V, check_finite=False)
+            X = np.linalg.solve(A, V)
             return X.reshape(p0, 4, 3, m).transpose(0, 2, 1, 3).reshape(12 * p0, m)
     else:
         G00 = _normal_block(L0, H0, L0, H0, rows)
         G00[np.diag_indices_from(G00)] += np.repeat(pull0, 12)
-        factor = cho_factor(G00, check_finite=False)
 
         def solve_first(V: np.ndarray) -> np.ndarray:
-            return cho_solve(factor, V, check_finite=False)
+            return np.linalg.solve(G00, V)
     g0, g1 = g[:12 * p0, None], g[12 * p0:, None]
     if not len(g1):
         return solve_first(g0)[:, 0]
@@ -219,7 +218,7 @@ def _newton_step(maps, bases, rows: np.ndarray, ridge: Sequence[np.ndarray], g: 
     G11 = np.block([[_normal_block(La, Ha, Lb, Hb, rows) for Lb, Hb in zip(maps[1:], bases[1:])]
                     for La, Ha in zip(maps[1:], bases[1:])])
     G11[np.diag_indices_from(G11)] += np.concatenate([np.repeat(r, 12) for r in ridge[1:]])
-    Z = solve_first(G01)
-    x1 = cho_solve(cho_factor(G11 - G01.T @ Z, check_finite=False), g1 - Z.T @ g0,
-                   check_finite=False)
-    return np.concatenate([solve_first(g0) - Z @ x1, x1])[:, 0]
+    first = solve_first(np.concatenate([G01, g0], axis=1))     # one factorisation
+    Z, x0 = first[:, :-1], first[:, -1:]
+    x1 = np.linalg.solve(G11 - G01.T @ Z, g1 - Z.T @ g0)
+    return np.concatenate([x0 - Z @ x1, x1])[:, 0]

@@ -68,6 +68,7 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
+from .background_refit import BackgroundRefit
 from .decomposition import compose, Decomposition
 from .joint_refit import gauss_newton_refit, refit_chains
 from .learner import flatten_poses
@@ -108,7 +109,9 @@ class OnlineLearner:
     `refit_ridge` (pull of a refit towards the anchor, in units of E|h|^2),
     `refit_samples` (memory samples a refit uses at most: bounds its cost),
     `shift_ridge` (factor on refit_ridge right after a persistent shift, doubled at every
-    move of the anchor until back to 1).
+    move of the anchor until back to 1), `background` (refits on a worker thread, their
+    corrections applied when done, core.background_refit: for a live stream; False: in
+    place, deterministic).
     """
 
     def __init__(self, decomp: Decomposition, prior_std: float = 0.1,
@@ -117,7 +120,7 @@ class OnlineLearner:
                  shift_run: int = 5, gauge: bool = True, replay: int = 3,
                  replay_bins: int = 12, replay_age: int = 6000, stamp_periods: float = 1.0,
                  refit_every: int = 50, refit_ridge: float = 4.0, refit_samples: int = 500,
-                 shift_ridge: float = 0.0025):
+                 shift_ridge: float = 0.0025, background: bool = False):
         for name, value in (('prior_std', prior_std), ('noise_std', noise_std),
                             ('memory', memory)):
             if not (np.isfinite(value) and value > 0.0):
@@ -158,6 +161,9 @@ class OnlineLearner:
         if not (np.isfinite(shift_ridge) and shift_ridge > 0.0):
             raise ValueError(f'shift_ridge must be a finite number > 0, got {shift_ridge}')
         self.shift_ridge = float(shift_ridge)
+        self._background = BackgroundRefit() if background else None
+        # Bumped by every reset and shift: a background refit of an older model is dropped.
+        self._generation = 0
         self.counters: Dict[str, int] = {}
         self.reset(decomp)
 
@@ -191,6 +197,7 @@ class OnlineLearner:
         self._last = None
         self._constants: Dict[int, np.ndarray] = {}
         self._since_refit = 0
+        self._generation += 1
         # The concurrent refits' anchor: the model (in the fixed gauge) when the memory
         # began, taken at the first concurrent sample after a reset or a shift.
         self._anchor: Optional[List[np.ndarray]] = None
@@ -255,6 +262,7 @@ class OnlineLearner:
         """Start over after a persistent shift: the history no longer describes the robot."""
         self.counters['shifts'] += 1
         self._since_shift = 0
+        self._generation += 1
         self._suspicious = 0
         # The pre-shift model is a poor anchor: concurrent refits pull weakly towards it,
         # and the trust grows again as the adapted model becomes the anchor.
@@ -352,6 +360,7 @@ class OnlineLearner:
                 self._fix_gauge()
             self._anchor = [self._weights(j).copy() for j in range(decomp.d)]
             self._since_anchor = 0
+        self._apply_background_refit()
         saved = [self._weights(j).copy() for j in chains]
         if self._weight_level is None:
             self._weight_level = weight
@@ -415,12 +424,33 @@ class OnlineLearner:
         # in the anchor.
         trust = self.refit_ridge * self._trust
         ridge = [trust * self.prior_std ** 2 / self._prior[self._blocks[j]] for j in chains]
-        anchors = [self._anchor[j] for j in chains]
+        anchors = [self._anchor[j].copy() for j in chains]
         rows = weights / np.mean(weights)
-        if sum(12 * len(r) for r in ridge) <= _GAUSS_NEWTON_MAX:
-            gauss_newton_refit(self.decomp, q, T, chains, ridge, anchors=anchors, weights=rows)
-        else:
-            refit_chains(self.decomp, q, T, chains, ridge, anchors=anchors, weights=rows)
+        method = (gauss_newton_refit if sum(12 * len(r) for r in ridge) <= _GAUSS_NEWTON_MAX
+                  else refit_chains)
+
+        def refit(model: Decomposition) -> None:
+            method(model, q, T, chains, ridge, anchors=anchors, weights=rows)
+        if self._background is None:
+            refit(self.decomp)
+        elif not self._background.busy():     # else this one is skipped: one in flight
+            self._background.submit(self.decomp, chains, refit, self._generation)
+
+    def _apply_background_refit(self, wait: bool = False) -> None:
+        """Add a finished background refit's corrections to the weights as they are now."""
+        if self._background is None:
+            return
+        corrections = self._background.take(self._generation, wait)
+        if corrections is None:
+            return
+        updated = [(j, self._weights(j) + c.reshape(-1, 12)) for j, c in corrections]
+        if all(np.all(np.isfinite(W)) for _, W in updated):
+            for j, W in updated:
+                self._set_weights(j, W)
+
+    def wait_refit(self) -> None:
+        """Wait for a background refit in flight and apply it."""
+        self._apply_background_refit(wait=True)
 
     def _fix_gauge(self) -> None:
         """Move C = N_j(reference) of each identity-at-reference chain into its neighbour."""

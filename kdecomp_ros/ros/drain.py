@@ -13,11 +13,12 @@ from typing import List
 
 from rclpy.subscription import Subscription
 
-from .params import as_float, as_int, ParamSpec
+from .params import as_bool, as_float, as_int, ParamSpec
 
 __all__ = ['drain', 'SHEDDING_SPECS']
 
-# The learner's knobs of what it does with a drained batch (calibration/shedding.py).
+# The learner's knobs of what it does with a drained batch (calibration/shedding.py), and
+# of keeping the thread that answers free of refits (core/background_refit.py).
 SHEDDING_SPECS = [
     ParamSpec('predicted_pose_rate_hz', 0.0, 'Most predicted_pose answers per second (0: '
               'every joint state; the newest of those that arrived together when behind).',
@@ -29,6 +30,11 @@ SHEDDING_SPECS = [
     ParamSpec('learn_buffer', 50, 'Pairs waiting to be learned, at most: when more complete '
               'at once (the learner was behind) the oldest are skipped (poses_skipped).',
               as_int(1)),
+    ParamSpec('background_refit', False, 'Run the concurrent refits of the replay memory '
+              'on a worker thread, their corrections applied when done, so that answers do '
+              'not wait for one: for a machine with a core to spare (on 2 shared cores it '
+              'measured worse, docs/BENCHMARKS.md); false: in place, deterministic.',
+              as_bool),
 ]
 
 
