@@ -81,6 +81,7 @@ class Probe:
         self.lock = threading.Lock()
         self.joint_states = 0
         self.stamps = []              # joint-state stamps (ns), to count them per status window
+        self.first_stamp = None       # of the first joint state received
         self.predicted = 0
         self.latencies = []
         self.learned = None          # newest samples_learned of the learner status
@@ -101,6 +102,8 @@ class Probe:
             self.joint_states += 1
             if not self.namespace:
                 self.stamps.append(stamp_ns(msg.header.stamp))
+                if self.first_stamp is None:
+                    self.first_stamp = self.stamps[-1]
 
     def _on_predicted(self, msg) -> None:
         latency = (time.time_ns() - stamp_ns(msg.header.stamp)) / 1e6
@@ -188,6 +191,14 @@ def soak(args, tmp: Path) -> dict:
         stop_wander = wander(client, [''], TARGET_PERIOD)
         try:
             wait_learning(probe)
+            # The first window starts at a learner status stamped after the probe's first
+            # joint state: the probe's joint_states subscription is matched by then
+            # (discovery is per topic), so no window counts from before it could see them.
+            deadline = time.monotonic() + 30.0
+            while probe.first_stamp is None or probe.counted_at[0] <= probe.first_stamp:
+                if time.monotonic() > deadline:
+                    raise TimeoutError('the probe never received a joint state')
+                time.sleep(0.1)
             proc = psutil.Process(learner.popen.pid)
             rss_start = proc.memory_info().rss
             probe.take()
