@@ -92,7 +92,6 @@ class CalibrationSession:
         self.check_learning(config.mode, config.learning_rate)
         self.trained = False
         self._load_model()
-        self._keep_workspace()
         self.phase = contract.PHASE_ONLINE if self.trained else contract.PHASE_IDLE
         self.offline: Optional[OfflinePhase] = None
         self.pairing = TimePairing(config.pairing())
@@ -135,11 +134,6 @@ class CalibrationSession:
 
     def _learns_online(self) -> bool:
         return all(c.supports_online for c in self.decomp.chains)
-
-    def _keep_workspace(self) -> None:
-        """Keep the joint ranges of the model that every joint state is checked against."""
-        # Decomposition.lower / upper concatenate the chains' on every call: not per message.
-        self._lower, self._upper = self.decomp.lower, self.decomp.upper
 
     # -- model ---------------------------------------------------------------------------
 
@@ -237,7 +231,7 @@ class CalibrationSession:
     def _accept_joint_state(self, stamp: int, q: np.ndarray, now: int) -> bool:
         jumps = self.pairing.jumps
         try:
-            check_range(q, self._lower, self._upper, self.config.joint_range_margin)
+            check_range(q, self.decomp.lower, self.decomp.upper, self.config.joint_range_margin)
             pairs = self.pairing.add_joint_state(stamp, q, now)
         except InvalidMessage as exc:
             self.rejections(contract.JOINT_STATES, exc)
@@ -389,7 +383,6 @@ class CalibrationSession:
             return False, f'offline phase failed after {phase.arm.samples} observations: {error}'
 
         self.decomp = phase.decomp
-        self._keep_workspace()
         if self.online is not None:         # None: a learner type that learns offline only
             self.online.reset(self.decomp)
         self.trained = True

@@ -65,6 +65,13 @@ class Decomposition:
             raise ValueError('reference and joint names need one entry per joint')
         bounds = np.cumsum([0] + self.sizes)
         self.slices = [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
+        # The joint ranges of the whole chain, once: like the slices, they are the chains'
+        # (fixed at construction), and the learner checks every joint state against them.
+        # Read-only, as every caller shares them.
+        self.lower = np.concatenate([c.lower for c in self.chains])
+        self.upper = np.concatenate([c.upper for c in self.chains])
+        self.lower.setflags(write=False)
+        self.upper.setflags(write=False)
 
     @property
     def n_joints(self) -> int:
@@ -75,16 +82,6 @@ class Decomposition:
     def d(self) -> int:
         """Return the number of chains."""
         return len(self.chains)
-
-    @property
-    def lower(self) -> np.ndarray:
-        """Return the lower joint limits of the whole chain."""
-        return np.concatenate([c.lower for c in self.chains])
-
-    @property
-    def upper(self) -> np.ndarray:
-        """Return the upper joint limits of the whole chain."""
-        return np.concatenate([c.upper for c in self.chains])
 
     @property
     def kind(self) -> str:
