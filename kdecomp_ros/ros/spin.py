@@ -10,16 +10,16 @@ watcher thread reading that pipe sets a flag and triggers a guard condition of t
 which wakes the executor even when nothing else is ready (e.g. under use_sim_time without
 /clock).  Only the main thread touches the executor: it spins one callback at a time until
 the flag is set, then shuts the executor down (running callbacks get up to `_DRAIN` s) and
-destroys the node and the context, in that order.
+destroys the node and the context, in that order.  (Shutting the executor down from the
+watcher thread raced the spinning thread's wait set: an occasional exit 1.  And
+`spin_until_future_complete` is not used: it adds a done-callback to the future on every
+callback it runs, which grows without bound in a long-running node.)
 
 NumPy's BLAS runs on one thread in a node: its work is many small products (a 1 x 125
 basis against 125 x 12 weights per joint state, a 125 x 125 solve per online refit), where
 OpenBLAS's worker threads only add hand-offs and spin-waits on cores the driver and the
 other nodes need (a 125 x 125 solve measured 1.5-78 ms with two threads on the loaded
-2-core machine, 0.23 ms with one).  (Shutting the executor down from the
-watcher thread raced the spinning thread's wait set: an occasional exit 1.  And
-`spin_until_future_complete` is not used: it adds a done-callback to the future on every
-callback it runs, which grows without bound in a long-running node.)
+2-core machine, 0.23 ms with one).
 """
 
 import faulthandler
