@@ -76,9 +76,9 @@ def refit_chains(decomp: Decomposition, q: np.ndarray, T: np.ndarray, chains: Se
     return True
 
 
-def _raw_pose(decomp: Decomposition, q: np.ndarray) -> np.ndarray:
-    """Return the product of the chains' raw outputs (not orthonormalised), (M, 4, 4)."""
-    return compose([c.predict(q[:, s]) for c, s in zip(decomp.chains, decomp.slices)])
+def _raw_outputs(decomp: Decomposition, q: np.ndarray) -> list:
+    """Return the chains' raw outputs (not orthonormalised), each (M, 4, 4)."""
+    return [c.predict(q[:, s]) for c, s in zip(decomp.chains, decomp.slices)]
 
 
 def _chain_jacobians(decomp: Decomposition, q: np.ndarray, chains: Sequence[int]):
@@ -88,7 +88,7 @@ def _chain_jacobians(decomp: Decomposition, q: np.ndarray, chains: Sequence[int]
     For chain j, L_j (M, 12, 12) maps a change of its raw output (12 numbers) to the change
     of the raw product Y_1 ... Y_d: prefix dY suffix.
     """
-    raw = [c.predict(q[:, s]) for c, s in zip(decomp.chains, decomp.slices)]
+    raw = _raw_outputs(decomp, q)
     eye = np.broadcast_to(np.eye(4), (len(q), 4, 4))
     units = np.zeros((12, 4, 4))
     units.reshape(12, 16)[:, :12] = np.eye(12)
@@ -151,7 +151,7 @@ def gauss_newton_refit(decomp: Decomposition, q: np.ndarray, T: np.ndarray,
             decomp.chains[j].weights = (saved[k].reshape(-1, 12) + delta).reshape(
                 saved[k].shape)
         with np.errstate(all='ignore'):
-            r = flatten_poses(T) - flatten_poses(_raw_pose(decomp, q))
+            r = flatten_poses(T) - flatten_poses(compose(_raw_outputs(decomp, q)))
             cost = float(np.sum(rows * np.sum(r ** 2, axis=1))) + penalty
         if np.isfinite(cost) and cost < start:
             return True
