@@ -54,8 +54,7 @@ class PredictionThrottle:
             chosen = [len(stamps) - 1]
         else:
             oldest = stamps[-1] - self.window_ns
-            chosen = [k for k, stamp in enumerate(stamps) if stamp >= oldest]
-            chosen[-1:] = [len(stamps) - 1]        # the newest, even if stamps go back
+            chosen = [k for k, stamp in enumerate(stamps) if stamp >= oldest]   # the newest too
         if due:
             self._last_ns = now
         self.skipped += len(stamps) - len(chosen)
