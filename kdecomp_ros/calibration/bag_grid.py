@@ -56,12 +56,12 @@ def settled_observation(streams: RecordedStreams, tree: cKDTree, node: np.ndarra
     waiting for `node`, as the learner's offline phase does live.
     """
     near = np.sort(tree.query_ball_point(node, settle.tolerance, p=np.inf))
+    captured = streams.pose_stamps - time_offset_ns
     for start, stop in _runs(near):
         detector = SettleDetector(settle, time_offset_ns)
         detector.start(node)
         for stamp, q in zip(streams.joint_stamps[start:stop], streams.q[start:stop]):
             detector.add_joint_state(int(stamp), q)
-        captured = streams.pose_stamps - time_offset_ns
         first, last = np.searchsorted(captured, [streams.joint_stamps[start],
                                                  streams.joint_stamps[stop - 1]],
                                       side='left')
