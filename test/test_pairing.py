@@ -9,6 +9,7 @@ MS = 1_000_000
 S = 1_000_000_000
 T0 = 1_700_000_000 * S          # a wall-clock-like epoch
 VELOCITY = np.array([0.8, -0.5, 0.3])     # rad/s: linear motion, interpolated exactly
+STRAY = np.array([1.5, 1.5, 1.5])         # a second source's fixed configuration
 
 
 def true_q(stamp_ns):
@@ -142,15 +143,57 @@ def test_a_clock_jump_starts_a_new_epoch_and_nothing_straddles_it():
 
 def test_a_second_source_on_joint_states_is_refused_and_never_interpolated():
     pairing = TimePairing(PairingConfig(max_joint_speed=10.0))
-    stray = np.array([1.5, 1.5, 1.5])
-    events = streams(500, 120, 4.0)
-    events += [(T0 + k * 10 * MS + MS, 0, T0 + k * 10 * MS + MS, stray) for k in range(400)]
+    events = streams(500, 120, 4.0) + stray_states(T0 + MS, 100, 4.0)
     events.sort(key=lambda e: (e[0], e[1]))
     pairs = run(pairing, events)
     assert pairing.refused['joint_speed'] == 400
     assert len(pairs) > 450
+    assert_paired_with_the_robot(pairs)
+
+
+def stray_states(start_ns, hz, seconds):
+    """Return a stray publisher's states at one fixed configuration, stamped on arrival."""
+    return [(start_ns + round(k * S / hz), 0, start_ns + round(k * S / hz), STRAY)
+            for k in range(int(seconds * hz))]
+
+
+def assert_paired_with_the_robot(pairs):
+    """Check that every pair holds the robot's joints at its capture time, not a stray's."""
     for pair in pairs:
         np.testing.assert_allclose(pair.q, true_q(pair.joint_stamp), atol=1e-9)
+
+
+@pytest.mark.parametrize('stall_ms', [60, 400])
+def test_a_stalled_driver_does_not_hand_the_stream_to_a_stray_source(stall_ms):
+    # A loaded machine: the driver (and its tracker) publish nothing for stall_ms, then the
+    # states and poses of the stall arrive in one burst with their own stamps, while a
+    # stray publisher keeps publishing on time.  A run of refused stray states is not a
+    # moved stream: the denser source stays the robot.
+    stall, end = T0 + 2 * S, T0 + 2 * S + stall_ms * MS
+    events = [(max(arrival, end) if stall <= arrival < end else arrival, stream, stamp, item)
+              for arrival, stream, stamp, item in streams(500, 120, 4.0, delay_ns=8 * MS)]
+    events += stray_states(T0 + S // 2 + MS, 100, 3.5)
+    events.sort(key=lambda e: (e[0], e[1]))
+    pairing = TimePairing(PairingConfig(max_joint_state_gap=0.2))
+    pairs = run(pairing, events)
+    assert pairing.resyncs == 0
+    assert len(pairs) > 0.95 * 120 * 4.0
+    assert_paired_with_the_robot(pairs)
+
+
+def test_a_stray_state_first_after_a_gap_is_never_paired():
+    # The driver drops out for 0.5 s; a stray publisher (10 Hz, like joint_state_publisher)
+    # starts inside the gap, so its states begin the stream's new segment.  Poses there
+    # wait, the driver's denser states take over, and the stray is never paired.
+    events = [e for e in streams(500, 120, 3.0, delay_ns=8 * MS)
+              if not (e[1] == 0 and T0 + S < e[2] < T0 + 1500 * MS)]
+    events += stray_states(T0 + 1250 * MS, 10, 1.7)
+    events.sort(key=lambda e: (e[0], e[1]))
+    pairing = TimePairing(PairingConfig(max_joint_state_gap=0.2, resync_states=5))
+    pairs = run(pairing, events)
+    assert pairing.resyncs == 1
+    assert any(p.stamp > T0 + 1500 * MS for p in pairs)
+    assert_paired_with_the_robot(pairs)
 
 
 def test_per_joint_speed_limits_apply():

@@ -21,9 +21,16 @@ built within one epoch.  `jump` 0 disables the rule.
 Joint states that contradict the stream (an implied speed above `max_joint_speed`, rad/s,
 one value or one per joint, against the last accepted state) are refused (`joint_speed`)
 and never enter the buffer, so no pose is ever interpolated across one: a second publisher
-on joint_states (a stray configuration among the real ones) is not learned.  When
-`resync_states` refused states in a row agree with each other, the stream itself moved
-(a restarted driver, or the first state was the stray one): the buffer restarts from them.
+on joint_states (a stray configuration among the real ones) is not learned.  The refused
+states that agree with each other are kept as the rival source, and the denser source is
+the robot: when the rival has `resync_states` states and more than the stream since its
+current segment began (within `buffer`), the two swap (a restarted driver whose stream
+moved, or the first state was the stray one).  Density, not a run of refusals, decides:
+a driver that stalls for a few periods under load while a stray keeps publishing must not
+hand the stream over.  After a gap longer than `max_joint_state_gap` no speed can be
+implied, so a state continuing the rival is still refused; any other starts a new
+segment, and poses inside it wait until it holds `resync_states` states, so the first
+states after a gap cannot be a stray that poses were already paired with.
 
 A tracker clock far off the joints' (stamps further from the newest joint state than the
 buffer) is reported by `clock_mismatch`, so the session can WARN naming it instead of only
@@ -112,7 +119,9 @@ class TimePairing:
         self._stamps: List[int] = []
         self._q: List[np.ndarray] = []
         self._pending: Deque[_Pose] = deque()
-        self._refused: List[Tuple[int, np.ndarray]] = []   # consecutive joint_speed refusals
+        self._rival: List[Tuple[int, np.ndarray]] = []   # a second source's states
+        self._segment: Optional[int] = None   # first stamp since the stream's last gap
+        self._young: Optional[int] = None     # the same, while poses there must wait
         self._last: List[Optional[int]] = [None, None]
         self._epoch = [0, 0]
         self._mismatched = 0
@@ -169,34 +178,53 @@ class TimePairing:
     def _clear_joints(self) -> None:
         self._stamps.clear()
         self._q.clear()
-        self._refused.clear()
+        self._rival.clear()
+        self._segment = self._young = None
 
-    def _too_fast(self, stamp_a: int, q_a: np.ndarray, stamp_b: int, q_b: np.ndarray):
-        """Return the joint speeds implied between two states when any exceeds the limit."""
+    def _speeds(self, stamp_a: int, q_a: np.ndarray, stamp_b: int, q_b: np.ndarray):
+        """Return the joint speeds implied between two states, None when too far apart."""
         if stamp_b - stamp_a > self._gap_ns:
-            return None                # too far apart to say anything about the speed
-        speed = np.abs(q_b - q_a) / ((stamp_b - stamp_a) / 1e9)
-        return speed if np.any(speed > self._speed) else None
+            return None
+        return np.abs(q_b - q_a) / ((stamp_b - stamp_a) / 1e9)
+
+    def _agrees(self, stamp_a: int, q_a: np.ndarray, stamp_b: int, q_b: np.ndarray) -> bool:
+        speed = self._speeds(stamp_a, q_a, stamp_b, q_b)
+        return speed is not None and not np.any(speed > self._speed)
+
+    def _count_since(self, stamps: List[int], since: int) -> int:
+        return len(stamps) - bisect_left(stamps, since)
 
     def _check_speed(self, stamp: int, q: np.ndarray) -> None:
-        """Refuse a state contradicting the stream; restart the stream when it moved."""
+        """Refuse a state of a second source; swap the sources when that one is denser."""
         if not self._stamps:
             return
-        speed = self._too_fast(self._stamps[-1], self._q[-1], stamp, q)
-        if speed is None:
-            self._refused.clear()
+        speed = self._speeds(self._stamps[-1], self._q[-1], stamp, q)
+        if speed is not None and not np.any(speed > self._speed):
             return
-        if self._refused and self._too_fast(*self._refused[-1], stamp, q) is not None:
-            self._refused.clear()
-        self._refused.append((stamp, q))
-        if len(self._refused) >= self.config.resync_states:
-            streak = self._refused[:]
+        rival = bool(self._rival) and self._agrees(*self._rival[-1], stamp, q)
+        if speed is None and not rival:
+            self._segment = self._young = stamp     # after a gap: a new segment
+            return
+        if not rival:
+            self._rival.clear()
+        self._rival.append((stamp, q))
+        rival_stamps = [s for s, _ in self._rival]
+        del self._rival[:bisect_left(rival_stamps, stamp - self._buffer_ns)]
+        since = max(self._segment, stamp - self._buffer_ns)
+        n_rival = self._count_since(rival_stamps, since)
+        if n_rival >= self.config.resync_states and n_rival > self._count_since(self._stamps,
+                                                                                since):
+            rival_states = self._rival[:-1]
             self._clear_joints()
             self.resyncs += 1
-            for s, q_s in streak[:-1]:
+            self._segment = rival_states[0][0] if rival_states else stamp
+            for s, q_s in rival_states:
                 self._stamps.append(s)
                 self._q.append(q_s)
             return
+        if speed is None:
+            self._refuse('joint_speed', f'joint state at {stamp} ns continues a second '
+                         'source of joint states after a gap in the stream')
         self._refuse('joint_speed', f'joint state at {stamp} ns implies joint speeds '
                      f'{np.round(speed, 3).tolist()} rad/s against the previous one, '
                      f'above {self._speed.tolist()}')
@@ -216,6 +244,8 @@ class TimePairing:
             return []
         self._stamps.append(stamp_ns)
         self._q.append(q)
+        if self._segment is None:
+            self._segment = stamp_ns
         # Keep `buffer` s behind the newest state (and the one before it, for bracketing).
         keep_from = bisect_left(self._stamps, stamp_ns - self._buffer_ns) - 1
         if keep_from > 0:
@@ -263,6 +293,10 @@ class TimePairing:
             return None
         if t < self._stamps[0]:
             return 'before_joint_states'
+        if self._young is not None and t >= self._young:
+            if self._count_since(self._stamps, self._young) < self.config.resync_states:
+                return None            # too young to tell from a second source's states
+            self._young = None
         i = bisect_left(self._stamps, t)
         if self._stamps[i] == t:
             q = self._q[i]
