@@ -17,7 +17,8 @@ __all__ = [
     'KEY_PAIRS', 'KEY_PHASE',
     'KEY_POSES_DROPPED', 'KEY_POSES_SKIPPED', 'KEY_PREDICTIONS', 'KEY_PREDICTIONS_SKIPPED',
     'KEY_RATE_HZ', 'KEY_REJECTED',
-    'KEY_SAMPLES_LEARNED', 'KEY_SAMPLES_REJECTED', 'KEY_STALE_POSES',
+    'KEY_SAMPLES_LEARNED', 'KEY_SAMPLES_REJECTED', 'KEY_SHIFTS', 'KEY_SHIFTS_REVERTED',
+    'KEY_STALE_POSES',
     'KEY_TIME_OFFSET_ESTIMATED', 'KEY_TIME_OFFSET_LAST_MS', 'KEY_TIME_OFFSET_MS',
     'KEY_UPDATES_REFUSED', 'LEARNER_NODE', 'LEARNER_PREDICTED_POSE',
     'LEARNER_SAMPLE_PREDICTION', 'LEARNER_STATUS',
@@ -85,6 +86,8 @@ KEY_CLOCK_JUMPS = 'clock_jumps'
 KEY_PREDICTIONS_SKIPPED = 'predictions_skipped'  # joint states shed (stale in a batch)
 KEY_POSES_SKIPPED = 'poses_skipped'          # pairs shed: the learner was behind
 KEY_UPDATES_REFUSED = 'updates_refused'   # pairs the online guards did not learn from
+KEY_SHIFTS = 'shifts'                        # persistent shifts the online guards accepted
+KEY_SHIFTS_REVERTED = 'shifts_reverted'      # of those, undone: the stream contradicted them
 KEY_PAIRS = 'pairs'                          # poses paired with interpolated joints
 KEY_POSES_DROPPED = 'poses_dropped'          # accepted poses never paired (all reasons)
 KEY_STALE_POSES = 'stale_poses'              # bit-identical poses while the joints moved

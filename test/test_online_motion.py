@@ -1,6 +1,6 @@
 """Online learning on real robot motion: trajectories, stamp errors, noise, guards (issue 11)."""
 
-from kdecomp_ros.core.arm import SimulatedArm
+from kdecomp_ros.core.arm import add_pose_noise, SimulatedArm
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.online import OnlineLearner
 from kdecomp_ros.core.replay import ReplayMemory
@@ -157,10 +157,10 @@ def test_persistent_shift_is_accepted_after_a_short_run(paper5):
     for qi, Ti in zip(q, paper5.fk(q)):
         online.learn(qi, Ti, 'n2_only')
     tool = paper5.with_tool([0.1, 0.0, 0.0])
-    q = paper5.random_configurations(200, rng)
+    q = paper5.random_configurations(500, rng)       # past the shift's probation (400)
     learned = [online.learn(qi, Ti, 'n2_only') for qi, Ti in zip(q, tool.fk(q))]
     assert learned[:4] == [False] * 4 and all(learned[4:])
-    assert online.counters['shifts'] == 1
+    assert online.counters['shifts'] == 1 and online.counters['shifts_reverted'] == 0
     test = paper5.random_configurations(200, rng)
     error = np.linalg.norm(decomp.predict(test)[:, :3, 3] - tool.fk(test)[:, :3, 3], axis=1)
     assert error.mean() < 0.01                      # adapted from 100 mm
@@ -174,13 +174,41 @@ def test_regions_not_yet_adapted_after_a_shift_are_learned_not_new_shifts(paper5
     shifted = paper5.with_encoder_offset(np.radians(5.0))
     for qi, Ti in zip(q[:3000], shifted.fk(q[:3000])):
         online.learn(qi, Ti, 'concurrent')
-    assert online.counters['shifts'] == 1
+    assert online.counters['shifts'] == 1 and online.counters['shifts_reverted'] == 0
     assert online.counters['new_regions'] >= 1, online.counters
     # After the anchor period a new deformation is a shift again.
     tool = shifted.with_tool([0.1, 0.0, 0.0])
     for qi, Ti in zip(q[3000:], tool.fk(q[3000:])):
         online.learn(qi, Ti, 'concurrent')
     assert online.counters['shifts'] == 2, online.counters
+
+
+@pytest.mark.parametrize('learner, mode', [('psom', 'n2_only'), ('psom', 'concurrent'),
+                                           ('trig', 'n2_only')])
+def test_a_run_of_wrong_pairs_is_undone_after_the_shift_probation(paper5, learner, mode):
+    """A burst of pairs with a stray source's joints is a shift the stream then contradicts."""
+    rng = np.random.default_rng(8)
+    q, _ = motion_stream(Motion('trajectory'), paper5, 2000, rng)
+    T = add_pose_noise(paper5.fk(q), 0.0002, np.radians(0.05), rng)
+    test = paper5.random_configurations(500, np.random.default_rng(9))
+    stray = (paper5.lower + paper5.upper) / 2 + 0.3
+
+    def run(burst):
+        decomp = _trained(paper5, learner)
+        online = OnlineLearner(decomp)                  # probation: 400 samples
+        for i, (qi, Ti) in enumerate(zip(q, T)):
+            online.learn(stray if 1000 <= i < 1000 + burst else qi, Ti, mode)
+        error = np.linalg.norm(decomp.predict(test)[:, :3, 3] - paper5.fk(test)[:, :3, 3],
+                               axis=1)
+        return 1e3 * error.mean(), online.counters
+
+    control, _ = run(0)
+    error, counters = run(20)
+    # Without the probation (probation=0) the end error is 256 mm (psom n2_only), 126 mm
+    # (psom concurrent) and 705 mm (trig n2_only); with it 0.19, 0.25 and 0.038 mm
+    # against 0.21, 0.18 and 0.039 mm for the same stream without the burst.
+    assert counters['shifts'] == 1 and counters['shifts_reverted'] == 1
+    assert error < max(1.5 * control, control + 0.1), (control, error)
 
 
 @pytest.mark.parametrize('mode', ['n2_only', 'concurrent'])

@@ -420,6 +420,9 @@ class CalibrationSession:
                   contract.KEY_HELD_FOR_TIME_OFFSET: self.timing_gate.held}
         if self.offset.last is not None:
             values[contract.KEY_TIME_OFFSET_LAST_MS] = self.offset.last.offset * 1e3
+        if self.online is not None:
+            values[contract.KEY_SHIFTS] = self.online.counters['shifts']
+            values[contract.KEY_SHIFTS_REVERTED] = self.online.counters['shifts_reverted']
         values.update({contract.dropped_key(k): v for k, v in sorted(p.dropped.items())})
         values.update(self.rejections.values())
         warnings = self._conditions(now)

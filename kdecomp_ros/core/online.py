@@ -55,6 +55,13 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
   trusted to noise_std, and until the residual history fills only `outlier_floor` is
   tested, so a deformation present from the first sample is such a shift too, while small
   errors are averaged, not re-fitted.
+* Shift probation: a run of wrong pairs (a second joint_states source, a tracker that
+  swapped markers) looks like a shift too, and learning it at full speed wrecked the model
+  for good (paper5, 20 such pairs in 3,000: 0.05 -> 284 mm trig, 0.19 -> 1752 mm PSOM,
+  n2_only).  For `probation` samples after a shift the model before it is kept and scored
+  on the incoming samples; when it explains the second half of them about as well as the
+  samples before the shift (median residual within `_REVERT_FACTOR`), the stream agrees
+  with it again and it is restored with its history (`shifts_reverted`).
 * Moving samples: a timing error of `stamp_periods` sample periods makes a pose error of
   about that times the model's step since the last sample, so the Kalman noise grows with
   it (capped at 100x): samples at rest weigh more than fast ones.  The concurrent path
@@ -91,6 +98,13 @@ _RESIDUAL_MIN = 16
 _GAUSS_NEWTON_MAX = 2400
 # Samples over which the running level of the sample weights is averaged.
 _WEIGHT_WINDOW = 500
+# The model before a shift is restored when its median residual over the second half of
+# the probation is at most this many times its median before the shift: the stream agrees
+# with it again.  A real deformation keeps it off by the deformation (the shift's samples
+# were above outlier_factor times that median).  Comparing with the adapted model instead
+# cannot tell: after a run of wrong pairs, the adapted PSOM fits the trajectory's next
+# samples as well as the old model while it is off by metres elsewhere.
+_REVERT_FACTOR = 2.0
 
 
 class OnlineLearner:
@@ -109,7 +123,8 @@ class OnlineLearner:
     `refit_ridge` (pull of a refit towards the anchor, in units of E|h|^2),
     `refit_samples` (memory samples a refit uses at most: bounds its cost),
     `shift_ridge` (factor on refit_ridge right after a persistent shift, doubled at every
-    move of the anchor until back to 1), `background` (refits on a worker thread, their
+    move of the anchor until back to 1), `probation` (samples after a shift over which
+    the model before it may be restored, 0: never), `background` (refits on a worker thread, their
     corrections applied when done, core.background_refit: for a live stream; False: in
     place, deterministic).
     """
@@ -120,7 +135,8 @@ class OnlineLearner:
                  shift_run: int = 5, gauge: bool = True, replay: int = 3,
                  replay_bins: int = 12, replay_age: int = 6000, stamp_periods: float = 1.0,
                  refit_every: int = 50, refit_ridge: float = 4.0, refit_samples: int = 500,
-                 shift_ridge: float = 0.0025, background: bool = False):
+                 shift_ridge: float = 0.0025, probation: int = 400,
+                 background: bool = False):
         for name, value in (('prior_std', prior_std), ('noise_std', noise_std),
                             ('memory', memory)):
             if not (np.isfinite(value) and value > 0.0):
@@ -161,6 +177,9 @@ class OnlineLearner:
         if not (np.isfinite(shift_ridge) and shift_ridge > 0.0):
             raise ValueError(f'shift_ridge must be a finite number > 0, got {shift_ridge}')
         self.shift_ridge = float(shift_ridge)
+        if int(probation) < 0:
+            raise ValueError(f'probation must be >= 0, got {probation}')
+        self.probation = int(probation)
         self._background = BackgroundRefit() if background else None
         # Bumped by every reset and shift: a background refit of an older model is dropped.
         self._generation = 0
@@ -208,10 +227,16 @@ class OnlineLearner:
         # Running level of the sample weights: replayed steps are weighted relative to it,
         # so that weighting changes the samples' shares, not Algorithm 3's rates.
         self._weight_level: Optional[float] = None
-        self.replay_memory = ReplayMemory(self.decomp.lower, self.decomp.upper,
-                                          *self._replay_settings)
+        self.replay_memory = self._new_memory()
+        # After a shift: the state before it and the two models' residuals since.
+        self._before_shift: Optional[dict] = None
+        self._probation_residuals: List[float] = []
         self.counters = {'updates': 0, 'updates_refused': 0, 'refused_outlier': 0,
-                         'refused_non_finite': 0, 'shifts': 0, 'new_regions': 0}
+                         'refused_non_finite': 0, 'shifts': 0, 'shifts_reverted': 0,
+                         'new_regions': 0}
+
+    def _new_memory(self) -> ReplayMemory:
+        return ReplayMemory(self.decomp.lower, self.decomp.upper, *self._replay_settings)
 
     def _weights(self, j: int) -> np.ndarray:
         return self.decomp.chains[j].weights.reshape(-1, 12)
@@ -261,6 +286,9 @@ class OnlineLearner:
     def _shift(self) -> None:
         """Start over after a persistent shift: the history no longer describes the robot."""
         self.counters['shifts'] += 1
+        if self.probation and len(self._residuals) >= _RESIDUAL_MIN:
+            self._before_shift = self._state()
+            self._probation_residuals = []
         self._since_shift = 0
         self._generation += 1
         self._suspicious = 0
@@ -268,9 +296,50 @@ class OnlineLearner:
         # and the trust grows again as the adapted model becomes the anchor.
         self._trust = self.shift_ridge
         self._anchor = None
-        self._residuals.clear()
-        self.replay_memory.clear()
+        self._residuals = deque(maxlen=_RESIDUAL_WINDOW)
+        self.replay_memory = self._new_memory()
         self.covariance = np.diag(self._prior)
+
+    def _state(self) -> dict:
+        """Return what a shift replaces: the model and the history it was learned with."""
+        return {'weights': [c.weights.copy() for c in self.decomp.chains],
+                'covariance': self.covariance, 'residuals': self._residuals,
+                'replay_memory': self.replay_memory, 'trust': self._trust,
+                'anchor': None if self._anchor is None else list(self._anchor),
+                'since_anchor': self._since_anchor, 'since_shift': self._since_shift,
+                'since_refit': self._since_refit, 'weight_level': self._weight_level}
+
+    def _on_probation(self, q: np.ndarray, T: np.ndarray) -> bool:
+        """Score the model before the shift at a sample; True when it is restored."""
+        state = self._before_shift
+        current = [c.weights for c in self.decomp.chains]
+        for chain, weights in zip(self.decomp.chains, state['weights']):
+            chain.weights = weights
+        try:
+            before = compose([o[0] for o in self.decomp.chain_outputs(q[None])])
+        finally:
+            for chain, weights in zip(self.decomp.chains, current):
+                chain.weights = weights
+        self._probation_residuals.append(
+            float(np.linalg.norm(flatten_poses(T) - flatten_poses(before))))
+        if len(self._probation_residuals) < self.probation:
+            return False
+        self._before_shift = None
+        if (np.median(self._probation_residuals[self.probation // 2:])
+                > _REVERT_FACTOR * np.median(state['residuals'])):
+            return False
+        for chain, weights in zip(self.decomp.chains, state['weights']):
+            chain.weights = weights
+        self.covariance, self._residuals = state['covariance'], state['residuals']
+        self.replay_memory, self._trust = state['replay_memory'], state['trust']
+        self._anchor, self._since_anchor = state['anchor'], state['since_anchor']
+        self._since_shift, self._since_refit = state['since_shift'], state['since_refit']
+        self._weight_level = state['weight_level']
+        self._generation += 1            # a background refit of the dropped model is void
+        self._suspicious = 0
+        self._last = None
+        self.counters['shifts_reverted'] += 1
+        return True
 
     def learn(self, q: np.ndarray, T: np.ndarray, mode: str,
               rates: Optional[Sequence[float]] = None,
@@ -302,6 +371,8 @@ class OnlineLearner:
         step = 0.0 if self._last is None else float(np.sum((predicted - self._last) ** 2))
         self._last = predicted
         residual = float(np.linalg.norm(flatten_poses(T) - predicted))
+        if self._before_shift is not None and self._on_probation(q, T):
+            return self.learn(q, T, mode, rates)      # with the restored model
         if not self._screen(residual):
             return self._refuse('refused_outlier')
         # Capped at 100x the noise variance: i.i.d. samples (a jump per sample) must not

@@ -210,6 +210,7 @@ def adapt_experiment(robot: Robot, deformation: str, mode: str = 'concurrent',
     }
     result.update(evaluate(model, q_test, T_test))
     result['fit_seconds'] = seconds
-    result['updates_refused'] = learner_state.counters['updates_refused']
+    for key in ('updates_refused', 'shifts', 'shifts_reverted'):
+        result[key] = learner_state.counters[key]
     result['curve'] = curve
     return result
