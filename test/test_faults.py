@@ -230,12 +230,16 @@ def test_learner_killed_while_learning_and_saving_leaves_a_complete_model(graph)
                 assert np.all(np.isfinite(chain.to_arrays()['weights']))
             expected = model_test_set_error(path)
             start_learner(graph, mode='frozen')
+            # The first round reported after the restart may still hold the killed
+            # learner's answer (sent just before the kill, ahead of the last save by a few
+            # samples: 3.6e-6 mm once): the restarted learner must come to the file's error
+            # (TimeoutError naming the last status if it never does).
             status = client.wait_for_status(
                 contract.TEST_SET_STATUS, lambda s: not_stale(s)
-                and 'learner' not in s.message, timeout=40)
+                and 'learner' not in s.message and abs(mean_mm(s) - expected) < 1e-6,
+                timeout=40)
             print(f'round {round_}: file error {expected:.4f} mm, restarted learner '
                   f'{mean_mm(status):.4f} mm')
-            assert abs(mean_mm(status) - expected) < 1e-6
             # A request sent before DDS matched the new server is lost: ask again.
             for attempt in range(5):
                 try:
