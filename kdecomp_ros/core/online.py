@@ -57,8 +57,8 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
   errors are averaged, not re-fitted.
 * Shift probation: a run of wrong pairs (a second joint_states source, a tracker that
   swapped markers) looks like a shift too, and learning it at full speed wrecked the model
-  for good (paper5, 20 such pairs in 3,000: 0.05 -> 284 mm trig, 0.19 -> 1752 mm PSOM,
-  n2_only).  For `probation` samples after a shift the model before it is kept and scored
+  for good (benchmarks/wrong_pairs.py: 20 such pairs in 2,000 trajectory samples,
+  0.039 -> 705 mm trig, 0.21 -> 256 mm PSOM, n2_only).  For `probation` samples after a shift the model before it is kept and scored
   on the incoming samples; when it explains the second half of them about as well as the
   samples before the shift (median residual within `_REVERT_FACTOR`), the stream agrees
   with it again and it is restored with its history (`shifts_reverted`).
@@ -124,9 +124,9 @@ class OnlineLearner:
     `refit_samples` (memory samples a refit uses at most: bounds its cost),
     `shift_ridge` (factor on refit_ridge right after a persistent shift, doubled at every
     move of the anchor until back to 1), `probation` (samples after a shift over which
-    the model before it may be restored, 0: never), `background` (refits on a worker thread, their
-    corrections applied when done, core.background_refit: for a live stream; False: in
-    place, deterministic).
+    the model before it may be restored, 0: never), `background` (refits on a worker
+    thread, their corrections applied when done, core.background_refit: for a live
+    stream; False: in place, deterministic).
     """
 
     def __init__(self, decomp: Decomposition, prior_std: float = 0.1,
@@ -228,7 +228,7 @@ class OnlineLearner:
         # so that weighting changes the samples' shares, not Algorithm 3's rates.
         self._weight_level: Optional[float] = None
         self.replay_memory = self._new_memory()
-        # After a shift: the state before it and the two models' residuals since.
+        # After a shift: the state before it, and its model's residuals since.
         self._before_shift: Optional[dict] = None
         self._probation_residuals: List[float] = []
         self.counters = {'updates': 0, 'updates_refused': 0, 'refused_outlier': 0,
@@ -309,17 +309,21 @@ class OnlineLearner:
                 'since_anchor': self._since_anchor, 'since_shift': self._since_shift,
                 'since_refit': self._since_refit, 'weight_level': self._weight_level}
 
+    def _put_weights(self, weights: List[np.ndarray]) -> List[np.ndarray]:
+        """Give every chain its weights from `weights`; return the ones they had."""
+        had = [c.weights for c in self.decomp.chains]
+        for chain, w in zip(self.decomp.chains, weights):
+            chain.weights = w
+        return had
+
     def _on_probation(self, q: np.ndarray, T: np.ndarray) -> bool:
         """Score the model before the shift at a sample; True when it is restored."""
         state = self._before_shift
-        current = [c.weights for c in self.decomp.chains]
-        for chain, weights in zip(self.decomp.chains, state['weights']):
-            chain.weights = weights
+        current = self._put_weights(state['weights'])
         try:
             before = compose([o[0] for o in self.decomp.chain_outputs(q[None])])
         finally:
-            for chain, weights in zip(self.decomp.chains, current):
-                chain.weights = weights
+            self._put_weights(current)
         self._probation_residuals.append(
             float(np.linalg.norm(flatten_poses(T) - flatten_poses(before))))
         if len(self._probation_residuals) < self.probation:
@@ -328,8 +332,7 @@ class OnlineLearner:
         if (np.median(self._probation_residuals[self.probation // 2:])
                 > _REVERT_FACTOR * np.median(state['residuals'])):
             return False
-        for chain, weights in zip(self.decomp.chains, state['weights']):
-            chain.weights = weights
+        self._put_weights(state['weights'])
         self.covariance, self._residuals = state['covariance'], state['residuals']
         self.replay_memory, self._trust = state['replay_memory'], state['trust']
         self._anchor, self._since_anchor = state['anchor'], state['since_anchor']
