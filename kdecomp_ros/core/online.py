@@ -58,10 +58,11 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
 * Shift probation: a run of wrong pairs (a second joint_states source, a tracker that
   swapped markers) looks like a shift too, and learning it at full speed wrecked the model
   for good (benchmarks/wrong_pairs.py: 20 such pairs in 2,000 trajectory samples,
-  0.039 -> 705 mm trig, 0.21 -> 256 mm PSOM, n2_only).  For `probation` samples after a shift the model before it is kept and scored
-  on the incoming samples; when it explains the second half of them about as well as the
-  samples before the shift (median residual within `_REVERT_FACTOR`), the stream agrees
-  with it again and it is restored with its history (`shifts_reverted`).
+  0.039 -> 705 mm trig, 0.21 -> 256 mm PSOM, n2_only).  For `probation` samples after a
+  shift the model before it is kept and scored on the incoming samples; when it explains
+  the second half of them about as well as the samples before the shift (median residual
+  within `_REVERT_FACTOR`), the stream agrees with it again and it is restored with its
+  history (`shifts_reverted`).
 * Moving samples: a timing error of `stamp_periods` sample periods makes a pose error of
   about that times the model's step since the last sample, so the Kalman noise grows with
   it (capped at 100x): samples at rest weigh more than fast ones.  The concurrent path
