@@ -65,6 +65,9 @@ learner:
     # Refine pose_time_offset online against the model once trained; the estimate is used only once
     # it is confident.
     estimate_time_offset: true
+    # Until the time offset estimate is confident, a moving pair whose residual a tracker lag up
+    # to this could explain is not learned (held_for_time_offset), s.
+    max_tracker_lag: 0.025
     # Most predicted_pose answers per second (0: every joint state; the newest of those that
     # arrived together when behind).
     predicted_pose_rate_hz: 0.0

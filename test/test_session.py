@@ -186,6 +186,15 @@ def test_until_the_offset_is_estimated_moving_pairs_wait_and_are_counted(model_f
     assert session.learned == learned + 5 and session.timing_gate.held == held
 
 
+def test_no_tracker_lag_holds_nothing_back(model_file):
+    """max_tracker_lag 0: the user says the tracker's stamps are its capture times."""
+    session = trained(model_file, estimate_time_offset=True, max_tracker_lag=0.0)
+    feeder = Feeder(session, np.eye(4))
+    for q in ROBOT.random_configurations(20, np.random.default_rng(4)):
+        feeder.pair(q)
+    assert session.timing_gate.held == 0 and session.learned == session.pairing.pairs > 0
+
+
 def test_a_pose_is_learned_at_the_joints_interpolated_at_its_capture(model_file):
     """Pose stamped 8 ms after capture (pose_time_offset), between two joint states."""
     session = trained(model_file, pose_time_offset=0.008)
@@ -449,8 +458,9 @@ def test_predicted_pose_rate_caps_the_answers(model_file):
 @pytest.mark.parametrize('change, match', [
     ({'predicted_pose_rate_hz': -1.0}, 'predicted_pose_rate_hz'),
     ({'answer_window': -0.001}, 'answer_window'), ({'answer_window': np.nan}, 'answer_window'),
-    ({'learn_buffer': 0}, 'learn_buffer')])
-def test_bad_shedding_settings_are_config_errors(change, match):
+    ({'learn_buffer': 0}, 'learn_buffer'), ({'max_tracker_lag': -0.01}, 'max_tracker_lag'),
+    ({'max_tracker_lag': np.inf}, 'max_tracker_lag')])
+def test_bad_shedding_and_gate_settings_are_config_errors(change, match):
     with pytest.raises(ConfigError, match=match):
         CalibrationSession(make_config(**change))
 

@@ -14,6 +14,7 @@ import numpy as np
 from .pairing import PairingConfig
 from .settling import SettleConfig
 from .shedding import PairBuffer, PredictionThrottle
+from .timing_gate import TimingGate
 from ..core.decomposition import Decomposition
 from ..core.factory import make_decomposition
 from ..errors import UserInputError
@@ -47,6 +48,7 @@ class SessionConfig:
     model_path: str = ''
     pose_time_offset: float = 0.0            # s, tracker stamp minus capture time
     estimate_time_offset: bool = True
+    max_tracker_lag: float = 0.025           # s: timing gate until the offset is sure
     max_joint_state_gap: float = 0.2
     pair_timeout: float = 0.5
     max_joint_speed: Tuple[float, ...] = (10.0,)   # one for all joints or one per joint
@@ -108,6 +110,13 @@ class SessionConfig:
         try:
             return SettleConfig(self.settle_tolerance, self.settle_time, self.settle_poses,
                                 latency_guard=min(_LATENCY_GUARD, self.settle_time / 2))
+        except ValueError as exc:
+            raise ConfigError(f'parameter {exc}') from None
+
+    def timing_gate(self) -> TimingGate:
+        """Return the gate of moving pairs while the time offset is unsure; ConfigError if bad."""
+        try:
+            return TimingGate(self.max_tracker_lag)
         except ValueError as exc:
             raise ConfigError(f'parameter {exc}') from None
 

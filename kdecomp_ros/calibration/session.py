@@ -30,7 +30,6 @@ from .offline_phase import ArmTimeout, CommandedArm
 from .pairing import Pair, TimePairing
 from .stale_tracker import StaleTracker
 from .time_offset import TimeOffsetEstimator
-from .timing_gate import TimingGate
 from .validation import check_range, InvalidMessage, Rejections
 from .. import contract
 from ..core.decomposition import compose, Decomposition
@@ -96,7 +95,7 @@ class CalibrationSession:
         self.offline: Optional[OfflinePhase] = None
         self.pairing = TimePairing(config.pairing())
         self.offset = TimeOffsetEstimator(config.pose_time_offset)
-        self.timing_gate = TimingGate()
+        self.timing_gate = config.timing_gate()
         self._offset_checked = 0
         self.stale = StaleTracker(config.tracker_timeout)
         self._sample_prediction = sample_prediction

@@ -8,9 +8,9 @@ until then, learning a moving pair whose residual that timing error could explai
 the model the lag, and concurrent learning then drifts the intact model by millimetres in
 seconds (the demo on sim_arm's realistic streams: 0.02 -> 15 mm in 10 s).  So, until the
 estimate is sure, a pair is learned only when its possible timing error (v times
-`uncertainty`, the largest lag a tracker plausibly has) is small against its residual: at
-rest, or when the model is far off (a deformation: 100 mm against a few), never when the
-residual is what the lag alone would make.
+`uncertainty`: the learner's max_tracker_lag, the largest lag a tracker plausibly has) is
+small against its residual: at rest, or when the model is far off (a deformation: 100 mm
+against a few), never when the residual is what the lag alone would make.
 """
 
 from typing import Optional, Tuple
@@ -31,6 +31,8 @@ class TimingGate:
     """Decide per pair whether it may be learned before the time offset is sure."""
 
     def __init__(self, uncertainty: float = UNCERTAINTY, floor: float = FLOOR):
+        if not (np.isfinite(uncertainty) and uncertainty >= 0.0):
+            raise ValueError(f'max_tracker_lag: {uncertainty} is not a time >= 0')
         self.uncertainty = float(uncertainty)
         self.floor = float(floor)
         self.held = 0                       # pairs held back, for the status
@@ -40,11 +42,11 @@ class TimingGate:
         """
         Tell whether the pair (pose T at `stamp` ns, the model's pose `predicted`) is learned.
 
-        Always True once the offset is `sure`; the speed is the model's end-effector speed
-        since the previous pair (unknown after a gap: held back).
+        Always True once the offset is `sure` (or no lag is possible); the speed is the
+        model's end-effector speed since the previous pair (unknown after a gap: held back).
         """
         last, self._last = self._last, (stamp, predicted[:3, 3].copy())
-        if sure:
+        if sure or self.uncertainty == 0.0:
             return True
         dt = (stamp - last[0]) / 1e9 if last is not None else np.inf
         if not 0.0 < dt <= MAX_GAP:

@@ -31,62 +31,19 @@ from ..calibration.description import CalibrationChain
 from ..calibration.offline_phase import ArmTimeout
 from ..calibration.session import CalibrationSession
 from ..calibration.validation import check_pose, InvalidMessage, JointMap, Rejections
-from ..core.factory import LEARNER_TYPES
-from ..core.training import MODES
 from ..ros import qos
-from ..ros.commands import command_publisher, OFFLINE_SPECS
+from ..ros.commands import command_publisher
 from ..ros.conversions import stamp_ns
 from ..ros.description import DescriptionFollower
 from ..ros.diagnostics import make_status, OK, WARN
-from ..ros.drain import drain, SHEDDING_SPECS
+from ..ros.drain import drain
 from ..ros.fk_query import serve_fk_queries
-from ..ros.params import (as_bool, as_float, as_float_list, as_int, as_int_or_list, as_str,
-                          declare_parameters, on_set_parameters, ParamSpec)
+from ..ros.learner_params import SPECS
+from ..ros.params import declare_parameters, on_set_parameters
 from ..ros.pose_cdr import PoseStampedCdr
 from ..ros.spin import run_in_thread, run_node
-from ..ros.stream_params import joint_specs, stream_specs
 
 __all__ = ['Learner', 'SPECS', 'main']
-
-SPECS = [
-    ParamSpec('mode', 'concurrent', 'Online learning: concurrent (Algorithm 3), n2_only, '
-              'n1_only or frozen (settable at run time).', as_str(MODES), dynamic=True),
-    ParamSpec('learner_type', 'psom', f'Chain learner: {", ".join(LEARNER_TYPES)} (gmm '
-              'learns offline only, so needs mode frozen).', as_str(LEARNER_TYPES)),
-    ParamSpec('chains', 2, 'Number of chains d of the decomposition.', as_int(1)),
-    ParamSpec('grid', [5], 'Offline grid: nodes per joint, one value for all joints or one '
-              'per joint.', as_int_or_list(1)),
-    ParamSpec('node_spacing', 'chebyshev', 'Grid node spacing: chebyshev or equidistant.',
-              as_str(('chebyshev', 'equidistant'))),
-    ParamSpec('learning_rate', [], 'Online rate per chain; empty: the core defaults (1/d '
-              'each when concurrent, 1 for the learning chain otherwise) (settable at run '
-              'time).', as_float_list(low=0.0, high=1.0), dynamic=True),
-    ParamSpec('reference', [], 'Reference configuration of Algorithms 1-2, rad, one per '
-              'joint; empty: the middle of every joint range.', as_float_list()),
-    *joint_specs(),
-    ParamSpec('joint_range_margin', 0.1, 'Joint states further than this outside the '
-              'calibration workspace are refused (out_of_range), rad.', as_float(0.0)),
-    ParamSpec('model_path', '', 'Model file (.npz): loaded at start when it exists, written by '
-              '~/save_model; empty: none.', as_str()),
-    *stream_specs('joint_states / end_effector_pose pair', 'Expected frame_id of '
-                  'end_effector_pose; frame of predicted_pose and fk_answer.'),
-    ParamSpec('estimate_time_offset', True, 'Refine pose_time_offset online against the '
-              'model once trained; the estimate is used only once it is confident.', as_bool),
-    *SHEDDING_SPECS,
-    ParamSpec('tracker_timeout', 1.0, 'No end_effector_pose for this long while joint states '
-              'arrive is a WARN (tracker_silent), s.', as_float(0.0, low_open=True)),
-    *OFFLINE_SPECS,
-    ParamSpec('seed', 0, 'Offline phase: seed of the random configurations a training recipe '
-              'visits.', as_int(0)),
-    ParamSpec('ik_restarts', 8, 'IK on ~/ik_goal: damped-least-squares restarts (the first '
-              'from the newest joint state).', as_int(1)),
-    ParamSpec('ik_orientation_weight', 0.5, 'IK: weight of the orientation error, m/rad (0: '
-              'position only).', as_float(0.0)),
-    ParamSpec('ik_tolerance', 1e-4, 'IK: a solution whose model position residual exceeds this '
-              '(m) is answered as the best found and logged as unreachable.', as_float(0.0)),
-    ParamSpec('diagnostics_period', 1.0, 'Period of the /diagnostics status, s.',
-              as_float(0.0, low_open=True)),
-]
 
 
 # s: how often the session drops poses no joint state bracketed and refines the time offset
