@@ -187,12 +187,29 @@ def test_a_stray_state_first_after_a_gap_is_never_paired():
     # wait, the driver's denser states take over, and the stray is never paired.
     events = [e for e in streams(500, 120, 3.0, delay_ns=8 * MS)
               if not (e[1] == 0 and T0 + S < e[2] < T0 + 1500 * MS)]
-    events += stray_states(T0 + 1250 * MS, 10, 1.7)
+    events += stray_states(T0 + 1251 * MS, 10, 1.7)
     events.sort(key=lambda e: (e[0], e[1]))
     pairing = TimePairing(PairingConfig(max_joint_state_gap=0.2, resync_states=5))
     pairs = run(pairing, events)
     assert pairing.resyncs == 1
     assert any(p.stamp > T0 + 1500 * MS for p in pairs)
+    assert_paired_with_the_robot(pairs)
+
+
+def test_a_stray_that_begins_a_segment_in_a_stall_gives_way_to_the_catch_up():
+    # The driver and its tracker stall for 0.5 s, then their states and poses arrive in a
+    # burst with their own stamps; a 100 Hz stray source starts inside the stall, on time,
+    # and its states are a new segment long enough to be trusted.  The burst's first state
+    # continues the stream from before the stall: the stray's segment is demoted.
+    stall, end = T0 + 2 * S, T0 + 2500 * MS
+    events = [(max(arrival, end) if stall <= arrival < end else arrival, stream, stamp, item)
+              for arrival, stream, stamp, item in streams(500, 120, 4.0, delay_ns=8 * MS)]
+    events += stray_states(T0 + 2251 * MS, 100, 1.75)
+    events.sort(key=lambda e: (e[0], e[1]))
+    pairing = TimePairing(PairingConfig(max_joint_state_gap=0.2))
+    pairs = run(pairing, events)
+    assert pairing.resyncs == 1
+    assert len(pairs) > 0.95 * 120 * 4.0
     assert_paired_with_the_robot(pairs)
 
 

@@ -30,7 +30,10 @@ a driver that stalls for a few periods under load while a stray keeps publishing
 hand the stream over.  After a gap longer than `max_joint_state_gap` no speed can be
 implied, so a state continuing the rival is still refused; any other starts a new
 segment, and poses inside it wait until it holds `resync_states` states, so the first
-states after a gap cannot be a stray that poses were already paired with.
+states after a gap cannot be a stray that poses were already paired with.  A state
+stamped inside that gap which continues the stream before it (a stalled driver catching
+up; one publisher's messages arrive in order) shows the new segment was another source's:
+its states become the rival and the stream goes on from before the gap.
 
 A tracker clock far off the joints' (stamps further from the newest joint state than the
 buffer) is reported by `clock_mismatch`, so the session can WARN naming it instead of only
@@ -122,6 +125,7 @@ class TimePairing:
         self._rival: List[Tuple[int, np.ndarray]] = []   # a second source's states
         self._segment: Optional[int] = None   # first stamp since the stream's last gap
         self._young: Optional[int] = None     # the same, while poses there must wait
+        self._earlier: Optional[int] = None   # the first stamp of the segment before it
         self._last: List[Optional[int]] = [None, None]
         self._epoch = [0, 0]
         self._mismatched = 0
@@ -179,7 +183,7 @@ class TimePairing:
         self._stamps.clear()
         self._q.clear()
         self._rival.clear()
-        self._segment = self._young = None
+        self._segment = self._young = self._earlier = None
 
     def _speeds(self, stamp_a: int, q_a: np.ndarray, stamp_b: int, q_b: np.ndarray):
         """Return the joint speeds implied between two states, None when too far apart."""
@@ -203,6 +207,7 @@ class TimePairing:
             return
         rival = bool(self._rival) and self._agrees(*self._rival[-1], stamp, q)
         if speed is None and not rival:
+            self._earlier = self._segment
             self._segment = self._young = stamp     # after a gap: a new segment
             return
         if not rival:
@@ -229,6 +234,28 @@ class TimePairing:
                      f'{np.round(speed, 3).tolist()} rad/s against the previous one, '
                      f'above {self._speed.tolist()}')
 
+    def _fills_the_gap(self, stamp: int, q: np.ndarray) -> bool:
+        """
+        Demote the segment begun after the last gap when this state continues the one before.
+
+        A state stamped inside that gap that agrees with the last state before it is the
+        stream catching up (a stalled driver's burst), so the segment after the gap came
+        from a second source: its states become the rival, and this state is in order.
+        """
+        if self._earlier is None or not self._stamps or stamp >= self._stamps[-1]:
+            return False
+        i = bisect_left(self._stamps, self._segment)
+        if i == 0 or not (self._stamps[i - 1] < stamp < self._segment
+                          and self._agrees(self._stamps[i - 1], self._q[i - 1], stamp, q)):
+            return False
+        self._rival = list(zip(self._stamps[i:], self._q[i:]))
+        del self._stamps[i:]
+        del self._q[i:]
+        self._last[JOINTS] = self._stamps[-1]
+        self._segment, self._young, self._earlier = self._earlier, None, None
+        self.resyncs += 1
+        return True
+
     def add_joint_state(self, stamp_ns: int, q: np.ndarray, now_ns: int) -> List[Pair]:
         """
         Take a joint state (the node's joints, in its order); return the pairs it completes.
@@ -236,6 +263,7 @@ class TimePairing:
         Raises InvalidMessage (and changes nothing but the refusal counters) when refused.
         """
         q = np.asarray(q, dtype=float)
+        self._fills_the_gap(stamp_ns, q)
         self._check_stamp(JOINTS, stamp_ns, now_ns)
         if not self._is_jump(JOINTS, stamp_ns):
             self._check_speed(stamp_ns, q)
