@@ -350,6 +350,10 @@ def test_a_refused_outlier_is_counted_in_the_status(model_file, mode):
     values = session.status(feeder.stamp).values
     assert values[contract.KEY_UPDATES_REFUSED] == 1
     assert values[contract.KEY_SAMPLES_LEARNED] == len(q) - 1
+    assert values[contract.KEY_SHIFTS] == values[contract.KEY_SHIFTS_REVERTED] == 0
+    for q_i in ROBOT.random_configurations(10, np.random.default_rng(8)):
+        feeder.pair(q_i)                    # still 0.3 m off: a persistent shift
+    assert session.status(feeder.stamp).values[contract.KEY_SHIFTS] == 1
 
 
 def test_an_offline_phase_restarts_the_online_guards(model_file):
