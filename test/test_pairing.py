@@ -163,19 +163,30 @@ def assert_paired_with_the_robot(pairs):
         np.testing.assert_allclose(pair.q, true_q(pair.joint_stamp), atol=1e-9)
 
 
+def run_stalled(stall_ms, stray_from_ms):
+    """
+    Pair a driver (500 Hz) and tracker (120 Hz) that stall at 2 s with a 100 Hz stray.
+
+    For stall_ms nothing of the driver and tracker arrives; then their messages of the stall
+    come in one burst, with their own stamps.  The stray publishes on time from
+    stray_from_ms until the end (4 s).  Return the pairing and its pairs.
+    """
+    stall, end = T0 + 2 * S, T0 + 2 * S + stall_ms * MS
+    events = [(max(arrival, end) if stall <= arrival < end else arrival, stream, stamp, item)
+              for arrival, stream, stamp, item in streams(500, 120, 4.0, delay_ns=8 * MS)]
+    events += stray_states(T0 + stray_from_ms * MS, 100, 4.0 - stray_from_ms / 1000)
+    events.sort(key=lambda e: (e[0], e[1]))
+    pairing = TimePairing(PairingConfig(max_joint_state_gap=0.2))
+    return pairing, run(pairing, events)
+
+
 @pytest.mark.parametrize('stall_ms', [60, 400])
 def test_a_stalled_driver_does_not_hand_the_stream_to_a_stray_source(stall_ms):
     # A loaded machine: the driver (and its tracker) publish nothing for stall_ms, then the
     # states and poses of the stall arrive in one burst with their own stamps, while a
     # stray publisher keeps publishing on time.  A run of refused stray states is not a
     # moved stream: the denser source stays the robot.
-    stall, end = T0 + 2 * S, T0 + 2 * S + stall_ms * MS
-    events = [(max(arrival, end) if stall <= arrival < end else arrival, stream, stamp, item)
-              for arrival, stream, stamp, item in streams(500, 120, 4.0, delay_ns=8 * MS)]
-    events += stray_states(T0 + S // 2 + MS, 100, 3.5)
-    events.sort(key=lambda e: (e[0], e[1]))
-    pairing = TimePairing(PairingConfig(max_joint_state_gap=0.2))
-    pairs = run(pairing, events)
+    pairing, pairs = run_stalled(stall_ms, stray_from_ms=501)
     assert pairing.resyncs == 0
     assert len(pairs) > 0.95 * 120 * 4.0
     assert_paired_with_the_robot(pairs)
@@ -201,13 +212,7 @@ def test_a_stray_that_begins_a_segment_in_a_stall_gives_way_to_the_catch_up():
     # burst with their own stamps; a 100 Hz stray source starts inside the stall, on time,
     # and its states are a new segment long enough to be trusted.  The burst's first state
     # continues the stream from before the stall: the stray's segment is demoted.
-    stall, end = T0 + 2 * S, T0 + 2500 * MS
-    events = [(max(arrival, end) if stall <= arrival < end else arrival, stream, stamp, item)
-              for arrival, stream, stamp, item in streams(500, 120, 4.0, delay_ns=8 * MS)]
-    events += stray_states(T0 + 2251 * MS, 100, 1.75)
-    events.sort(key=lambda e: (e[0], e[1]))
-    pairing = TimePairing(PairingConfig(max_joint_state_gap=0.2))
-    pairs = run(pairing, events)
+    pairing, pairs = run_stalled(500, stray_from_ms=2251)
     assert pairing.resyncs == 1
     assert len(pairs) > 0.95 * 120 * 4.0
     assert_paired_with_the_robot(pairs)
