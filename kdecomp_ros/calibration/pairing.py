@@ -234,7 +234,7 @@ class TimePairing:
                      f'{np.round(speed, 3).tolist()} rad/s against the previous one, '
                      f'above {self._speed.tolist()}')
 
-    def _fills_the_gap(self, stamp: int, q: np.ndarray) -> bool:
+    def _fill_the_gap(self, stamp: int, q: np.ndarray) -> None:
         """
         Demote the segment begun after the last gap when this state continues the one before.
 
@@ -243,27 +243,27 @@ class TimePairing:
         from a second source: its states become the rival, and this state is in order.
         """
         if self._earlier is None or not self._stamps or stamp >= self._stamps[-1]:
-            return False
+            return
         i = bisect_left(self._stamps, self._segment)
         if i == 0 or not (self._stamps[i - 1] < stamp < self._segment
                           and self._agrees(self._stamps[i - 1], self._q[i - 1], stamp, q)):
-            return False
+            return
         self._rival = list(zip(self._stamps[i:], self._q[i:]))
         del self._stamps[i:]
         del self._q[i:]
         self._last[JOINTS] = self._stamps[-1]
         self._segment, self._young, self._earlier = self._earlier, None, None
         self.resyncs += 1
-        return True
 
     def add_joint_state(self, stamp_ns: int, q: np.ndarray, now_ns: int) -> List[Pair]:
         """
         Take a joint state (the node's joints, in its order); return the pairs it completes.
 
-        Raises InvalidMessage (and changes nothing but the refusal counters) when refused.
+        Raises InvalidMessage when refused; a refused state changes nothing but the counters
+        and, when it is another source's, the record of that source.
         """
         q = np.asarray(q, dtype=float)
-        self._fills_the_gap(stamp_ns, q)
+        self._fill_the_gap(stamp_ns, q)
         self._check_stamp(JOINTS, stamp_ns, now_ns)
         if not self._is_jump(JOINTS, stamp_ns):
             self._check_speed(stamp_ns, q)
