@@ -10,7 +10,8 @@ from typing import Tuple
 
 __all__ = [
     'COMMAND_JOINT_STATE', 'COMMAND_JOINT_TRAJECTORY', 'COMMAND_TYPES',
-    'CONDITION_CLOCK_MISMATCH', 'CONDITION_TRACKER_FROZEN', 'CONDITION_TRACKER_SILENT',
+    'CONDITION_CLOCK_MISMATCH', 'CONDITION_SECOND_JOINT_SOURCE', 'CONDITION_TRACKER_FROZEN',
+    'CONDITION_TRACKER_SILENT',
     'DIAGNOSTICS', 'END_EFFECTOR_POSE', 'ERROR_KEYS', 'EVALUATOR_NODE', 'FK_ANSWER',
     'FK_QUERY', 'IK_GOAL', 'IK_SOLUTION', 'JOINT_COMMAND', 'JOINT_STATES', 'JOINT_TRAJECTORY',
     'KEY_CHAINS', 'KEY_CLOCK_JUMPS', 'KEY_HELD_FOR_TIME_OFFSET', 'KEY_LEARNER_TYPE', 'KEY_MODE',
@@ -101,6 +102,7 @@ _DROPPED_PREFIX = 'dropped_'
 CONDITION_CLOCK_MISMATCH = 'clock_mismatch'
 CONDITION_TRACKER_FROZEN = 'tracker_frozen'
 CONDITION_TRACKER_SILENT = 'tracker_silent'
+CONDITION_SECOND_JOINT_SOURCE = 'second_joint_states_source'
 
 # -- value keys of the evaluator statuses (and of every error summary) ------------------
 # The keys of an error summary (core.metrics.summarize), in mm and degrees.

@@ -149,6 +149,10 @@ def test_a_second_source_on_joint_states_is_refused_and_never_interpolated():
     assert pairing.refused['joint_speed'] == 400
     assert len(pairs) > 450
     assert_paired_with_the_robot(pairs)
+    assert pairing.second_source == 100              # the stray's states in the last 1 s
+    alone = TimePairing()
+    run(alone, streams(500, 120, 1.0))
+    assert alone.second_source == 0
 
 
 def stray_states(start_ns, hz, seconds):

@@ -12,7 +12,8 @@ learner is told none of that timing (pose_time_offset 0).  One graph, in order:
    within 1 ms of the 8 ms delay, and the evaluator's online error pairs
    learner/sample_prediction with the poses;
 3. a second joint_states source (valid-looking states at one fixed configuration, 100 Hz)
-   while the learner learns online leaves the test-set error within 1.5x.  The rates are
+   while the learner learns online leaves the test-set error within 1.5x, and the
+   learner's status names it (WARN second_joint_states_source).  The rates are
    small (0.005): online learning of 0.2 mm noisy poses at the default rates degrades the
    model by itself (the issue "Online learning that survives real robot motion"), which
    would hide what is measured; at 0.005 a learned stray would still cost mm (without
@@ -146,6 +147,9 @@ def test_a_second_joint_states_source_is_harmless(rig):
                                       'stray_position': (MIDDLE + 0.3).tolist()}, module=RIG)
         time.sleep(12.0)
         after = test_error(client, time.monotonic())
+        named = client.wait_for_status(
+            contract.LEARNER_STATUS,
+            lambda s: contract.CONDITION_SECOND_JOINT_SOURCE in s.message, timeout=10)
     finally:
         if stray is not None:
             stray.stop()
@@ -155,5 +159,5 @@ def test_a_second_joint_states_source_is_harmless(rig):
     refused = int(values.get(contract.rejected_key('joint_speed'), 0))
     print(f'stray source: {control:.3f} mm without it -> {after:.3f} mm with it, {refused} '
           f'states refused, {values[contract.KEY_SAMPLES_LEARNED]} learned')
-    assert refused > 0
+    assert refused > 0 and named.level == named.WARN
     assert after < 1.5 * control

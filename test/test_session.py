@@ -219,10 +219,18 @@ def test_other_devices_and_a_stray_publisher_are_not_learned(model_file):
     feeder.joint_state(np.full(5, 0.5))                  # 0.5 rad in 1 ms: refused
     feeder.pose(np.zeros(5), feeder.stamp)               # its stamp: no bracket by it
     feeder.pair(np.zeros(5))
-    values = session.status(feeder.stamp).values
-    assert values[contract.rejected_key('joint_speed')] == 1
+    status = session.status(feeder.stamp)
+    assert status.values[contract.rejected_key('joint_speed')] == 1
     # The pose at the stray's stamp is learned between the real states around it (q = 0).
     assert session.learned == 3
+    # One stray state is a glitch; a run of them is a second publisher, named in the status.
+    assert contract.CONDITION_SECOND_JOINT_SOURCE not in status.message
+    for _ in range(5):
+        feeder.joint_state(np.full(5, 0.5))
+        feeder.pair(np.zeros(5))
+    status = session.status(feeder.stamp)
+    assert status.warning and contract.CONDITION_SECOND_JOINT_SOURCE in status.message
+    assert session.learned == 8
 
 
 def test_stale_and_silent_tracker_and_clock_mismatch_are_named(model_file):

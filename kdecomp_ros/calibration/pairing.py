@@ -306,6 +306,20 @@ class TimePairing:
             self._mismatched = 0
 
     @property
+    def second_source(self) -> int:
+        """
+        Return how many states of another source were refused within `buffer` of the newest.
+
+        0 unless they are at least `resync_states`: a stray state now and then is a glitch,
+        a run of states agreeing with each other is a second publisher.
+        """
+        if not self._rival or not self._stamps:
+            return 0
+        newest = max(self._stamps[-1], self._rival[-1][0])
+        n = self._count_since([s for s, _ in self._rival], newest - self._buffer_ns)
+        return n if n >= self.config.resync_states else 0
+
+    @property
     def clock_mismatch(self) -> Optional[float]:
         """Return how far (s) the tracker's stamps lie from the joints' when beyond the buffer."""
         if self._mismatched >= _MISMATCH_POSES and self.skew_ns is not None:

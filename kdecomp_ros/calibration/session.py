@@ -442,6 +442,13 @@ class CalibrationSession:
                          f'lie {skew:+.3f} s from the joint_states stamps (tracker clock not '
                          "synchronised with the driver's? set pose_time_offset or sync the "
                          'clocks)')
+        strays = self.pairing.second_source
+        if strays:
+            found.append(f'{contract.CONDITION_SECOND_JOINT_SOURCE}: {strays} joint states '
+                         f'within {self.pairing.config.buffer:g} s contradict the stream and '
+                         'agree with each other (a second publisher on joint_states, such as '
+                         'joint_state_publisher?); they are refused, the denser source is '
+                         'learned from')
         condition = self.stale.condition(now)
         if condition is not None:
             found.append(f'{condition.key}: {condition.detail}')
