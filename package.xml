@@ -26,8 +26,9 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>urdfdom_py</exec_depend>
-  <!-- PyPI only (requirements.txt pins them): rosdep pip keys; docs/REAL_ROBOT.md says how
-       to install them where a rosdep source lacks the key. -->
+  <!-- python3-threadpoolctl and these PyPI-only ones (requirements.txt pins them) have no
+       key in rosdep's own database: rosdep/kdecomp_ros.yaml defines them
+       (docs/REAL_ROBOT.md). -->
   <exec_depend>python3-rosbags-pip</exec_depend>
   <exec_depend>python3-gmr-pip</exec_depend>
   <exec_depend>python3-mcap-pip</exec_depend>
