@@ -1,5 +1,5 @@
 # rosdep keys that kdecomp_ros's package.xml needs and ros/rosdistro's rosdep database lacks
-# (none of the four was in its rosdep/python.yaml when checked, 2026-12). Add this file as a
+# (none of the four is in the copy of its rosdep/python.yaml read on 2026-12-13). Add this file as a
 # rosdep source (docs/REAL_ROBOT.md), then `rosdep install` resolves every key. The pip
 # ones install the newest release; requirements.txt pins the versions tested.
 python3-threadpoolctl:
