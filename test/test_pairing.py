@@ -222,6 +222,20 @@ def test_a_stray_that_begins_a_segment_in_a_stall_gives_way_to_the_catch_up():
     assert_paired_with_the_robot(pairs)
 
 
+def test_a_jump_of_the_stream_itself_is_not_a_second_source():
+    # An encoder re-zeroed while streaming: every state from 1.5 s on reads 0.17 rad more.
+    # The states right after the jump are refused until the implied speed is plausible
+    # again; nothing else publishes, so no second source is reported.
+    events = [(a, stream, stamp, item + 0.17 if stream == 0 and stamp >= T0 + 1500 * MS
+               else item) for a, stream, stamp, item in streams(500, 120, 3.0)]
+    pairing = TimePairing(PairingConfig(max_joint_speed=10.0))
+    reported = []
+    for event in events:
+        run(pairing, [event])
+        reported.append(pairing.second_source)
+    assert pairing.refused['joint_speed'] >= 5 and max(reported) == 0
+
+
 def test_per_joint_speed_limits_apply():
     pairing = TimePairing(PairingConfig(max_joint_speed=[1.0, 1.0, 0.1]))
     pairing.add_joint_state(T0, np.zeros(3), T0)

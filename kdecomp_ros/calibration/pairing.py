@@ -123,6 +123,10 @@ class TimePairing:
         self._q: List[np.ndarray] = []
         self._pending: Deque[_Pose] = deque()
         self._rival: List[Tuple[int, np.ndarray]] = []   # a second source's states
+        # Stamps of rival states with a state of the stream accepted since the one before:
+        # two sources publishing at once, not a stream that jumped and resumes.
+        self._interleaved: List[int] = []
+        self._accepted_since_rival = False
         self._segment: Optional[int] = None   # first stamp since the stream's last gap
         self._young: Optional[int] = None     # the same, while poses there must wait
         self._earlier: Optional[int] = None   # the first stamp of the segment before it
@@ -183,6 +187,7 @@ class TimePairing:
         self._stamps.clear()
         self._q.clear()
         self._rival.clear()
+        self._interleaved.clear()
         self._segment = self._young = self._earlier = None
 
     def _speeds(self, stamp_a: int, q_a: np.ndarray, stamp_b: int, q_b: np.ndarray):
@@ -213,6 +218,10 @@ class TimePairing:
         if not rival:
             self._rival.clear()
         self._rival.append((stamp, q))
+        if self._accepted_since_rival:
+            self._interleaved.append(stamp)
+        self._accepted_since_rival = False
+        del self._interleaved[:bisect_left(self._interleaved, stamp - self._buffer_ns)]
         rival_stamps = [s for s, _ in self._rival]
         del self._rival[:bisect_left(rival_stamps, stamp - self._buffer_ns)]
         since = max(self._segment, stamp - self._buffer_ns)
@@ -272,6 +281,7 @@ class TimePairing:
             return []
         self._stamps.append(stamp_ns)
         self._q.append(q)
+        self._accepted_since_rival = True
         if self._segment is None:
             self._segment = stamp_ns
         # Keep `buffer` s behind the newest state (and the one before it, for bracketing).
@@ -308,15 +318,17 @@ class TimePairing:
     @property
     def second_source(self) -> int:
         """
-        Return how many states of another source were refused within `buffer` of the newest.
+        Return how many states of another source came between the stream's within `buffer`.
 
-        0 unless they are at least `resync_states`: a stray state now and then is a glitch,
-        a run of states agreeing with each other is a second publisher.
+        0 unless they are at least `resync_states`.  Only refused states that agree with
+        each other and alternate with accepted ones count: a stray state now and then is a
+        glitch, and a run of refusals with nothing accepted in between is the stream itself
+        jumping (an encoder re-zeroed: accepted again once the implied speed is plausible).
         """
-        if not self._rival or not self._stamps:
+        if not self._interleaved or not self._stamps:
             return 0
-        newest = max(self._stamps[-1], self._rival[-1][0])
-        n = self._count_since([s for s, _ in self._rival], newest - self._buffer_ns)
+        newest = max(self._stamps[-1], self._interleaved[-1])
+        n = self._count_since(self._interleaved, newest - self._buffer_ns)
         return n if n >= self.config.resync_states else 0
 
     @property
