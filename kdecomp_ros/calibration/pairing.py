@@ -122,7 +122,9 @@ class TimePairing:
         self._stamps: List[int] = []
         self._q: List[np.ndarray] = []
         self._pending: Deque[_Pose] = deque()
-        self._rival: List[Tuple[int, np.ndarray]] = []   # a second source's states
+        # A second source's states, like the stream's: stamps and joints side by side.
+        self._rival_stamps: List[int] = []
+        self._rival_q: List[np.ndarray] = []
         # Stamps of rival states with a state of the stream accepted since the one before:
         # two sources publishing at once, not a stream that jumped and resumes.
         self._interleaved: List[int] = []
@@ -186,7 +188,8 @@ class TimePairing:
     def _clear_joints(self) -> None:
         self._stamps.clear()
         self._q.clear()
-        self._rival.clear()
+        self._rival_stamps.clear()
+        self._rival_q.clear()
         self._interleaved.clear()
         self._segment = self._young = self._earlier = None
 
@@ -210,31 +213,35 @@ class TimePairing:
         speed = self._speeds(self._stamps[-1], self._q[-1], stamp, q)
         if speed is not None and not np.any(speed > self._speed):
             return
-        rival = bool(self._rival) and self._agrees(*self._rival[-1], stamp, q)
+        rival = bool(self._rival_stamps) and self._agrees(self._rival_stamps[-1],
+                                                          self._rival_q[-1], stamp, q)
         if speed is None and not rival:
             self._earlier = self._segment
             self._segment = self._young = stamp     # after a gap: a new segment
             return
         if not rival:
-            self._rival.clear()
-        self._rival.append((stamp, q))
+            self._rival_stamps.clear()
+            self._rival_q.clear()
+        self._rival_stamps.append(stamp)
+        self._rival_q.append(q)
         if self._accepted_since_rival:
             self._interleaved.append(stamp)
         self._accepted_since_rival = False
-        del self._interleaved[:bisect_left(self._interleaved, stamp - self._buffer_ns)]
-        rival_stamps = [s for s, _ in self._rival]
-        del self._rival[:bisect_left(rival_stamps, stamp - self._buffer_ns)]
-        since = max(self._segment, stamp - self._buffer_ns)
-        n_rival = self._count_since(rival_stamps, since)
+        oldest = stamp - self._buffer_ns
+        del self._interleaved[:bisect_left(self._interleaved, oldest)]
+        old = bisect_left(self._rival_stamps, oldest)
+        del self._rival_stamps[:old]
+        del self._rival_q[:old]
+        since = max(self._segment, oldest)
+        n_rival = self._count_since(self._rival_stamps, since)
         if n_rival >= self.config.resync_states and n_rival > self._count_since(self._stamps,
                                                                                 since):
-            rival_states = self._rival[:-1]
+            stamps, qs = self._rival_stamps[:-1], self._rival_q[:-1]
             self._clear_joints()
             self.resyncs += 1
-            self._segment = rival_states[0][0] if rival_states else stamp
-            for s, q_s in rival_states:
-                self._stamps.append(s)
-                self._q.append(q_s)
+            self._segment = stamps[0] if stamps else stamp
+            self._stamps.extend(stamps)
+            self._q.extend(qs)
             return
         if speed is None:
             self._refuse('joint_speed', f'joint state at {stamp} ns continues a second '
@@ -257,7 +264,7 @@ class TimePairing:
         if i == 0 or not (self._stamps[i - 1] < stamp < self._segment
                           and self._agrees(self._stamps[i - 1], self._q[i - 1], stamp, q)):
             return
-        self._rival = list(zip(self._stamps[i:], self._q[i:]))
+        self._rival_stamps, self._rival_q = self._stamps[i:], self._q[i:]
         del self._stamps[i:]
         del self._q[i:]
         self._last[JOINTS] = self._stamps[-1]
