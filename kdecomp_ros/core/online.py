@@ -106,6 +106,9 @@ _WEIGHT_WINDOW = 500
 # cannot tell: after a run of wrong pairs, the adapted PSOM fits the trajectory's next
 # samples as well as the old model while it is off by metres elsewhere.
 _REVERT_FACTOR = 2.0
+# What a shift replaces besides the weights, kept for the probation and restored with them.
+_SHIFT_STATE = ('covariance', '_residuals', 'replay_memory', '_trust', '_anchor',
+                '_since_anchor', '_since_shift', '_since_refit', '_weight_level')
 
 
 class OnlineLearner:
@@ -303,12 +306,11 @@ class OnlineLearner:
 
     def _state(self) -> dict:
         """Return what a shift replaces: the model and the history it was learned with."""
-        return {'weights': [c.weights.copy() for c in self.decomp.chains],
-                'covariance': self.covariance, 'residuals': self._residuals,
-                'replay_memory': self.replay_memory, 'trust': self._trust,
-                'anchor': None if self._anchor is None else list(self._anchor),
-                'since_anchor': self._since_anchor, 'since_shift': self._since_shift,
-                'since_refit': self._since_refit, 'weight_level': self._weight_level}
+        state = {name: getattr(self, name) for name in _SHIFT_STATE}
+        if self._anchor is not None:
+            state['_anchor'] = list(self._anchor)     # the gauge fix replaces its items
+        state['weights'] = [c.weights.copy() for c in self.decomp.chains]
+        return state
 
     def _put_weights(self, weights: List[np.ndarray]) -> List[np.ndarray]:
         """Give every chain its weights from `weights`; return the ones they had."""
@@ -331,14 +333,11 @@ class OnlineLearner:
             return False
         self._before_shift = None
         if (np.median(self._probation_residuals[self.probation // 2:])
-                > _REVERT_FACTOR * np.median(state['residuals'])):
+                > _REVERT_FACTOR * np.median(state['_residuals'])):
             return False
         self._put_weights(state['weights'])
-        self.covariance, self._residuals = state['covariance'], state['residuals']
-        self.replay_memory, self._trust = state['replay_memory'], state['trust']
-        self._anchor, self._since_anchor = state['anchor'], state['since_anchor']
-        self._since_shift, self._since_refit = state['since_shift'], state['since_refit']
-        self._weight_level = state['weight_level']
+        for name in _SHIFT_STATE:
+            setattr(self, name, state[name])
         self._generation += 1            # a background refit of the dropped model is void
         self._suspicious = 0
         self._last = None
