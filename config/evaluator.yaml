@@ -64,3 +64,6 @@ evaluator:
     base_frame: base
     # Largest | |quaternion| - 1 | accepted.
     quaternion_tolerance: 0.001
+    # Executor that spins the node: events (rclpy.experimental.EventsExecutor, ~20 us per
+    # message) or single (SingleThreadedExecutor, ~110 us per message).
+    executor: events

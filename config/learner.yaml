@@ -111,3 +111,6 @@ learner:
     ik_tolerance: 0.0001
     # Period of the /diagnostics status, s.
     diagnostics_period: 1.0
+    # Executor that spins the node: events (rclpy.experimental.EventsExecutor, ~20 us per
+    # message) or single (SingleThreadedExecutor, ~110 us per message).
+    executor: events

@@ -40,3 +40,6 @@ sim_arm:
     seed: 0
     # frame_id of end_effector_pose and fk_answer.
     base_frame: base
+    # Executor that spins the node: events (rclpy.experimental.EventsExecutor, ~20 us per
+    # message) or single (SingleThreadedExecutor, ~110 us per message).
+    executor: events

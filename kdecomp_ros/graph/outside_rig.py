@@ -43,7 +43,7 @@ from ..ros.conversions import pose_stamped, stamp_from_ns
 from ..ros.fk_query import answer_msg, parse_query
 from ..ros.params import (as_bool, as_float, as_float_list, as_int, as_str, as_str_list,
                           declare_parameters, ParameterError, ParamSpec)
-from ..ros.spin import run_node
+from ..ros.spin import EXECUTOR_SPEC, run_node
 
 __all__ = ['OutsideRig', 'SPECS', 'main']
 
@@ -72,6 +72,7 @@ SPECS = [
               'joint).', as_float_list()),
     ParamSpec('seed', 0, 'Seed of noise and dropout.', as_int(0)),
     ParamSpec('base_frame', 'base', 'frame_id of the poses.', as_str()),
+    EXECUTOR_SPEC,
 ]
 
 

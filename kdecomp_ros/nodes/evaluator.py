@@ -37,7 +37,7 @@ from ..ros.description import DescriptionFollower
 from ..ros.diagnostics import error_level, level_name, make_status, STALE
 from ..ros.fk_query import answer_topic, query_msg
 from ..ros.params import as_float, as_int, as_str, declare_parameters, ParameterError, ParamSpec
-from ..ros.spin import run_node
+from ..ros.spin import EXECUTOR_SPEC, run_node
 from ..ros.stream_params import joint_specs, stream_specs
 
 __all__ = ['Evaluator', 'SPECS', 'main']
@@ -67,6 +67,7 @@ SPECS = [
               as_float(0.0)),
     *stream_specs('test_set_bag joint_states / end_effector_pose pair',
                   'Expected frame_id of end_effector_pose and of the bag poses.'),
+    EXECUTOR_SPEC,
 ]
 
 # The prequential pairs: the learner's prediction (stream 0) and the observation (stream 1).

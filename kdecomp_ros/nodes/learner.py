@@ -17,10 +17,11 @@ calibration.session.CalibrationSession: this node converts messages and wires ca
 
 import sys
 
+import threading
+
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 import numpy as np
-from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
@@ -32,6 +33,7 @@ from ..calibration.offline_phase import ArmTimeout
 from ..calibration.session import CalibrationSession
 from ..calibration.validation import check_pose, InvalidMessage, JointMap, Rejections
 from ..ros import qos
+from ..ros.awaited_service import AwaitedService
 from ..ros.commands import command_publisher
 from ..ros.conversions import stamp_ns
 from ..ros.description import DescriptionFollower
@@ -58,7 +60,11 @@ class Learner(Node):
         self.params = p = declare_parameters(self, SPECS)
         self.rejections = Rejections()
         self.session = None
-        on_set_parameters(self, SPECS, self._apply)
+        # The offline phase's service runs on a thread of its own (ros/awaited_service.py):
+        # it begins and ends the phase holding this lock, every callback here holds it too.
+        self._lock = threading.Lock()
+        self._offline_service = None
+        on_set_parameters(self, SPECS, self._locked(self._apply))
         self.description = DescriptionFollower(self, p, p['learner_type'], self._start)
 
     def _start(self, chain: CalibrationChain) -> None:
@@ -80,22 +86,37 @@ class Learner(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
                                               qos.DIAGNOSTICS)
         self.ik_pub = self.create_publisher(JointState, contract.IK_SOLUTION, qos.QUERY)
-        self.create_subscription(PoseStamped, contract.IK_GOAL, self._on_ik_goal, qos.QUERY)
+        self.create_subscription(PoseStamped, contract.IK_GOAL, self._locked(self._on_ik_goal),
+                                 qos.QUERY)
         self.joint_sub = self.create_subscription(JointState, contract.JOINT_STATES,
-                                                  self._on_joints, qos.SAMPLE_SUBSCRIPTION)
+                                                  self._locked(self._on_joints),
+                                                  qos.SAMPLE_SUBSCRIPTION)
         self.pose_sub = self.create_subscription(PoseStamped, contract.END_EFFECTOR_POSE,
-                                                 self._on_pose, qos.SAMPLE_SUBSCRIPTION)
-        serve_fk_queries(self, self.joints, self.session.fk, p['base_frame'], self.rejections)
-        # Reentrant: its pending coroutine must not hold the default (mutually exclusive)
-        # group that the samples need, and a second call is answered (refused) at once.
-        self.create_service(Trigger, contract.START_OFFLINE_PHASE, self._on_start_offline,
-                            callback_group=ReentrantCallbackGroup())
-        self.create_service(Trigger, contract.SAVE_MODEL, self._on_save)
-        self.create_timer(p['diagnostics_period'], self._publish_status)
-        self.create_timer(_TICK_PERIOD, lambda: self.session.tick(self._now()))
+                                                 self._locked(self._on_pose),
+                                                 qos.SAMPLE_SUBSCRIPTION)
+        serve_fk_queries(self, self.joints, self._locked(self.session.fk), p['base_frame'],
+                         self.rejections)
+        self._offline_service = AwaitedService(self, Trigger, contract.START_OFFLINE_PHASE,
+                                               self._on_start_offline)
+        self.create_service(Trigger, contract.SAVE_MODEL, self._locked(self._on_save))
+        self.create_timer(p['diagnostics_period'], self._locked(self._publish_status))
+        self.create_timer(_TICK_PERIOD, self._locked(lambda: self.session.tick(self._now())))
         decomp = self.session.decomp
         log.info(f'{decomp.kind} decomposition, chains of {decomp.sizes} joints, phase '
                  f'{self.session.phase}, mode {p["mode"]}')
+
+    def _locked(self, callback):
+        """Return `callback` run holding the session lock."""
+        def run(*args):
+            with self._lock:
+                return callback(*args)
+        return run
+
+    def destroy_node(self) -> None:
+        """Stop the offline phase's service thread first: it shares this node's context."""
+        if self._offline_service is not None:
+            self._offline_service.destroy()
+        super().destroy_node()
 
     def _now(self) -> int:
         return self._clock.now().nanoseconds
@@ -141,10 +162,12 @@ class Learner(Node):
         """
         Run Algorithms 1-2 in a worker thread and answer when it is done.
 
-        A coroutine: while it awaits the worker, the single-threaded executor goes on
-        delivering the samples the worker waits for, and refuses a second call at once.
+        A coroutine on the service's own thread: while it awaits the worker, the node's
+        executor goes on delivering the samples the worker waits for, and a second call
+        is refused at once.
         """
-        phase = self.session.begin_offline_phase(self._command)
+        with self._lock:
+            phase = self.session.begin_offline_phase(self._command)
         if phase is None:
             response.success, response.message = False, 'offline phase already running'
             return response
@@ -152,10 +175,12 @@ class Learner(Node):
         try:
             report = await run_in_thread(phase.run, ArmTimeout)
         except ArmTimeout as exc:
-            response.success, response.message = self.session.end_offline_phase(None, exc)
+            with self._lock:
+                response.success, response.message = self.session.end_offline_phase(None, exc)
             self.get_logger().error(response.message)
             return response
-        response.success, response.message = self.session.end_offline_phase(report)
+        with self._lock:
+            response.success, response.message = self.session.end_offline_phase(report)
         self.get_logger().info(f'offline phase done: {response.message}')
         return response
 

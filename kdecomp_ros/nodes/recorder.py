@@ -17,7 +17,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from .. import contract
 from ..recording.bag_writer import BagWriter, BagWriterError
 from ..ros.params import as_float, as_str, as_str_list, declare_parameters, ParamSpec
-from ..ros.spin import run_node
+from ..ros.spin import EXECUTOR_SPEC, run_node
 
 DEFAULT_TOPICS = [contract.JOINT_STATES, contract.END_EFFECTOR_POSE, contract.JOINT_COMMAND,
                   contract.LEARNER_PREDICTED_POSE, contract.DIAGNOSTICS]
@@ -31,6 +31,7 @@ SPECS = [
               'appeared.', as_float(0.0, low_open=True)),
     ParamSpec('flush_period', 1.0, 'Seconds between chunk flushes: the most a hard kill can '
               'lose.', as_float(0.0, low_open=True)),
+    EXECUTOR_SPEC,
 ]
 
 # Match whatever the publishers offer (reliable or best effort), like `ros2 bag record`.

@@ -32,7 +32,7 @@ from ..ros.conversions import pose_stamped, stamp_from_ns
 from ..ros.fk_query import answer_msg, parse_query
 from ..ros.params import (as_float, as_float_list, as_int, as_str, as_str_list,
                           declare_parameters, on_set_parameters, ParameterError, ParamSpec)
-from ..ros.spin import run_node
+from ..ros.spin import EXECUTOR_SPEC, run_node
 from ..ros.stream_params import link_specs
 
 __all__ = ['DelayedTracker', 'SPECS', 'SimArm', 'main']
@@ -68,6 +68,7 @@ SPECS = [
               as_float_list(), dynamic=True),
     ParamSpec('seed', 0, 'Seed of the pose noise.', as_int(0)),
     ParamSpec('base_frame', 'base', 'frame_id of end_effector_pose and fk_answer.', as_str()),
+    EXECUTOR_SPEC,
 ]
 
 

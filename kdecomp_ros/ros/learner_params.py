@@ -9,6 +9,7 @@ from .commands import OFFLINE_SPECS
 from .drain import SHEDDING_SPECS
 from .params import (as_bool, as_float, as_float_list, as_int, as_int_or_list, as_str,
                      ParamSpec)
+from .spin import EXECUTOR_SPEC
 from .stream_params import joint_specs, stream_specs
 from ..core.factory import LEARNER_TYPES
 from ..core.training import MODES
@@ -56,4 +57,5 @@ SPECS = [
               '(m) is answered as the best found and logged as unreachable.', as_float(0.0)),
     ParamSpec('diagnostics_period', 1.0, 'Period of the /diagnostics status, s.',
               as_float(0.0, low_open=True)),
+    EXECUTOR_SPEC,
 ]

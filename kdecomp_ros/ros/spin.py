@@ -1,18 +1,25 @@
 """
 The common `main()` of the nodes: init, build, spin, shut down, exit status.
 
+Nodes are spun by rclpy's EventsExecutor (the `executor` parameter; `single` selects the
+SingleThreadedExecutor): it takes and dispatches a message for ~20 us where the
+SingleThreadedExecutor, which rebuilds its wait set on every spin, takes ~110 us, and at
+a driver's 1 kHz that is a tenth of a core per node (docs/RATES.md).  Either runs one
+callback at a time; rclpy's MultiThreadedExecutor costs ~10x the CPU per message.  A
+callback that must wait for a job (the learner's offline phase) is served beside the node
+(ros/awaited_service.py): EventsExecutor 7.1.6 cannot run coroutine service callbacks.
+
 SIGINT and SIGTERM stop the node cleanly (exit status 0).  rclpy's own signal handlers are
 not installed: they shut the context down from the signal handler while the executor may be
 inside `take_message`, which then fails with `RuntimeError: Unable to convert call argument`
-(a race that made nodes exit 1 with a traceback on SIGINT).  Here a stop signal, whichever
-thread the kernel hands it to, is written by Python's C-level handler to a wakeup pipe; a
-watcher thread reading that pipe sets a flag and triggers a guard condition of the node,
-which wakes the executor even when nothing else is ready (e.g. under use_sim_time without
-/clock).  Only the main thread touches the executor: it spins one callback at a time until
-the flag is set, then shuts the executor down (running callbacks get up to `_DRAIN` s) and
-destroys the node and the context, in that order.  (Shutting the executor down from the
-watcher thread raced the spinning thread's wait set: an occasional exit 1.  And
-`spin_until_future_complete` is not used: it adds a done-callback to the future on every
+(a race that made nodes exit 1 with a traceback on SIGINT), and under EventsExecutor the
+context's shutdown calls its `wake()`, which hangs on the thread inside `spin_once`.  Here a
+stop signal sets a flag (Python runs its handler on the main thread); the main thread spins
+with a short timeout until the flag is set, so it stops within `_POLL` s even when nothing
+arrives (EventsExecutor 7.1.6 supports no guard condition to wake it), then shuts the
+executor down (running callbacks get up to `_DRAIN` s) and destroys the node and the
+context, in that order.  Only the main thread touches the executor.
+(`spin_until_future_complete` is not used: it adds a done-callback to the future on every
 callback it runs, which grows without bound in a long-running node.)
 
 NumPy's BLAS runs on one thread in a node: its work is many small products (a 1 x 125
@@ -23,27 +30,34 @@ other nodes need (a 125 x 125 solve measured 1.5-78 ms with two threads on the l
 """
 
 import faulthandler
-import os
 import signal
 import threading
 from typing import Callable, Optional, Tuple, Type, Union
 
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.logging import get_logger
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from threadpoolctl import threadpool_limits
 
+from .params import as_str, ParamSpec
 from ..errors import UserInputError
 
-__all__ = ['DUMP_SIGNAL', 'run_in_thread', 'run_node', 'STOP_SIGNALS']
+__all__ = ['DUMP_SIGNAL', 'EXECUTOR_SPEC', 'run_in_thread', 'run_node', 'STOP_SIGNALS']
 
 STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 # A node that does not stop is sent this before SIGKILL: it dumps every thread's stack to its
 # log (graph/processes.py), so that a hang at shutdown says where it hangs.
 DUMP_SIGNAL = signal.SIGUSR1
 _DRAIN = 2.0            # s: how long running callbacks may take to finish at a stop
+_POLL = 0.1             # s: how often the spinning thread looks at the stop flag
+_EXECUTORS = {'events': EventsExecutor, 'single': SingleThreadedExecutor}
+EXECUTOR_SPEC = ParamSpec('executor', 'events', 'Executor that spins the node: events '
+                          '(rclpy.experimental.EventsExecutor, ~20 us per message) or single '
+                          '(SingleThreadedExecutor, ~110 us per message).',
+                          as_str(tuple(_EXECUTORS)))
 
 
 def run_in_thread(function: Callable[[], object],
@@ -76,19 +90,14 @@ def run_node(make_node: Callable[[], object], name: str, args=None,
     unreadable bag, ...: kdecomp_ros/errors.py), or raised by a callback (a robot
     description that arrives unusable), is logged as one line and ends the process with
     status 1.  Any other exception propagates with its traceback (exit status 1 too):
-    it is a bug, and a one-line "cannot start" would hide where.  The executor is
-    single-threaded: rclpy's MultiThreadedExecutor costs ~10x the CPU per message; a node
-    that must wait inside a callback awaits in a coroutine callback instead (the learner's
-    offline phase).  `finalise(node)` runs after
-    spinning stopped, before the node is destroyed (the recorder closes its bag there).
+    it is a bug, and a one-line "cannot start" would hide where.  The node declares
+    `EXECUTOR_SPEC` (the executor that spins it).  `finalise(node)` runs after spinning
+    stopped, before the node is destroyed (the recorder closes its bag there).
     """
     faulthandler.register(DUMP_SIGNAL, all_threads=True)
     threadpool_limits(1, user_api='blas')
-    read_fd, write_fd = os.pipe()
-    os.set_blocking(write_fd, False)
-    old_wakeup = signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
-    # A Python-level handler must exist for the C handler to write the pipe; it does nothing.
-    previous = {s: signal.signal(s, lambda *_: None) for s in STOP_SIGNALS}
+    stop = threading.Event()
+    previous = {s: signal.signal(s, lambda *_: stop.set()) for s in STOP_SIGNALS}
 
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
@@ -98,20 +107,11 @@ def run_node(make_node: Callable[[], object], name: str, args=None,
         except UserInputError as exc:
             get_logger(name).error(f'cannot start: {exc}')
             return 1
-        executor = SingleThreadedExecutor()
+        executor = _EXECUTORS[node.get_parameter(EXECUTOR_SPEC.name).value]()
         executor.add_node(node)
-        stop = threading.Event()
-        wake = node.create_guard_condition(lambda: None)
-
-        def watch() -> None:
-            os.read(read_fd, 1)
-            stop.set()
-            wake.trigger()
-
-        threading.Thread(target=watch, name='stop_signals', daemon=True).start()
         try:
             while not stop.is_set():
-                executor.spin_once()
+                executor.spin_once(timeout_sec=_POLL)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         except UserInputError as exc:
@@ -127,6 +127,5 @@ def run_node(make_node: Callable[[], object], name: str, args=None,
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-        signal.set_wakeup_fd(old_wakeup)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
