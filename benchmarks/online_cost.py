@@ -7,13 +7,14 @@ encoder shift through `OnlineLearner.learn`, as the learner node calls it, in ea
 Printed per learner and mode: the CPU time per sample (mean, p50, p99, max; ms) and the
 share of it spent in the concurrent joint refits (every `refit_every` samples).  Process
 CPU time, one BLAS thread, so other jobs on a shared machine stretch it less than wall
-time.  With `--background` the refits run on a worker thread (the learner's
-`background_refit`); `--clock wall` gives the wall time a `learn` call holds its caller
-instead (what an answer on the node's thread waits), the only fair measure then.  Not a
-test.
+time.  `--refits` is where the refits run (the learner's `refits`: in_place, sliced: a
+slice per learned sample, thread: a worker thread); `--clock wall` gives the wall time a
+`learn` call holds its caller instead (what an answer on the node's thread waits), the
+only fair measure for a worker thread.  The refit share is of the refits started (the
+slices of a sliced refit are counted in the samples that run them).  Not a test.
 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/online_cost.py [--samples 1500]
-        [--background] [--clock {cpu,wall}]
+        [--refits {in_place,sliced,thread}] [--clock {cpu,wall}]
 """
 
 import argparse
@@ -34,13 +35,12 @@ GRID = {'psom': '5', 'trig': '3'}
 MODES = ('concurrent', 'n2_only')
 
 
-def measure(robot, learner: str, mode: str, samples: int, background: bool,
-            clock) -> dict:
+def measure(robot, learner: str, mode: str, samples: int, refits: str, clock) -> dict:
     """Learn `samples` trajectory samples; return the per-sample times (s) and refits'."""
     decomp = make_decomposition(learner, robot.joint_names, robot.lower, robot.upper,
                                 GRID[learner])
     fit_offline(decomp, SimulatedArm(robot))
-    state = OnlineLearner(decomp, background=background)
+    state = OnlineLearner(decomp, refits=refits)
     q, _ = motion_stream(Motion('trajectory'), robot, samples, np.random.default_rng(0))
     T = robot.with_encoder_offset(np.radians(5.0)).fk(q)
     refits = []
@@ -63,8 +63,8 @@ def main(argv=None) -> int:
     """Print one Markdown row per learner and mode."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--samples', type=int, default=1500)
-    parser.add_argument('--background', action='store_true',
-                        help='refits on a worker thread')
+    parser.add_argument('--refits', choices=tuple(online.REFITS), default='in_place',
+                        help='where the concurrent refits run')
     parser.add_argument('--clock', choices=('cpu', 'wall'), default='cpu',
                         help='process CPU time (default) or wall time per learn call')
     args = parser.parse_args(argv)
@@ -73,7 +73,7 @@ def main(argv=None) -> int:
         parser.error('--samples must be positive')
     robot = load_robot('paper5')
     what = (f'{"CPU" if args.clock == "cpu" else "wall time"} per learn call, refits '
-            f'{"on a worker thread" if args.background else "in place"}')
+            f'{args.refits}')
     print(f'## Online learning, {what}: paper5, encoders +5 deg, trajectory, '
           f'{args.samples} samples (Gauss-Newton refits up to '
           f'{online._GAUSS_NEWTON_MAX} weights)')
@@ -82,7 +82,7 @@ def main(argv=None) -> int:
     with threadpool_limits(1):
         for learner in GRID:
             for mode in MODES:
-                r = measure(robot, learner, mode, args.samples, args.background, clock)
+                r = measure(robot, learner, mode, args.samples, args.refits, clock)
                 t = r['times'] * 1e3
                 share = r['refit_s'] / max(float(np.sum(r['times'])), 1e-12)
                 print(f'| {learner} | {mode} | {t.mean():.3f} | {np.percentile(t, 50):.3f} | '

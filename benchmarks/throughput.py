@@ -186,16 +186,12 @@ def _start_target(group: ProcessGroup, target: str, executor: str, ns: str, tmp:
                             args=[str(BENCH / 'raw_probe.py'), '--executor', executor])], []
     # The load's poses are stamped at capture: the offset is given (0), not estimated, so
     # every pair is learnable from the first (calibration/timing_gate.py).
+    spun = {'executor': executor}
     params = {'model_path': str(model), 'mode': 'concurrent', 'estimate_time_offset': False,
-              **DESCRIPTION, **learner_params}
-    if executor == 'events':
-        learner = group.start('learner', params, namespace=namespace,
-                              executable=sys.executable,
-                              args=[str(BENCH / 'events_learner.py')])
-    else:
-        learner = group.start('learner', params, namespace=namespace)
-    support = [group.start('evaluator', DESCRIPTION, namespace=namespace),
-               group.start('recorder', {'output': str(tmp / f'bag_{ns or "root"}')},
+              **DESCRIPTION, **spun, **learner_params}
+    learner = group.start('learner', params, namespace=namespace)
+    support = [group.start('evaluator', {**DESCRIPTION, **spun}, namespace=namespace),
+               group.start('recorder', {'output': str(tmp / f'bag_{ns or "root"}'), **spun},
                            namespace=namespace)]
     return [learner], support
 
@@ -339,7 +335,8 @@ def main() -> int:
     parser.add_argument('--loads', default='1k,4k,8robots',
                         help=f'comma list of {", ".join(LOADS)}')
     parser.add_argument('--targets', default='raw,learner')
-    parser.add_argument('--executor', choices=('single', 'events'), default='single')
+    parser.add_argument('--executor', choices=('single', 'events'), default='events',
+                        help="the nodes' executor parameter, and the raw echo's executor")
     parser.add_argument('--seconds', type=float, default=10.0, help='measured window')
     parser.add_argument('--param', action='append', default=[], metavar='NAME=VALUE',
                         help='a learner parameter (YAML value), e.g. answer_window=0.005 or '

@@ -78,10 +78,12 @@ learner:
     # Pairs waiting to be learned, at most: when more complete at once (the learner was behind)
     # the oldest are skipped (poses_skipped).
     learn_buffer: 50
-    # Run the concurrent refits of the replay memory on a worker thread, their corrections applied
-    # when done, so that answers do not wait for one: for a machine with a core to spare (on 2
-    # shared cores it measured worse, docs/BENCHMARKS.md); false: in place, deterministic.
-    background_refit: false
+    # Where the concurrent refits of the replay memory run: sliced (on a copy, a slice of a few ms
+    # per learned pair, its correction applied when done, so that answers never wait for a whole
+    # refit), thread (on a copy in a worker thread: for a machine with a core to spare; on 2 shared
+    # cores it measured worse, docs/BENCHMARKS.md) or in_place (holds the answers for the whole
+    # refit, ~40 ms for paper5 PSOM).
+    refits: sliced
     # No end_effector_pose for this long while joint states arrive is a WARN (tracker_silent), s.
     tracker_timeout: 1.0
     # Offline phase: a target is reached when every joint stays this close to it for settle_time,

@@ -1,9 +1,10 @@
-"""Concurrent refits on a worker thread: same corrections, applied late, stale ones dropped."""
+"""Deferred concurrent refits (sliced, worker thread): same corrections, applied late."""
 
 from kdecomp_ros.core.arm import SimulatedArm
-from kdecomp_ros.core.background_refit import BackgroundRefit
+from kdecomp_ros.core.background_refit import BackgroundRefit, SlicedRefit
 from kdecomp_ros.core.factory import make_decomposition
-from kdecomp_ros.core.joint_refit import gauss_newton_refit
+from kdecomp_ros.core.joint_refit import (advance, gauss_newton_refit, gauss_newton_steps,
+                                          refit_chains, refit_chains_steps)
 from kdecomp_ros.core.online import OnlineLearner
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.training import fit_offline
@@ -25,50 +26,87 @@ def _ridge(decomp):
     return [np.full(len(c.weights.reshape(-1, 12)), 1e-3) for c in decomp.chains]
 
 
-def test_the_correction_is_the_in_place_refit_and_the_model_is_not_touched():
+def _samples(n=200, seed=0):
+    q = ROBOT.random_configurations(n, np.random.default_rng(seed))
+    return q, SHIFTED.fk(q)
+
+
+@pytest.mark.parametrize('whole, steps', [(gauss_newton_refit, gauss_newton_steps),
+                                          (refit_chains, refit_chains_steps)])
+def test_a_sliced_refit_is_the_whole_refit_in_steps_of_a_fraction_of_it(whole, steps):
+    q, T = _samples(300)
+    sliced, in_one = _trained(), _trained()
+    assert whole(in_one, q, T, [0, 1], _ridge(in_one))
+    refit = steps(sliced, q, T, [0, 1], _ridge(sliced), sliced=True)
+    count, (done, result) = 1, advance(refit)
+    while not done:
+        count, (done, result) = count + 1, advance(refit)
+    assert result is True
+    assert count > 1 if whole is refit_chains else count > 10
+    for a, b in zip(sliced.chains, in_one.chains):
+        np.testing.assert_allclose(a.weights, b.weights, rtol=0, atol=1e-9)
+    # Whole, the steps never yield: one step ends them.
+    assert advance(steps(_trained(), q, T, [0, 1], _ridge(sliced)))[0]
+
+
+@pytest.mark.parametrize('deferred', [BackgroundRefit, SlicedRefit])
+def test_the_correction_is_the_in_place_refit_and_the_model_is_not_touched(deferred):
     decomp = _trained()
-    q = ROBOT.random_configurations(200, np.random.default_rng(0))
-    T = SHIFTED.fk(q)
+    q, T = _samples()
     before = [c.weights.copy() for c in decomp.chains]
-    worker = BackgroundRefit()
-    worker.submit(decomp, [0, 1], lambda m: gauss_newton_refit(m, q, T, [0, 1], _ridge(m)),
-                  generation=1)
+    worker = deferred()
+    worker.submit(decomp, [0, 1], lambda m, sliced: gauss_newton_steps(
+        m, q, T, [0, 1], _ridge(m), sliced=sliced), generation=1)
     assert worker.busy()
+    if deferred is SlicedRefit:
+        assert worker.take(1) is None and worker.busy()      # one slice only
     corrections = worker.take(1, wait=True)
     assert not worker.busy()
-    # The worker refitted a copy: the model is as it was.
+    # The refit ran on a copy: the model is as it was.
     assert all(np.array_equal(b, c.weights) for b, c in zip(before, decomp.chains))
     assert gauss_newton_refit(decomp, q, T, [0, 1], _ridge(decomp))
     for (j, correction), b in zip(corrections, before):
-        np.testing.assert_array_equal(b + correction, decomp.chains[j].weights)
+        np.testing.assert_allclose(b + correction, decomp.chains[j].weights, rtol=0,
+                                   atol=1e-9)
 
 
-def test_a_correction_for_another_generation_is_dropped():
+def _nothing(model, sliced):
+    yield
+
+
+@pytest.mark.parametrize('deferred', [BackgroundRefit, SlicedRefit])
+def test_a_correction_for_another_generation_is_dropped(deferred):
     decomp = _trained()
-    worker = BackgroundRefit()
-    worker.submit(decomp, [1], lambda m: None, generation=1)
+    worker = deferred()
+    worker.submit(decomp, [1], _nothing, generation=1)
     assert worker.take(2, wait=True) is None
     assert not worker.busy()
     with pytest.raises(RuntimeError, match='in flight'):
-        worker.submit(decomp, [1], lambda m: None, generation=2)
-        worker.submit(decomp, [1], lambda m: None, generation=2)
+        worker.submit(decomp, [1], _nothing, generation=2)
+        worker.submit(decomp, [1], _nothing, generation=2)
 
 
-def test_background_refits_adapt_as_well_as_refits_in_place():
-    """Encoders +5 deg on a trajectory: the corrections, 25 samples late, do as well."""
+def test_deferred_refits_adapt_as_well_as_refits_in_place():
+    """Encoders +5 deg on a trajectory: the corrections, applied late, do as well."""
     q, _ = motion_stream(Motion('trajectory'), ROBOT, 2000, np.random.default_rng(7))
     T = SHIFTED.fk(q)
     q_test = ROBOT.random_configurations(300, np.random.default_rng(8))
     errors = {}
-    for background in (False, True):
+    for refits in ('in_place', 'sliced', 'thread'):
         decomp = _trained()
-        online = OnlineLearner(decomp, background=background)
+        online = OnlineLearner(decomp, refits=refits)
         for k in range(len(q)):
             online.learn(q[k], T[k], 'concurrent')
-            if k % 50 == 24:                # a refit starts at every 50th: done 25 later
+            if refits == 'thread' and k % 50 == 24:     # a refit starts at every 50th
                 online.wait_refit()
         error = decomp.predict(q_test)[:, :3, 3] - SHIFTED.fk(q_test)[:, :3, 3]
-        errors[background] = float(np.mean(np.linalg.norm(error, axis=1)))
+        errors[refits] = float(np.mean(np.linalg.norm(error, axis=1)))
     start = 0.055                           # m: the shift before adaptation
-    assert errors[False] < start / 2
-    assert errors[True] < 1.1 * errors[False], errors
+    assert errors['in_place'] < start / 2
+    assert errors['sliced'] < 1.1 * errors['in_place'], errors
+    assert errors['thread'] < 1.1 * errors['in_place'], errors
+
+
+def test_an_unknown_place_for_refits_is_refused():
+    with pytest.raises(ValueError, match='refits must be one of'):
+        OnlineLearner(_trained(), refits='elsewhere')

@@ -102,7 +102,7 @@ class CalibrationSession:
         self.throttle, self.waiting = config.shedding()
         # Built once; reset whenever the model is replaced (an offline phase), so its
         # covariance, residual history and replay memory describe the model it learns.
-        self.online = (OnlineLearner(self.decomp, background=config.background_refit)
+        self.online = (OnlineLearner(self.decomp, refits=config.refits)
                        if self._learns_online() else None)
         self.learned = 0
         self.refused = 0                        # updates the online guards refused

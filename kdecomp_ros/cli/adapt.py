@@ -49,6 +49,9 @@ def add_arguments(parser) -> None:
     for flag, unit in (('--noise-position-mm', 'mm'), ('--noise-orientation-deg', 'deg')):
         parser.add_argument(flag, type=non_negative_float, default=0.0,
                             help=f'pose noise of the online samples, {unit} per axis')
+    parser.add_argument('--refits', choices=('in_place', 'sliced'), default='in_place',
+                        help='concurrent refits: whole, in place, or a slice per sample on '
+                             'a copy (the learner node default)')
     parser.add_argument('--eval-every', type=positive_int,
                         help='test-set evaluation interval in samples (default samples/50)')
     add_experiment_options(parser)
@@ -65,7 +68,7 @@ def run(args) -> int:
         chains=args.chains, split=split, grid=args.grid, eval_every=args.eval_every,
         test_size=args.test_size, seed=args.seed, learner=args.learner, motion=motion,
         noise_position_mm=args.noise_position_mm,
-        noise_orientation_deg=args.noise_orientation_deg)
+        noise_orientation_deg=args.noise_orientation_deg, online={'refits': args.refits})
     print_result(result, args.json, TABLE_KEYS)
     if not args.json:
         print('curve (samples, mean_mm): ' + ', '.join(f'{s}:{e:.3g}' for s, e in result['curve']))

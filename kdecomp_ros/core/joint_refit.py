@@ -23,15 +23,24 @@ splits into three equal ones, which makes the step about eight times cheaper tha
 dense solve.
 """
 
-from typing import Optional, Sequence
+from typing import Any, Callable, Generator, Optional, Sequence, Tuple
 
 import numpy as np
+from scipy.linalg import cho_factor, cho_solve
 
 from .decomposition import compose, Decomposition
 from .learner import flatten_poses
 from .se3 import invert
 
-__all__ = ['gauss_newton_refit', 'refit_chains']
+__all__ = ['advance', 'gauss_newton_refit', 'gauss_newton_steps', 'refit_chains',
+           'refit_chains_steps', 'run_steps', 'Steps']
+
+# A refit cut into steps: a generator that yields between them and returns the result.
+Steps = Generator[None, None, Any]
+# Sliced refits: samples per partial sum, right-hand sides per partial solve (each a few ms
+# for paper5 PSOM, whose whole refit takes ~40 ms).
+_SLICE_ROWS = 128
+_SLICE_COLUMNS = 128
 
 
 def refit_chains(decomp: Decomposition, q: np.ndarray, T: np.ndarray, chains: Sequence[int],
@@ -46,6 +55,14 @@ def refit_chains(decomp: Decomposition, q: np.ndarray, T: np.ndarray, chains: Se
     (M,) weighs the samples (default 1 each).  Returns False, leaving the model unchanged,
     when a solution is not finite.
     """
+    return run_steps(refit_chains_steps(decomp, q, T, chains, ridge, passes, anchors, weights))
+
+
+def refit_chains_steps(decomp: Decomposition, q: np.ndarray, T: np.ndarray,
+                       chains: Sequence[int], ridge: Sequence[np.ndarray], passes: int = 1,
+                       anchors: Optional[Sequence[np.ndarray]] = None,
+                       weights: Optional[np.ndarray] = None, sliced: bool = False) -> Steps:
+    """`refit_chains` as steps (`gauss_newton_steps`); sliced: one chain's solve per step."""
     eye = np.broadcast_to(np.eye(4), (len(q), 4, 4))
     saved = [decomp.chains[j].weights.copy() for j in chains]
     if anchors is None:
@@ -63,16 +80,17 @@ def refit_chains(decomp: Decomposition, q: np.ndarray, T: np.ndarray, chains: Se
             Hw = H * rows[:, None]
             A = Hw.T @ H
             A[np.diag_indices_from(A)] += pull
-            with np.errstate(all='ignore'):
-                try:
-                    W_new = np.linalg.solve(A, Hw.T @ targets + pull[:, None] * anchor)
-                except np.linalg.LinAlgError:
-                    W_new = np.full(anchor.shape, np.nan)
+            try:
+                W_new = np.linalg.solve(A, Hw.T @ targets + pull[:, None] * anchor)
+            except np.linalg.LinAlgError:
+                W_new = np.full(anchor.shape, np.nan)
             if not np.all(np.isfinite(W_new)):
                 for k, before in zip(chains, saved):
                     decomp.chains[k].weights = before
                 return False
             chain.weights = W_new.reshape(chain.weights.shape)
+            if sliced:
+                yield
     return True
 
 
@@ -120,6 +138,23 @@ def gauss_newton_refit(decomp: Decomposition, q: np.ndarray, T: np.ndarray,
     step is halved until the cost falls (at most `halvings` times), else nothing changes;
     returns whether the model changed.
     """
+    return run_steps(gauss_newton_steps(decomp, q, T, chains, ridge, anchors, weights,
+                                        halvings))
+
+
+def gauss_newton_steps(decomp: Decomposition, q: np.ndarray, T: np.ndarray,
+                       chains: Sequence[int], ridge: Sequence[np.ndarray],
+                       anchors: Optional[Sequence[np.ndarray]] = None,
+                       weights: Optional[np.ndarray] = None, halvings: int = 4,
+                       sliced: bool = False) -> Steps:
+    """
+    `gauss_newton_refit` as steps: a generator whose value (StopIteration) is its result.
+
+    `sliced` cuts the work into slices of a few ms each (sums over `_SLICE_ROWS` samples,
+    solves by Cholesky over `_SLICE_COLUMNS` right-hand sides), for a caller that runs one
+    slice per learned sample; the solution is the same up to rounding.  Whole (False),
+    it yields never and computes exactly what the refit always did.
+    """
     rows = np.ones(len(q)) if weights is None else np.asarray(weights, dtype=float)
     predicted, maps, bases = _chain_jacobians(decomp, q, chains)
     residual = flatten_poses(T) - flatten_poses(predicted)
@@ -133,32 +168,57 @@ def gauss_newton_refit(decomp: Decomposition, q: np.ndarray, T: np.ndarray,
     # The pull towards the anchors enters the gradient at the current weights.
     offset = [saved[k].reshape(-1, 12) - anchors[k] for k in range(len(chains))]
     g -= np.concatenate([(ridge[k][:, None] * offset[k]).ravel() for k in range(len(chains))])
-    with np.errstate(all='ignore'):
-        try:
-            step = _newton_step(maps, bases, rows, ridge, g, first_is_base=chains[0] == 0)
-        except np.linalg.LinAlgError:
-            return False
+    if sliced:
+        yield
+    try:
+        step = yield from _newton_step(maps, bases, rows, ridge, g, chains[0] == 0, sliced)
+    except np.linalg.LinAlgError:
+        return False
     if not np.all(np.isfinite(step)):
         return False
     start = float(np.sum(rows * np.sum(residual ** 2, axis=1))) + sum(
         float(np.sum(ridge[k][:, None] * offset[k] ** 2)) for k in range(len(chains)))
     scale = 1.0
     for _ in range(halvings + 1):
+        if sliced:
+            yield
         penalty = 0.0
         for k, j in enumerate(chains):
             delta = scale * step[offsets[k]:offsets[k + 1]].reshape(-1, 12)
             penalty += float(np.sum(ridge[k][:, None] * (offset[k] + delta) ** 2))
             decomp.chains[j].weights = (saved[k].reshape(-1, 12) + delta).reshape(
                 saved[k].shape)
-        with np.errstate(all='ignore'):
-            r = flatten_poses(T) - flatten_poses(compose(_raw_outputs(decomp, q)))
-            cost = float(np.sum(rows * np.sum(r ** 2, axis=1))) + penalty
+        r = flatten_poses(T) - flatten_poses(compose(_raw_outputs(decomp, q)))
+        cost = float(np.sum(rows * np.sum(r ** 2, axis=1))) + penalty
         if np.isfinite(cost) and cost < start:
             return True
         scale /= 2.0
     for j, W in zip(chains, saved):
         decomp.chains[j].weights = W
     return False
+
+
+def advance(steps: Steps) -> Tuple[bool, Any]:
+    """
+    Run one step of `steps`; return (True, its result) when it has ended, else (False, None).
+
+    The steps overflow silently: a refit's result is checked for finiteness, and a
+    non-finite one leaves the model as it was.
+    """
+    with np.errstate(all='ignore'):
+        try:
+            next(steps)
+        except StopIteration as end:
+            return True, end.value
+    return False, None
+
+
+def run_steps(steps: Steps) -> Any:
+    """Run `steps` to the end; return their result."""
+    while True:
+        done, result = advance(steps)
+        if done:
+            return result
 
 
 def _normal_block(La: np.ndarray, Ha: np.ndarray, Lb: np.ndarray, Hb: np.ndarray,
@@ -170,8 +230,40 @@ def _normal_block(La: np.ndarray, Ha: np.ndarray, Lb: np.ndarray, Hb: np.ndarray
     return block.transpose(0, 2, 1, 3).reshape(12 * Ha.shape[1], 12 * Hb.shape[1])
 
 
+def _summed(term: Callable[[slice], np.ndarray], n: int, sliced: bool,
+            per_step: int = _SLICE_ROWS) -> Steps:
+    """Return the sum over slices s of term(s), `per_step` rows a step when `sliced`."""
+    size = per_step if sliced else max(n, 1)
+    total = None
+    for lo in range(0, n, size):
+        part = term(slice(lo, lo + size))
+        total = part if total is None else total + part
+        if sliced:
+            yield
+    return total
+
+
+def _solved(M: np.ndarray, V: np.ndarray, sliced: bool) -> Steps:
+    """
+    Return M^-1 V; when `sliced`, Cholesky first, then a slice of V's columns per step.
+
+    Whole, numpy's solver: it releases the GIL, so a refit on a worker thread
+    (core.background_refit) does not stall the learner's thread.  Raises LinAlgError when
+    M is singular (sliced: not positive definite).
+    """
+    if not sliced:
+        return np.linalg.solve(M, V)
+    factor = cho_factor(M)
+    yield
+    X = np.empty(V.shape)
+    for lo in range(0, V.shape[1], _SLICE_COLUMNS):
+        X[:, lo:lo + _SLICE_COLUMNS] = cho_solve(factor, V[:, lo:lo + _SLICE_COLUMNS])
+        yield
+    return X
+
+
 def _newton_step(maps, bases, rows: np.ndarray, ridge: Sequence[np.ndarray], g: np.ndarray,
-                 first_is_base: bool) -> np.ndarray:
+                 first_is_base: bool, sliced: bool) -> Steps:
     """
     Solve (J^T W J + ridge) x = g for the learning chains' weights, the first one eliminated.
 
@@ -181,44 +273,57 @@ def _newton_step(maps, bases, rows: np.ndarray, ridge: Sequence[np.ndarray], g: 
     is I_3 kron A with A (4p, 4p) = sum_i w_i (h h^T) kron (S S^T), S the product after it,
     so it is solved three times at a ninth of the size (paper5 PSOM: 500 instead of 1500
     unknowns), where a dense solve of all the chains' 12 sum p_j unknowns dominated the
-    learner's CPU.  numpy's solver, not scipy's Cholesky: it releases the GIL, so a refit
-    on a worker thread (core.background_refit) does not stall the learner's thread.
-    Raises LinAlgError when a system is singular.
+    learner's CPU.  Raises LinAlgError when a system is singular.
     """
     L0, H0 = maps[0], bases[0]
     p0 = H0.shape[1]
     pull0 = ridge[0]
+    n = len(rows)
     if first_is_base:
         # S[i, c', c] = dT[r, c] / dY[r, c'] for every row r (here r = 0).
         S = L0[:, :4, :4].transpose(0, 2, 1)
         SS = S @ S.transpose(0, 2, 1)
-        # sum_i w_i h_a SS_cd h_b as one matrix product over the samples.
-        Hw_SS = (H0 * rows[:, None])[:, :, None] * SS.reshape(len(rows), 1, 16)
-        A = (Hw_SS.reshape(len(rows), 16 * p0).T @ H0).reshape(p0, 4, 4, p0)
+
+        def base_block(s: slice) -> np.ndarray:
+            # sum_i w_i h_a SS_cd h_b as one matrix product over the samples.
+            Hw_SS = (H0[s] * rows[s, None])[:, :, None] * SS[s].reshape(-1, 1, 16)
+            return Hw_SS.reshape(-1, 16 * p0).T @ H0[s]
+        A = (yield from _summed(base_block, n, sliced)).reshape(p0, 4, 4, p0)
         A = A.transpose(0, 1, 3, 2).reshape(4 * p0, 4 * p0)
         A[np.diag_indices_from(A)] += np.repeat(pull0, 4)
 
-        def solve_first(V: np.ndarray) -> np.ndarray:
+        def solve_first(V: np.ndarray) -> Steps:
             # (p0, 3, 4, m) -> A's (p0, 4) layout, the three rows side by side.
             m = V.shape[1]
             V = V.reshape(p0, 3, 4, m).transpose(0, 2, 1, 3).reshape(4 * p0, 3 * m)
-            X = np.linalg.solve(A, V)
+            X = yield from _solved(A, V, sliced)
             return X.reshape(p0, 4, 3, m).transpose(0, 2, 1, 3).reshape(12 * p0, m)
     else:
-        G00 = _normal_block(L0, H0, L0, H0, rows)
+        G00 = yield from _summed(lambda s: _normal_block(L0[s], H0[s], L0[s], H0[s], rows[s]),
+                                 n, sliced)
         G00[np.diag_indices_from(G00)] += np.repeat(pull0, 12)
 
-        def solve_first(V: np.ndarray) -> np.ndarray:
-            return np.linalg.solve(G00, V)
+        def solve_first(V: np.ndarray) -> Steps:
+            return (yield from _solved(G00, V, sliced))
     g0, g1 = g[:12 * p0, None], g[12 * p0:, None]
     if not len(g1):
-        return solve_first(g0)[:, 0]
-    G01 = np.concatenate([_normal_block(L0, H0, L, H, rows)
-                          for L, H in zip(maps[1:], bases[1:])], axis=1)
-    G11 = np.block([[_normal_block(La, Ha, Lb, Hb, rows) for Lb, Hb in zip(maps[1:], bases[1:])]
-                    for La, Ha in zip(maps[1:], bases[1:])])
+        return (yield from solve_first(g0))[:, 0]
+
+    def block(La, Ha, Lb, Hb) -> Steps:
+        return (yield from _summed(lambda s: _normal_block(La[s], Ha[s], Lb[s], Hb[s],
+                                                           rows[s]), n, sliced))
+    others = list(zip(maps[1:], bases[1:]))
+    G01 = []
+    G11 = [[] for _ in others]
+    for a, (La, Ha) in enumerate(others):
+        G01.append((yield from block(L0, H0, La, Ha)))
+        for Lb, Hb in others:
+            G11[a].append((yield from block(La, Ha, Lb, Hb)))
+    G01, G11 = np.concatenate(G01, axis=1), np.block(G11)
     G11[np.diag_indices_from(G11)] += np.concatenate([np.repeat(r, 12) for r in ridge[1:]])
-    first = solve_first(np.concatenate([G01, g0], axis=1))     # one factorisation
+    first = yield from solve_first(np.concatenate([G01, g0], axis=1))   # one factorisation
     Z, x0 = first[:, :-1], first[:, -1:]
-    x1 = np.linalg.solve(G11 - G01.T @ Z, g1 - Z.T @ g0)
+    schur = G11 - (yield from _summed(lambda s: G01[s].T @ Z[s], len(Z), sliced,
+                                      4 * _SLICE_ROWS))
+    x1 = yield from _solved(schur, g1 - Z.T @ g0, sliced)
     return np.concatenate([x0 - Z @ x1, x1])[:, 0]

@@ -76,15 +76,20 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
-from .background_refit import BackgroundRefit
+from .background_refit import BackgroundRefit, SlicedRefit
 from .decomposition import compose, Decomposition
-from .joint_refit import gauss_newton_refit, refit_chains
+from .joint_refit import gauss_newton_steps, refit_chains_steps, run_steps
 from .learner import flatten_poses
 from .replay import ReplayMemory
 from .se3 import invert
 from .training import chain_targets, default_rates, learning_chains
 
-__all__ = ['OnlineLearner']
+__all__ = ['OnlineLearner', 'REFITS']
+
+# Where the concurrent refits run: in place (deterministic, holds the caller ~40 ms for
+# paper5 PSOM), a slice of a few ms per learned sample on a copy (deterministic too), or
+# whole on a worker thread (core.background_refit).
+REFITS = {'in_place': None, 'sliced': SlicedRefit, 'thread': BackgroundRefit}
 
 # Above this many weights per chain the O(p^2) Kalman step is too slow for a 1 kHz stream
 # (the single 5^5 PSOM has 3125): such a chain learns by replayed Algorithm 3 instead.
@@ -128,9 +133,9 @@ class OnlineLearner:
     `refit_samples` (memory samples a refit uses at most: bounds its cost),
     `shift_ridge` (factor on refit_ridge right after a persistent shift, doubled at every
     move of the anchor until back to 1), `probation` (samples after a shift over which
-    the model before it may be restored, 0: never), `background` (refits on a worker
-    thread, their corrections applied when done, core.background_refit: for a live
-    stream; False: in place, deterministic).
+    the model before it may be restored, 0: never), `refits` (where the concurrent
+    refits run, `REFITS`: in_place; sliced, a slice per learned sample, or thread, their
+    corrections applied when done, core.background_refit: for a live stream).
     """
 
     def __init__(self, decomp: Decomposition, prior_std: float = 0.1,
@@ -140,7 +145,7 @@ class OnlineLearner:
                  replay_bins: int = 12, replay_age: int = 6000, stamp_periods: float = 1.0,
                  refit_every: int = 50, refit_ridge: float = 4.0, refit_samples: int = 500,
                  shift_ridge: float = 0.0025, probation: int = 400,
-                 background: bool = False):
+                 refits: str = 'in_place'):
         for name, value in (('prior_std', prior_std), ('noise_std', noise_std),
                             ('memory', memory)):
             if not (np.isfinite(value) and value > 0.0):
@@ -184,8 +189,10 @@ class OnlineLearner:
         if int(probation) < 0:
             raise ValueError(f'probation must be >= 0, got {probation}')
         self.probation = int(probation)
-        self._background = BackgroundRefit() if background else None
-        # Bumped by every reset and shift: a background refit of an older model is dropped.
+        if refits not in REFITS:
+            raise ValueError(f'refits must be one of {", ".join(REFITS)}, got {refits!r}')
+        self._deferred = REFITS[refits]() if REFITS[refits] else None
+        # Bumped by every reset and shift: a deferred refit of an older model is dropped.
         self._generation = 0
         self.counters: Dict[str, int] = {}
         self.reset(decomp)
@@ -338,7 +345,7 @@ class OnlineLearner:
         self._put_weights(state['weights'])
         for name in _SHIFT_STATE:
             setattr(self, name, state[name])
-        self._generation += 1            # a background refit of the dropped model is void
+        self._generation += 1            # a deferred refit of the dropped model is void
         self._suspicious = 0
         self._last = None
         self.counters['shifts_reverted'] += 1
@@ -434,7 +441,7 @@ class OnlineLearner:
                 self._fix_gauge()
             self._anchor = [self._weights(j).copy() for j in range(decomp.d)]
             self._since_anchor = 0
-        self._apply_background_refit()
+        self._apply_deferred_refit()
         saved = [self._weights(j).copy() for j in chains]
         if self._weight_level is None:
             self._weight_level = weight
@@ -500,21 +507,22 @@ class OnlineLearner:
         ridge = [trust * self.prior_std ** 2 / self._prior[self._blocks[j]] for j in chains]
         anchors = [self._anchor[j].copy() for j in chains]
         rows = weights / np.mean(weights)
-        method = (gauss_newton_refit if sum(12 * len(r) for r in ridge) <= _GAUSS_NEWTON_MAX
-                  else refit_chains)
+        method = (gauss_newton_steps if sum(12 * len(r) for r in ridge) <= _GAUSS_NEWTON_MAX
+                  else refit_chains_steps)
 
-        def refit(model: Decomposition) -> None:
-            method(model, q, T, chains, ridge, anchors=anchors, weights=rows)
-        if self._background is None:
-            refit(self.decomp)
-        elif not self._background.busy():     # else this one is skipped: one in flight
-            self._background.submit(self.decomp, chains, refit, self._generation)
+        def refit(model: Decomposition, sliced: bool):
+            return method(model, q, T, chains, ridge, anchors=anchors, weights=rows,
+                          sliced=sliced)
+        if self._deferred is None:
+            run_steps(refit(self.decomp, False))
+        elif not self._deferred.busy():     # else this one is skipped: one in flight
+            self._deferred.submit(self.decomp, chains, refit, self._generation)
 
-    def _apply_background_refit(self, wait: bool = False) -> None:
-        """Add a finished background refit's corrections to the weights as they are now."""
-        if self._background is None:
+    def _apply_deferred_refit(self, wait: bool = False) -> None:
+        """Run a deferred refit on; add its corrections to the weights as they are now."""
+        if self._deferred is None:
             return
-        corrections = self._background.take(self._generation, wait)
+        corrections = self._deferred.take(self._generation, wait)
         if corrections is None:
             return
         updated = [(j, self._weights(j) + c.reshape(-1, 12)) for j, c in corrections]
@@ -523,8 +531,8 @@ class OnlineLearner:
                 self._set_weights(j, W)
 
     def wait_refit(self) -> None:
-        """Wait for a background refit in flight and apply it."""
-        self._apply_background_refit(wait=True)
+        """Finish a deferred refit in flight and apply it."""
+        self._apply_deferred_refit(wait=True)
 
     def _fix_gauge(self) -> None:
         """Move C = N_j(reference) of each identity-at-reference chain into its neighbour."""

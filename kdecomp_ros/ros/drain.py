@@ -13,12 +13,13 @@ from typing import List
 
 from rclpy.subscription import Subscription
 
-from .params import as_bool, as_float, as_int, ParamSpec
+from .params import as_float, as_int, as_str, ParamSpec
+from ..core.online import REFITS
 
 __all__ = ['drain', 'SHEDDING_SPECS']
 
 # The learner's knobs of what it does with a drained batch (calibration/shedding.py), and
-# of keeping the thread that answers free of refits (core/background_refit.py).
+# of keeping the thread that answers free of long refits (core/background_refit.py).
 SHEDDING_SPECS = [
     ParamSpec('predicted_pose_rate_hz', 0.0, 'Most predicted_pose answers per second (0: '
               'every joint state; the newest of those that arrived together when behind).',
@@ -30,11 +31,12 @@ SHEDDING_SPECS = [
     ParamSpec('learn_buffer', 50, 'Pairs waiting to be learned, at most: when more complete '
               'at once (the learner was behind) the oldest are skipped (poses_skipped).',
               as_int(1)),
-    ParamSpec('background_refit', False, 'Run the concurrent refits of the replay memory '
-              'on a worker thread, their corrections applied when done, so that answers do '
-              'not wait for one: for a machine with a core to spare (on 2 shared cores it '
-              'measured worse, docs/BENCHMARKS.md); false: in place, deterministic.',
-              as_bool),
+    ParamSpec('refits', 'sliced', 'Where the concurrent refits of the replay memory run: '
+              'sliced (on a copy, a slice of a few ms per learned pair, its correction '
+              'applied when done, so that answers never wait for a whole refit), thread (on '
+              'a copy in a worker thread: for a machine with a core to spare; on 2 shared '
+              'cores it measured worse, docs/BENCHMARKS.md) or in_place (holds the answers '
+              'for the whole refit, ~40 ms for paper5 PSOM).', as_str(tuple(REFITS))),
 ]
 
 
