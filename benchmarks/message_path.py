@@ -172,6 +172,9 @@ class Bench:
         node = Learner(parameter_overrides=[
             Parameter('model_path', value=str(self.model)),
             Parameter('mode', value='concurrent'),
+            # The stream's poses are stamped at capture: the offset is given (0), as in
+            # throughput.py, so that every pair is learned from the first.
+            Parameter('estimate_time_offset', value=False),
             Parameter('robot_description', value=self.robot.description)])
         deadline = time.monotonic() + 10.0
         while node.predicted_pub.get_subscription_count() == 0:

@@ -1,7 +1,7 @@
-"""Deferred concurrent refits (sliced, worker thread): same corrections, applied late."""
+"""Deferred concurrent refits (sliced, worker process): same corrections, applied late."""
 
 from kdecomp_ros.core.arm import SimulatedArm
-from kdecomp_ros.core.background_refit import BackgroundRefit, SlicedRefit
+from kdecomp_ros.core.background_refit import ProcessRefit, RefitJob, SlicedRefit
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.joint_refit import (advance, gauss_newton_refit, gauss_newton_steps,
                                           refit_chains, refit_chains_steps)
@@ -31,6 +31,11 @@ def _samples(n=200, seed=0):
     return q, SHIFTED.fk(q)
 
 
+def _job(decomp, q, T, method=gauss_newton_steps):
+    anchors = tuple(c.weights.reshape(-1, 12).copy() for c in decomp.chains)
+    return RefitJob(method, q, T, (0, 1), tuple(_ridge(decomp)), anchors, np.ones(len(q)))
+
+
 @pytest.mark.parametrize('whole, steps', [(gauss_newton_refit, gauss_newton_steps),
                                           (refit_chains, refit_chains_steps)])
 def test_a_sliced_refit_is_the_whole_refit_in_steps_of_a_fraction_of_it(whole, steps):
@@ -49,19 +54,21 @@ def test_a_sliced_refit_is_the_whole_refit_in_steps_of_a_fraction_of_it(whole, s
     assert advance(steps(_trained(), q, T, [0, 1], _ridge(sliced)))[0]
 
 
-@pytest.mark.parametrize('deferred', [BackgroundRefit, SlicedRefit])
+@pytest.mark.parametrize('deferred', [ProcessRefit, SlicedRefit])
 def test_the_correction_is_the_in_place_refit_and_the_model_is_not_touched(deferred):
     decomp = _trained()
     q, T = _samples()
     before = [c.weights.copy() for c in decomp.chains]
     worker = deferred()
-    worker.submit(decomp, [0, 1], lambda m, sliced: gauss_newton_steps(
-        m, q, T, [0, 1], _ridge(m), sliced=sliced), generation=1)
-    assert worker.busy()
-    if deferred is SlicedRefit:
-        assert worker.take(1) is None and worker.busy()      # one slice only
-    corrections = worker.take(1, wait=True)
-    assert not worker.busy()
+    try:
+        worker.submit(decomp, _job(decomp, q, T), generation=1)
+        assert worker.busy()
+        if deferred is SlicedRefit:
+            assert worker.take(1) is None and worker.busy()      # one slice only
+        corrections = worker.take(1, wait=True)
+        assert not worker.busy()
+    finally:
+        worker.close()
     # The refit ran on a copy: the model is as it was.
     assert all(np.array_equal(b, c.weights) for b, c in zip(before, decomp.chains))
     assert gauss_newton_refit(decomp, q, T, [0, 1], _ridge(decomp))
@@ -70,20 +77,32 @@ def test_the_correction_is_the_in_place_refit_and_the_model_is_not_touched(defer
                                    atol=1e-9)
 
 
-def _nothing(model, sliced):
-    yield
-
-
-@pytest.mark.parametrize('deferred', [BackgroundRefit, SlicedRefit])
+@pytest.mark.parametrize('deferred', [ProcessRefit, SlicedRefit])
 def test_a_correction_for_another_generation_is_dropped(deferred):
     decomp = _trained()
+    q, T = _samples(50)
     worker = deferred()
-    worker.submit(decomp, [1], _nothing, generation=1)
-    assert worker.take(2, wait=True) is None
-    assert not worker.busy()
-    with pytest.raises(RuntimeError, match='in flight'):
-        worker.submit(decomp, [1], _nothing, generation=2)
-        worker.submit(decomp, [1], _nothing, generation=2)
+    try:
+        worker.submit(decomp, _job(decomp, q, T), generation=1)
+        with pytest.raises(RuntimeError, match='in flight'):
+            worker.submit(decomp, _job(decomp, q, T), generation=2)
+        assert worker.take(2, wait=True) is None
+        assert not worker.busy()
+    finally:
+        worker.close()
+
+
+def test_an_error_in_the_worker_process_is_raised_in_the_learner():
+    decomp = _trained()
+    q, T = _samples(50)
+    worker = ProcessRefit()
+    try:
+        worker.submit(decomp, _job(decomp, q, T[:10]), generation=1)    # shapes disagree
+        with pytest.raises(ValueError):
+            worker.take(1, wait=True)
+        assert not worker.busy()
+    finally:
+        worker.close()
 
 
 def test_deferred_refits_adapt_as_well_as_refits_in_place():
@@ -92,19 +111,22 @@ def test_deferred_refits_adapt_as_well_as_refits_in_place():
     T = SHIFTED.fk(q)
     q_test = ROBOT.random_configurations(300, np.random.default_rng(8))
     errors = {}
-    for refits in ('in_place', 'sliced', 'thread'):
+    for refits in ('in_place', 'sliced', 'process'):
         decomp = _trained()
         online = OnlineLearner(decomp, refits=refits)
-        for k in range(len(q)):
-            online.learn(q[k], T[k], 'concurrent')
-            if refits == 'thread' and k % 50 == 24:     # a refit starts at every 50th
-                online.wait_refit()
+        try:
+            for k in range(len(q)):
+                online.learn(q[k], T[k], 'concurrent')
+                if refits == 'process' and k % 50 == 24:     # a refit starts every 50th
+                    online.wait_refit()
+        finally:
+            online.close()
         error = decomp.predict(q_test)[:, :3, 3] - SHIFTED.fk(q_test)[:, :3, 3]
         errors[refits] = float(np.mean(np.linalg.norm(error, axis=1)))
     start = 0.055                           # m: the shift before adaptation
     assert errors['in_place'] < start / 2
     assert errors['sliced'] < 1.1 * errors['in_place'], errors
-    assert errors['thread'] < 1.1 * errors['in_place'], errors
+    assert errors['process'] < 1.1 * errors['in_place'], errors
 
 
 def test_an_unknown_place_for_refits_is_refused():

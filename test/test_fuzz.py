@@ -13,6 +13,7 @@ model is still finite and the evaluator's test-set error did not move.
 import io
 import math
 import pickle
+import struct
 import time
 import zipfile
 
@@ -33,11 +34,13 @@ from kdecomp_ros.graph.processes import allocate_domain_id, ProcessGroup
 from kdecomp_ros.ros import qos
 from kdecomp_ros.ros.conversions import stamp_from_ns
 from kdecomp_ros.ros.diagnostics import values_of as status_values
+from kdecomp_ros.ros.fk_cdr import FkCdr
 from kdecomp_ros.ros.fk_query import parse_query
 from kdecomp_ros.ros.params import (as_float, as_float_list, as_int, as_int_or_list, as_str,
                                     as_str_list)
 import numpy as np
 import pytest
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -198,6 +201,37 @@ def test_fk_query_is_parsed_or_refused(joint_names, points):
         assert exc.reason
         return
     assert q.shape == (len(points), 5) and np.all(np.isfinite(q))
+
+
+FK_CDR = FkCdr('base')
+
+
+@FUZZ
+@given(st.lists(names, max_size=6),
+       st.lists(st.lists(floats, max_size=6), max_size=5),
+       st.booleans(), st.integers(0, 400))
+def test_fk_query_bytes_are_read_as_the_message_says_or_left_to_it(joint_names, points,
+                                                                   moving, cut):
+    # The CDR reader gives the message's own names and positions, or None (the message
+    # path then reads it); bytes cut short raise only what the learner's callback catches.
+    msg = JointTrajectory(joint_names=joint_names, points=[JointTrajectoryPoint(
+        positions=p, velocities=[1.0] * len(p) if moving else []) for p in points])
+    msg.header.stamp.sec, msg.header.frame_id = 12, 'world'
+    data = serialize_message(msg)
+    parsed = FK_CDR.parse(data)
+    if parsed is not None:
+        stamp, read_names, positions = parsed
+        assert stamp == (12, 0) and read_names == joint_names
+        assert not (moving and any(points))          # velocities: the message path's
+        assert positions.shape == (len(points), len(joint_names))
+        np.testing.assert_array_equal(positions, np.array(points, dtype=float).reshape(
+            len(points), len(joint_names)))
+    try:
+        cut_short = FK_CDR.parse(data[:cut])
+    except (struct.error, UnicodeDecodeError):
+        return
+    if cut_short is not None:
+        assert cut_short[2].shape[1] == len(cut_short[1])
 
 
 values = st.recursive(

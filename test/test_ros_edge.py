@@ -3,20 +3,22 @@
 import math
 from pathlib import Path
 
-from geometry_msgs.msg import PoseStamped
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseArray, PoseStamped
 from kdecomp_ros.calibration.stamp_sync import StampSync
 from kdecomp_ros.calibration.validation import check_pose, InvalidMessage, JointMap
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.nodes import evaluator, learner, sim_arm
 from kdecomp_ros.ros.conversions import (matrices_from_poses, pose_msgs_from_matrices,
                                          pose_stamped, stamp_from_ns, stamp_ns)
+from kdecomp_ros.ros.fk_cdr import FkCdr
 from kdecomp_ros.ros.fk_query import answer_msg, answer_topic, parse_query, query_msg
 from kdecomp_ros.ros.params import as_float, as_float_list, as_int_or_list, as_str_list
 from kdecomp_ros.ros.pose_cdr import PoseStampedCdr
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from rclpy.serialization import deserialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 import yaml
 
@@ -183,6 +185,38 @@ def test_pose_cdr_is_what_rclpy_deserialises(frame):
                                p.orientation.y, p.orientation.z, p.orientation.w])
                      for p in (msg.pose, reference))
         np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize('frame', ['base', '', 'b', 'world_frame_0', 'bäse'])
+def test_fk_query_bytes_read_and_answered_as_the_messages(frame):
+    # A test set as the evaluator sends it, names in the driver's order with a gripper.
+    cdr = FkCdr(frame)
+    assert cdr.verified
+    q = ROBOT.random_configurations(1000, np.random.default_rng(3))
+    names = ['finger'] + ROBOT.joint_names[::-1]
+    rows = np.concatenate([np.zeros((len(q), 1)), q[:, ::-1]], axis=1)
+    query = query_msg(names, rows, Time(sec=1_700_000_123, nanosec=987_654_321))
+    stamp, read_names, positions = cdr.parse(serialize_message(query))
+    joints = JointMap(ROBOT.joint_names)
+    assert stamp == (1_700_000_123, 987_654_321) and read_names == names
+    np.testing.assert_array_equal(joints.rows(read_names, positions),
+                                  parse_query(query, joints))
+    T = ROBOT.fk(q)
+    fast = deserialize_message(cdr.answer(stamp, T), PoseArray)
+    slow = answer_msg(query, T, frame)
+    assert fast.header == slow.header and fast.poses == slow.poses
+
+
+def test_joint_map_rows_refuses_what_positions_refuses():
+    joints = JointMap(['a', 'b'])
+    np.testing.assert_array_equal(joints.rows(['b', 'x', 'a'], [[1.0, 9.0, 2.0]]), [[2.0, 1.0]])
+    for names, values, reason in [(['a', 'b'], [[1.0, math.nan]], 'non_finite'),
+                                  (['a', 'b'], [[1.0]], 'length_mismatch'),
+                                  (['x'], [[1.0]], 'no_known_names'),
+                                  (['a'], [[1.0]], 'missing_names')]:
+        with pytest.raises(InvalidMessage) as refused:
+            joints.rows(names, values)
+        assert refused.value.reason == reason
 
 
 def test_pose_cdr_unverified_builds_the_message():

@@ -61,15 +61,41 @@ class JointMap:
         if len(values) != len(names):
             raise InvalidMessage('length_mismatch',
                                  f'{len(names)} names but {len(values)} positions')
-        if names != self._seen:
-            self._take = self._mapping(names)
-            self._seen = names
-        if self._take is None:
+        take = self._take_for(names)
+        if take is None:
             return None
-        q = np.asarray(values, dtype=float)[self._take]
+        q = np.asarray(values, dtype=float)[take]
         if not np.isfinite(q).all():
             raise InvalidMessage('non_finite', f'non-finite joint positions {q.tolist()}')
         return q
+
+    def rows(self, names: Sequence[str], values: np.ndarray) -> np.ndarray:
+        """
+        As `positions` for many configurations at once: values (N, len(names)) -> (N, n).
+
+        A row with a non-finite joint refuses the whole message (`non_finite`).
+        """
+        names = list(names)
+        values = np.asarray(values, dtype=float)
+        if values.ndim != 2 or values.shape[1] != len(names):
+            raise InvalidMessage('length_mismatch', f'{len(names)} names but positions of '
+                                 f'shape {values.shape}')
+        take = self._take_for(names)
+        if take is None:
+            raise InvalidMessage('no_known_names', f'none of the joints {self.names} in '
+                                 f'{names}')
+        q = values[:, take]
+        if not np.isfinite(q).all():
+            bad = q[~np.isfinite(q).all(axis=1)][0]
+            raise InvalidMessage('non_finite', f'non-finite joint positions {bad.tolist()}')
+        return q
+
+    def _take_for(self, names: list) -> Optional[np.ndarray]:
+        """Return the mapping of `names` (kept while they repeat), or refuse them."""
+        if names != self._seen:
+            self._take = self._mapping(names)
+            self._seen = names
+        return self._take
 
     def _mapping(self, names: list) -> Optional[np.ndarray]:
         """Return where the node's joints are in `names` (None: none of them), or refuse."""

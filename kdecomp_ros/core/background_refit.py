@@ -3,35 +3,67 @@ Concurrent refits done beside learning, so that a live learner never waits for o
 
 The learner node answers joint states on the thread that learns, and a joint refit of the
 replay memory (core.online, ~40 ms for paper5 PSOM) held every answer behind it.  Here the
-refit runs on a copy of the model while learning goes on: `SlicedRefit` runs one slice of
-it (a few ms, core.joint_refit's steps) per learned sample, on the learner's thread;
-`BackgroundRefit` runs it whole on a worker thread (numpy's BLAS products and solves
-release the GIL).  When it is done, its correction (the copy's weights after the refit
-minus before) is added to the weights as they are by then: the replayed steps made
-meanwhile are kept, and the correction is the same one the refit would have made in
-place, some samples later.  A correction for a model that was reset or shifted meanwhile
-(another `generation`) is dropped.  The slices make the same corrections whatever the
-timing; the worker's arrive when the machine lets it finish.
+refit runs on a copy of the model while learning goes on:
+
+* `SlicedRefit` runs one slice of it (a few ms: core.joint_refit's steps) per learned
+  sample, on the learner's thread.  Deterministic: the same samples give the same model.
+* `ProcessRefit` runs it whole in a worker process at the lowest CPU priority (Linux's
+  SCHED_IDLE; nice 19 elsewhere), so that it takes only the CPU that answering and learning
+  leave: on a busy machine refits come later (and, one in flight at a time, less often),
+  while answers never wait for them.  A process, not a thread: a worker thread holds the
+  interpreter lock between numpy calls, so the learner's thread waited for it (measured
+  worse than in place on 2 cores, docs/BENCHMARKS.md), and a low-priority thread holding
+  that lock would stall it for as long as the scheduler left the thread waiting.
+
+When a refit is done, its correction (the copy's weights after the refit minus before) is
+added to the weights as they are by then: the replayed steps made meanwhile are kept, and
+the correction is the one the refit would have made in place, some samples later.  A
+correction for a model that was reset or shifted meanwhile (another `generation`) is
+dropped.
 """
 
-from concurrent.futures import Future, ThreadPoolExecutor
 import copy
-from typing import Callable, List, Optional, Sequence, Tuple
+from dataclasses import dataclass
+import multiprocessing
+import os
+import pickle
+import threading
+from typing import Callable, List, Optional, Tuple
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from .decomposition import Decomposition
 from .joint_refit import advance, run_steps, Steps
 
-__all__ = ['BackgroundRefit', 'SlicedRefit']
+__all__ = ['Corrections', 'ProcessRefit', 'RefitJob', 'SlicedRefit']
 
-# A refit: its steps on a model (core.joint_refit), sliced or whole as the runner asks.
-Refit = Callable[[Decomposition, bool], Steps]
+# (chain, correction of its weights) for each learning chain of a finished refit.
+Corrections = List[Tuple[int, np.ndarray]]
 
 
-def _corrections(model: Decomposition, chains: Sequence[int],
-                 before: List[np.ndarray]) -> List[Tuple[int, np.ndarray]]:
-    return [(j, model.chains[j].weights - b) for j, b in zip(chains, before)]
+@dataclass(frozen=True)
+class RefitJob:
+    """One refit of `chains` to a memory, as data (it is sent to the worker process)."""
+
+    method: Callable[..., Steps]        # core.joint_refit's gauss_newton / refit_chains steps
+    q: np.ndarray
+    T: np.ndarray
+    chains: Tuple[int, ...]
+    ridge: Tuple[np.ndarray, ...]
+    anchors: Tuple[np.ndarray, ...]
+    weights: np.ndarray
+
+    def steps(self, model: Decomposition, sliced: bool) -> Steps:
+        """Return the steps that refit `model` (sliced: each a few ms)."""
+        return self.method(model, self.q, self.T, self.chains, self.ridge,
+                           anchors=self.anchors, weights=self.weights, sliced=sliced)
+
+    def run(self, model: Decomposition) -> Corrections:
+        """Refit `model` whole; return its corrections."""
+        before = [model.chains[j].weights.copy() for j in self.chains]
+        run_steps(self.steps(model, False))
+        return [(j, model.chains[j].weights - b) for j, b in zip(self.chains, before)]
 
 
 class SlicedRefit:
@@ -39,28 +71,27 @@ class SlicedRefit:
 
     def __init__(self):
         self._steps: Optional[Steps] = None
-        self._done = None
+        self._done: Optional[Callable[[], Corrections]] = None
         self._generation = None
 
     def busy(self) -> bool:
         """Return whether a refit is in flight."""
         return self._steps is not None
 
-    def submit(self, decomp: Decomposition, chains: Sequence[int], refit: Refit,
-               generation: int) -> None:
-        """Start `refit` on a copy of `decomp`; its slices run in the calls of `take`."""
+    def submit(self, decomp: Decomposition, job: RefitJob, generation: int) -> None:
+        """Start `job` on a copy of `decomp`; its slices run in the calls of `take`."""
         if self._steps is not None:
             raise RuntimeError('a refit is already in flight')
         model = copy.deepcopy(decomp)
-        before = [model.chains[j].weights.copy() for j in chains]
-        self._steps = refit(model, True)
-        self._done = lambda: _corrections(model, chains, before)
+        before = [model.chains[j].weights.copy() for j in job.chains]
+        self._steps = job.steps(model, True)
+        self._done = lambda: [(j, model.chains[j].weights - b)
+                              for j, b in zip(job.chains, before)]
         self._generation = generation
 
-    def take(self, generation: int,
-             wait: bool = False) -> Optional[List[Tuple[int, np.ndarray]]]:
+    def take(self, generation: int, wait: bool = False) -> Optional[Corrections]:
         """
-        Run the next slice; return the refit's (chain, correction) pairs once it has ended.
+        Run the next slice; return the refit's corrections once it has ended.
 
         None while it runs, when none is in flight, or when its model is stale (another
         generation).  `wait` runs it to the end.
@@ -78,45 +109,87 @@ class SlicedRefit:
         corrections = self._done()
         return corrections if self._generation == generation else None
 
+    def close(self) -> None:
+        """Drop the refit in flight."""
+        self._steps = None
 
-class BackgroundRefit:
-    """At most one refit in flight on a worker thread; its corrections, once done."""
+
+def _serve(connection) -> None:
+    """Refit each (model, job) received and answer its corrections: the worker process."""
+    if hasattr(os, 'SCHED_IDLE'):       # Linux: runs only on a core nothing else wants
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+    else:
+        os.nice(19)
+    with threadpool_limits(1, user_api='blas'):
+        while True:
+            try:
+                model, job = pickle.loads(connection.recv_bytes())
+            except EOFError:                    # the learner is gone
+                return
+            try:
+                connection.send(job.run(model))
+            except Exception as exc:            # raised again in the learner (take)
+                connection.send(exc)
+
+
+class ProcessRefit:
+    """At most one refit in flight in a low-priority worker process; its corrections."""
 
     def __init__(self):
-        self._executor: Optional[ThreadPoolExecutor] = None
-        self._job: Optional[Future] = None
+        self._connection = None
+        self._process = None
+        self._sender: Optional[threading.Thread] = None
+        self._busy = False
         self._generation = None
+
+    def _start(self) -> None:
+        # spawn: a fork of a process with DDS threads running may deadlock the child.
+        context = multiprocessing.get_context('spawn')
+        self._connection, theirs = context.Pipe()
+        self._process = context.Process(target=_serve, args=(theirs,), daemon=True,
+                                        name='kdecomp-refits')
+        self._process.start()
+        theirs.close()
 
     def busy(self) -> bool:
         """Return whether a refit is in flight (finished ones count until taken)."""
-        return self._job is not None
+        return self._busy
 
-    def submit(self, decomp: Decomposition, chains: Sequence[int], refit: Refit,
-               generation: int) -> None:
-        """Run `refit` on a copy of `decomp` in the worker; the chains' corrections follow."""
-        if self._job is not None:
+    def submit(self, decomp: Decomposition, job: RefitJob, generation: int) -> None:
+        """Send `job` with a copy of `decomp` (pickled now) to the worker."""
+        if self._busy:
             raise RuntimeError('a refit is already in flight')
-        if self._executor is None:
-            self._executor = ThreadPoolExecutor(max_workers=1, thread_name_prefix='refit')
-        model = copy.deepcopy(decomp)
-        before = [model.chains[j].weights.copy() for j in chains]
-
-        def run() -> List[Tuple[int, np.ndarray]]:
-            run_steps(refit(model, False))
-            return _corrections(model, chains, before)
-        self._job = self._executor.submit(run)
+        if self._process is None:
+            self._start()
+        data = pickle.dumps((decomp, job))
+        # Written by a thread: a job (~100 kB) fills the pipe, and the low-priority worker
+        # (the first time: still starting) may read it only when the machine has time.
+        self._sender = threading.Thread(target=self._connection.send_bytes, args=(data,),
+                                        name='kdecomp-refit-send', daemon=True)
+        self._sender.start()
+        self._busy = True
         self._generation = generation
 
-    def take(self, generation: int,
-             wait: bool = False) -> Optional[List[Tuple[int, np.ndarray]]]:
+    def take(self, generation: int, wait: bool = False) -> Optional[Corrections]:
         """
-        Return the finished refit's (chain, correction) pairs, or None (none, not done, stale).
+        Return the finished refit's corrections, or None (none, not done, stale).
 
         `wait` blocks until the refit in flight is done.  An exception in the refit is
         raised here, in the learner's thread.
         """
-        if self._job is None or not (wait or self._job.done()):
+        if not self._busy or not (wait or self._connection.poll()):
             return None
-        job, self._job = self._job, None
-        corrections = job.result()
-        return corrections if self._generation == generation else None
+        self._busy = False
+        result = self._connection.recv()
+        if isinstance(result, Exception):
+            raise result
+        return result if self._generation == generation else None
+
+    def close(self) -> None:
+        """Stop the worker process (it also stops by itself when the learner is gone)."""
+        if self._process is not None:
+            self._process.terminate()
+            self._process.join(timeout=5.0)
+            self._connection.close()
+            self._process = None
+            self._busy = False

@@ -76,7 +76,7 @@ from typing import Dict, List, Optional, Sequence
 
 import numpy as np
 
-from .background_refit import BackgroundRefit, SlicedRefit
+from .background_refit import ProcessRefit, RefitJob, SlicedRefit
 from .decomposition import compose, Decomposition
 from .joint_refit import gauss_newton_steps, refit_chains_steps, run_steps
 from .learner import flatten_poses
@@ -88,8 +88,8 @@ __all__ = ['OnlineLearner', 'REFITS']
 
 # Where the concurrent refits run: in place (deterministic, holds the caller ~40 ms for
 # paper5 PSOM), a slice of a few ms per learned sample on a copy (deterministic too), or
-# whole on a worker thread (core.background_refit).
-REFITS = {'in_place': None, 'sliced': SlicedRefit, 'thread': BackgroundRefit}
+# whole in a low-priority worker process (core.background_refit).
+REFITS = {'in_place': None, 'sliced': SlicedRefit, 'process': ProcessRefit}
 
 # Above this many weights per chain the O(p^2) Kalman step is too slow for a 1 kHz stream
 # (the single 5^5 PSOM has 3125): such a chain learns by replayed Algorithm 3 instead.
@@ -134,7 +134,7 @@ class OnlineLearner:
     `shift_ridge` (factor on refit_ridge right after a persistent shift, doubled at every
     move of the anchor until back to 1), `probation` (samples after a shift over which
     the model before it may be restored, 0: never), `refits` (where the concurrent
-    refits run, `REFITS`: in_place; sliced, a slice per learned sample, or thread, their
+    refits run, `REFITS`: in_place; sliced, a slice per learned sample, or process, their
     corrections applied when done, core.background_refit: for a live stream).
     """
 
@@ -509,14 +509,11 @@ class OnlineLearner:
         rows = weights / np.mean(weights)
         method = (gauss_newton_steps if sum(12 * len(r) for r in ridge) <= _GAUSS_NEWTON_MAX
                   else refit_chains_steps)
-
-        def refit(model: Decomposition, sliced: bool):
-            return method(model, q, T, chains, ridge, anchors=anchors, weights=rows,
-                          sliced=sliced)
+        job = RefitJob(method, q, T, tuple(chains), tuple(ridge), tuple(anchors), rows)
         if self._deferred is None:
-            run_steps(refit(self.decomp, False))
+            run_steps(job.steps(self.decomp, False))
         elif not self._deferred.busy():     # else this one is skipped: one in flight
-            self._deferred.submit(self.decomp, chains, refit, self._generation)
+            self._deferred.submit(self.decomp, job, self._generation)
 
     def _apply_deferred_refit(self, wait: bool = False) -> None:
         """Run a deferred refit on; add its corrections to the weights as they are now."""
@@ -529,6 +526,11 @@ class OnlineLearner:
         if all(np.all(np.isfinite(W)) for _, W in updated):
             for j, W in updated:
                 self._set_weights(j, W)
+
+    def close(self) -> None:
+        """Drop a deferred refit in flight and stop its worker process, if any."""
+        if self._deferred is not None:
+            self._deferred.close()
 
     def wait_refit(self) -> None:
         """Finish a deferred refit in flight and apply it."""

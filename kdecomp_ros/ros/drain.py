@@ -31,12 +31,12 @@ SHEDDING_SPECS = [
     ParamSpec('learn_buffer', 50, 'Pairs waiting to be learned, at most: when more complete '
               'at once (the learner was behind) the oldest are skipped (poses_skipped).',
               as_int(1)),
-    ParamSpec('refits', 'sliced', 'Where the concurrent refits of the replay memory run: '
-              'sliced (on a copy, a slice of a few ms per learned pair, its correction '
-              'applied when done, so that answers never wait for a whole refit), thread (on '
-              'a copy in a worker thread: for a machine with a core to spare; on 2 shared '
-              'cores it measured worse, docs/BENCHMARKS.md) or in_place (holds the answers '
-              'for the whole refit, ~40 ms for paper5 PSOM).', as_str(tuple(REFITS))),
+    ParamSpec('refits', 'process', 'Where the concurrent refits of the replay memory run: '
+              'process (on a copy in a worker process at the lowest CPU priority, its '
+              'correction applied when done: refits take only the CPU that answering '
+              'leaves), sliced (on a copy, a slice of a few ms per learned pair: '
+              'deterministic) or in_place (holds the answers for the whole refit, ~40 ms '
+              'for paper5 PSOM).', as_str(tuple(REFITS))),
 ]
 
 

@@ -8,14 +8,17 @@ segment of the query topic is replaced by `fk_answer`, poses in query order, hea
 copied from the query, frame_id the answerer's base frame.
 """
 
+import struct
 from typing import Callable
 
 from geometry_msgs.msg import PoseArray
 import numpy as np
+from rclpy.serialization import deserialize_message
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from . import qos
 from .conversions import pose_msgs_from_matrices
+from .fk_cdr import FkCdr
 from ..calibration.validation import InvalidMessage, JointMap
 from ..contract import FK_ANSWER as ANSWER, FK_QUERY as QUERY
 
@@ -57,16 +60,29 @@ def serve_fk_queries(node, joints: JointMap, fk: Callable[[np.ndarray], np.ndarr
     """
     Answer `~/fk_query` on `~/fk_answer` with the poses fk(q) (N, 4, 4) in `frame_id`.
 
-    A query that cannot be parsed goes to `reject` (the node's rejection counter) unanswered.
+    Queries are taken as CDR bytes and answered as bytes (ros/fk_cdr.py: a 1000-point test
+    set costs ~1 ms instead of ~15 ms on the node's thread); one in another layout goes
+    through the messages.  A query that cannot be parsed goes to `reject` (the node's
+    rejection counter) unanswered.
     """
     answers = node.create_publisher(PoseArray, f'~/{ANSWER}', qos.QUERY)
+    cdr = FkCdr(frame_id)
 
-    def on_query(msg: JointTrajectory) -> None:
+    def on_query(data: bytes) -> None:
         try:
-            q = parse_query(msg, joints)
+            parsed = cdr.parse(data)
+        except (struct.error, UnicodeDecodeError):
+            parsed = None                   # bytes cut short: the message path says why
+        try:
+            if parsed is None:
+                msg = deserialize_message(data, JointTrajectory)
+                answers.publish(answer_msg(msg, fk(parse_query(msg, joints)), frame_id))
+                return
+            stamp, names, positions = parsed
+            if not len(positions):
+                raise InvalidMessage('empty_query', 'query has no points')
+            answers.publish(cdr.answer(stamp, fk(joints.rows(names, positions))))
         except InvalidMessage as exc:
             reject(QUERY, exc)
-            return
-        answers.publish(answer_msg(msg, fk(q), frame_id))
 
-    node.create_subscription(JointTrajectory, f'~/{QUERY}', on_query, qos.QUERY)
+    node.create_subscription(JointTrajectory, f'~/{QUERY}', on_query, qos.QUERY, raw=True)
