@@ -279,3 +279,27 @@ def test_test_set_from_a_recorded_bag(tmp_path):
         if client:
             client.close()
         group.stop_all()
+
+
+def test_the_offline_phase_service_answers_under_either_executor(tmp_path):
+    # The service's coroutine runs on its own thread (ros/awaited_service.py) whichever
+    # executor spins the learner; the module's graph runs the default, EventsExecutor.
+    group = ProcessGroup(allocate_domain_id(), tmp_path)
+    client = None
+    try:
+        group.start(SIM, {**FAST_ARM, 'executor': 'single'})
+        group.start(LEARNER, {'grid': [3], 'executor': 'single', **JUMPING})
+        client = GraphClient(group.domain_id)
+        first = client.call_async(Trigger, '/learner/start_offline_phase')
+        time.sleep(0.3)
+        second = client.call(Trigger, '/learner/start_offline_phase', timeout=5)
+        assert not second.success and 'already running' in second.message
+        answer = client.wait_future(first, 120, 'start_offline_phase')
+        assert answer.success, answer.message
+        assert 'samples per chain [27, 9]' in answer.message
+    finally:
+        if client:
+            client.close()
+        statuses = group.stop_all()
+        print(group.logs())
+    assert all(code == 0 for code in statuses.values()), statuses
