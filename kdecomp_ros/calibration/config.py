@@ -58,7 +58,7 @@ class SessionConfig:
     predicted_pose_rate_hz: float = 0.0      # 0: answer the newest of every batch
     answer_window: float = 0.002             # s: also answer those this close to the newest
     learn_buffer: int = 50                   # pairs waiting to be learned, at most
-    refits: str = 'process'                  # where concurrent refits run (core.online)
+    refits: str = 'sliced'                   # where concurrent refits run (core.online)
     settle_tolerance: float = 1e-4
     settle_time: float = 0.3
     settle_poses: int = 5
