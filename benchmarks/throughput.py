@@ -340,7 +340,7 @@ def main() -> int:
     parser.add_argument('--seconds', type=float, default=10.0, help='measured window')
     parser.add_argument('--param', action='append', default=[], metavar='NAME=VALUE',
                         help='a learner parameter (YAML value), e.g. answer_window=0.005 or '
-                        'background_refit=false; repeatable')
+                        'refits=in_place; repeatable')
     args = parser.parse_args()
     learner_params = {}
     for item in args.param:

@@ -247,9 +247,9 @@ def _solved(M: np.ndarray, V: np.ndarray, sliced: bool) -> Steps:
     """
     Return M^-1 V; when `sliced`, Cholesky first, then a slice of V's columns per step.
 
-    Whole, numpy's solver: it releases the GIL, so a refit on a worker thread
-    (core.background_refit) does not stall the learner's thread.  Raises LinAlgError when
-    M is singular (sliced: not positive definite).
+    Whole, numpy's LU solve, as the refit has always done (the in-place reference the
+    sliced refits are checked against).  Raises LinAlgError when M is singular (sliced:
+    not positive definite).
     """
     if not sliced:
         return np.linalg.solve(M, V)
