@@ -57,6 +57,17 @@ def learned(client) -> int:
     return int(status_values(status)[contract.KEY_SAMPLES_LEARNED])
 
 
+def run_offline_phase(client):
+    """Start the learner's offline phase; check a second call is refused; return the answer."""
+    first = client.call_async(Trigger, '/learner/start_offline_phase')
+    time.sleep(0.3)
+    second = client.call(Trigger, '/learner/start_offline_phase', timeout=5)
+    assert not second.success and 'already running' in second.message
+    answer = client.wait_future(first, 120, 'start_offline_phase')
+    assert answer.success, answer.message
+    return answer
+
+
 @pytest.fixture(scope='module')
 def graph(tmp_path_factory):
     """Start the three nodes and a client; a clean SIGINT stop (exit 0) of each is checked."""
@@ -87,12 +98,7 @@ def test_untrained_learner_answers_with_large_error(graph):
 
 def test_offline_phase_reaches_half_a_millimetre(graph):
     client = graph['client']
-    first = client.call_async(Trigger, '/learner/start_offline_phase')
-    time.sleep(0.3)
-    second = client.call(Trigger, '/learner/start_offline_phase', timeout=5)
-    assert not second.success and 'already running' in second.message
-    answer = client.wait_future(first, 120, 'start_offline_phase')
-    assert answer.success, answer.message
+    answer = run_offline_phase(client)
     # paper5 in 3 + 2 joints, grid 5: 125 + 25 poses; the reference is a grid node.
     assert 'samples per chain [125, 25]' in answer.message and 'total 150' in answer.message
     # The round in flight at the swap may still carry the untrained model's answer: the next
@@ -290,13 +296,7 @@ def test_the_offline_phase_service_answers_under_either_executor(tmp_path):
         group.start(SIM, {**FAST_ARM, 'executor': 'single'})
         group.start(LEARNER, {'grid': [3], 'executor': 'single', **JUMPING})
         client = GraphClient(group.domain_id)
-        first = client.call_async(Trigger, '/learner/start_offline_phase')
-        time.sleep(0.3)
-        second = client.call(Trigger, '/learner/start_offline_phase', timeout=5)
-        assert not second.success and 'already running' in second.message
-        answer = client.wait_future(first, 120, 'start_offline_phase')
-        assert answer.success, answer.message
-        assert 'samples per chain [27, 9]' in answer.message
+        assert 'samples per chain [27, 9]' in run_offline_phase(client).message
     finally:
         if client:
             client.close()
