@@ -27,7 +27,6 @@ from dataclasses import dataclass
 import multiprocessing
 import os
 import pickle
-import threading
 from typing import Callable, List, Optional, Tuple
 
 import numpy as np
@@ -138,7 +137,6 @@ class ProcessRefit:
     def __init__(self):
         self._connection = None
         self._process = None
-        self._sender: Optional[threading.Thread] = None
         self._busy = False
         self._generation = None
 
@@ -161,12 +159,9 @@ class ProcessRefit:
             raise RuntimeError('a refit is already in flight')
         if self._process is None:
             self._start()
-        data = pickle.dumps((decomp, job))
-        # Written by a thread: a job (~100 kB) fills the pipe, and the low-priority worker
-        # (the first time: still starting) may read it only when the machine has time.
-        self._sender = threading.Thread(target=self._connection.send_bytes, args=(data,),
-                                        name='kdecomp-refit-send', daemon=True)
-        self._sender.start()
+        # A job is ~100 kB: the Pipe is a socket pair (~200 kB of buffer here), so this
+        # does not wait for the worker to read it.
+        self._connection.send_bytes(pickle.dumps((decomp, job)))
         self._busy = True
         self._generation = generation
 
