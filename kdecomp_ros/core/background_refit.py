@@ -159,8 +159,9 @@ class ProcessRefit:
             raise RuntimeError('a refit is already in flight')
         if self._process is None:
             self._start()
-        # A job is ~100 kB: the Pipe is a socket pair (~200 kB of buffer here), so this
-        # does not wait for the worker to read it.
+        # A paper5 PSOM job is ~100 kB: the Pipe is a socket pair (net.core.wmem_default,
+        # ~200 kB here), so this does not wait for the worker to read it.  A job larger
+        # than that buffer (more samples or weights) waits here until the worker reads.
         self._connection.send_bytes(pickle.dumps((decomp, job)))
         self._busy = True
         self._generation = generation
