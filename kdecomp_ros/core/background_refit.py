@@ -58,11 +58,19 @@ class RefitJob:
         return self.method(model, self.q, self.T, self.chains, self.ridge,
                            anchors=self.anchors, weights=self.weights, sliced=sliced)
 
+    def chain_weights(self, model: Decomposition) -> List[np.ndarray]:
+        """Return copies of the weights of the chains it refits."""
+        return [model.chains[j].weights.copy() for j in self.chains]
+
+    def corrections(self, model: Decomposition, before: List[np.ndarray]) -> Corrections:
+        """Return what the refit changed: the chains' weights now minus `before`."""
+        return [(j, model.chains[j].weights - b) for j, b in zip(self.chains, before)]
+
     def run(self, model: Decomposition) -> Corrections:
         """Refit `model` whole; return its corrections."""
-        before = [model.chains[j].weights.copy() for j in self.chains]
+        before = self.chain_weights(model)
         run_steps(self.steps(model, False))
-        return [(j, model.chains[j].weights - b) for j, b in zip(self.chains, before)]
+        return self.corrections(model, before)
 
 
 class SlicedRefit:
@@ -82,10 +90,9 @@ class SlicedRefit:
         if self._steps is not None:
             raise RuntimeError('a refit is already in flight')
         model = copy.deepcopy(decomp)
-        before = [model.chains[j].weights.copy() for j in job.chains]
+        before = job.chain_weights(model)
         self._steps = job.steps(model, True)
-        self._done = lambda: [(j, model.chains[j].weights - b)
-                              for j, b in zip(job.chains, before)]
+        self._done = lambda: job.corrections(model, before)
         self._generation = generation
 
     def take(self, generation: int, wait: bool = False) -> Optional[Corrections]:
