@@ -158,7 +158,9 @@ class _Sampler:
 
     def _run(self) -> None:
         while not self._stop.wait(0.25):
-            cpu = sum(p.cpu_times().user + p.cpu_times().system for p in self.procs)
+            # With their children: a learner's learning process is part of its cost.
+            cpu = sum(sum(c.cpu_times()[:2]) for p in self.procs
+                      for c in [p] + p.children(recursive=True))
             self.samples.append((time.time_ns(), cpu, self._counters()))
 
     def stop(self) -> None:

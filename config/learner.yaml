@@ -84,6 +84,10 @@ learner:
     # off the node, but on 2 shared cores it measured a worse p99 latency, docs/BENCHMARKS.md) or
     # in_place (holds the answers for the whole refit, ~40 ms for paper5 PSOM).
     refits: sliced
+    # Where online learning runs: in_node (on the thread that answers, a few pairs per batch) or
+    # process (a worker process of its own, refits in place: no answer waits for learning; the node
+    # predicts with the weights it last reported, a few ms old; refits is then unused).
+    learning: in_node
     # No end_effector_pose for this long while joint states arrive is a WARN (tracker_silent), s.
     tracker_timeout: 1.0
     # Offline phase: a target is reached when every joint stays this close to it for settle_time,

@@ -456,6 +456,24 @@ def test_a_batch_learns_a_few_pairs_and_the_rest_follow(model_file):
     assert values[contract.KEY_POSES_SKIPPED] == 0
 
 
+def test_a_learning_process_learns_the_pairs_the_session_would_learn(model_file):
+    in_node, in_process = trained(model_file), trained(model_file, learning='process')
+    try:
+        qs = ROBOT.random_configurations(20, np.random.default_rng(4))
+        for session in (in_node, in_process):
+            feeder = Feeder(session)
+            for q in qs:
+                feeder.pair(q)
+        in_process.online.wait()
+        values = in_process.status(0).values
+        assert values[contract.KEY_SAMPLES_LEARNED] == in_node.learned == 20
+        assert values[contract.KEY_POSES_SKIPPED] == 0
+        np.testing.assert_allclose(in_process.fk(qs), in_node.fk(qs), rtol=0, atol=1e-12)
+        assert np.abs(in_node.fk(qs) - trained(model_file).fk(qs)).max() > 1e-4
+    finally:
+        in_process.close()
+
+
 def test_predicted_pose_rate_caps_the_answers(model_file):
     session = CalibrationSession(make_config(model_path=str(model_file),
                                              predicted_pose_rate_hz=100.0))
@@ -471,6 +489,7 @@ def test_predicted_pose_rate_caps_the_answers(model_file):
     ({'predicted_pose_rate_hz': -1.0}, 'predicted_pose_rate_hz'),
     ({'answer_window': -0.001}, 'answer_window'), ({'answer_window': np.nan}, 'answer_window'),
     ({'learn_buffer': 0}, 'learn_buffer'), ({'max_tracker_lag': -0.01}, 'max_tracker_lag'),
+    ({'learning': 'thread'}, 'learning'),
     ({'max_tracker_lag': np.inf}, 'max_tracker_lag')])
 def test_bad_shedding_and_gate_settings_are_config_errors(change, match):
     with pytest.raises(ConfigError, match=match):

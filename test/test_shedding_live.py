@@ -7,7 +7,8 @@ tracker: more than one Python process answers one message at a time on this mach
 it must drain its backlog and answer only the newest joint states of each batch.  Checked: the
 status counts predictions_skipped, the learner still learns, and the answers arrive with
 a latency (joint state stamp to receipt here) far below what a served-oldest-first
-history gave (seconds).  Loose bounds only: the machine is shared.
+history gave (seconds).  Loose bounds only: the machine is shared.  Once with learning
+on the thread that answers, once in the learner's learning process.
 """
 
 from pathlib import Path
@@ -27,6 +28,7 @@ from kdecomp_ros.ros import qos
 from kdecomp_ros.ros.conversions import stamp_ns
 from kdecomp_ros.ros.diagnostics import values_of as status_values
 import numpy as np
+import pytest
 
 DRIVER = Path(__file__).resolve().parents[1] / 'benchmarks' / 'driver_load.py'
 NAMESPACE = 'arm1'
@@ -34,7 +36,8 @@ SECONDS = 4.0
 LATENCY_BOUND_S = 1.0
 
 
-def test_overload_is_shed_counted_and_latency_stays_bounded(tmp_path):
+@pytest.mark.parametrize('learning', ['in_node', 'process'])
+def test_overload_is_shed_counted_and_latency_stays_bounded(tmp_path, learning):
     robot = load_robot('paper5')
     decomp = make_decomposition('psom', robot.joint_names, robot.lower, robot.upper, 5)
     fit_offline(decomp, SimulatedArm(robot))
@@ -53,7 +56,8 @@ def test_overload_is_shed_counted_and_latency_stays_bounded(tmp_path):
         # no pair waits for an estimate (calibration/timing_gate.py).
         learner = group.start('learner', {'model_path': str(tmp_path / 'model.npz'),
                                           'robot_description': robot.description,
-                                          'estimate_time_offset': False},
+                                          'estimate_time_offset': False,
+                                          'learning': learning},
                               namespace=f'/{NAMESPACE}')
         client.wait_for_status(status_name, timeout=60)
         driver = group.start('driver_load', executable=sys.executable, args=[

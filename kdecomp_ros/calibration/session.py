@@ -7,7 +7,8 @@ rules, the pairing of joint states with end-effector poses by time (pairing.Time
 joints interpolated at each pose's capture time, the time offset estimated online by
 time_offset.TimeOffsetEstimator), the stale-tracker watch, online learning of every pair
 (core.online.OnlineLearner: Algorithm 3 or its restrictions made safe on trajectories,
-`learn_pair`), the offline phase (Algorithms 1-2)
+`learn_pair`; with `learning` process, in a worker process of its own,
+core.learning_process), the offline phase (Algorithms 1-2)
 driving a `CommandedArm` from settled windows of both streams, FK queries and IK on the
 model, model files with their compatibility checks, and the counters the status reports.
 The node converts messages into arrays and stamps, hands them here, and publishes what
@@ -34,13 +35,18 @@ from .validation import check_range, InvalidMessage, Rejections
 from .. import contract
 from ..core.decomposition import compose, Decomposition
 from ..core.ik import IKResult, solve_ik
+from ..core.learning_process import LearningProcess
 from ..core.model_io import load_model, ModelFileError, save_model
 from ..core.online import OnlineLearner
 from ..core.recipes import recipe_rng, train_offline
 from ..core.se3 import identity
 from ..core.training import MODES, OfflineReport
 
-__all__ = ['CalibrationSession', 'OfflinePhase', 'SessionStatus']
+__all__ = ['CalibrationSession', 'LEARNING', 'OfflinePhase', 'SessionStatus']
+
+# Where online learning runs: on the caller's thread, between its answers, or in a worker
+# process of its own (core.learning_process), the caller predicting with its newest weights.
+LEARNING = ('in_node', 'process')
 
 # How often the time offset is re-estimated online (a fit over a 30 s window).
 OFFSET_PERIOD_NS = 2 * 10 ** 9
@@ -102,10 +108,10 @@ class CalibrationSession:
         self.throttle, self.waiting = config.shedding()
         # Built once; reset whenever the model is replaced (an offline phase), so its
         # covariance, residual history and replay memory describe the model it learns.
-        self.online = (OnlineLearner(self.decomp, refits=config.refits)
-                       if self._learns_online() else None)
+        self.online = self._new_online()
         self.learned = 0
         self.refused = 0                        # updates the online guards refused
+        self.learning_dropped = 0               # pairs the learning process could not take
         self.predictions = 0
         self.stale_poses = 0
         self.last_q: Optional[np.ndarray] = None
@@ -134,6 +140,31 @@ class CalibrationSession:
     def _learns_online(self) -> bool:
         return all(c.supports_online for c in self.decomp.chains)
 
+    def _new_online(self):
+        """Return the online learner (None for a learner type that learns offline only)."""
+        learning = self.config.learning
+        if learning not in LEARNING:
+            raise ConfigError(f'parameter learning: {learning!r} is not one of '
+                              f'{", ".join(LEARNING)}')
+        if not self._learns_online():
+            return None
+        if learning == 'process':
+            return LearningProcess(self.decomp, backlog=self.config.learn_buffer)
+        return OnlineLearner(self.decomp, refits=self.config.refits)
+
+    def _sync(self) -> None:
+        """Take what the learning process learned since: its newest weights, its counts."""
+        if isinstance(self.online, LearningProcess):
+            learned, refused, dropped = self.online.update()
+            self.learned += learned
+            self.refused += refused
+            self.learning_dropped += dropped
+
+    def close(self) -> None:
+        """Stop the learning process, or the refits' worker process, if there is one."""
+        if self.online is not None:
+            self.online.close()
+
     # -- model ---------------------------------------------------------------------------
 
     def _load_model(self) -> None:
@@ -160,6 +191,7 @@ class CalibrationSession:
         path = self.config.model_path
         if not path:
             return False, 'model_path is empty'
+        self._sync()
         try:
             save_model(path, self.decomp)
         except OSError as exc:
@@ -175,6 +207,7 @@ class CalibrationSession:
         """
         if not self.trained and not self._learns_online():
             return identity(len(q))
+        self._sync()
         return self.decomp.predict(q)
 
     def solve_ik(self, T_goal: np.ndarray) -> Tuple[IKResult, Optional[str]]:
@@ -185,6 +218,7 @@ class CalibrationSession:
         unreachable (else None).
         """
         c = self.config
+        self._sync()
         result = solve_ik(self.decomp, T_goal, self.decomp.lower, self.decomp.upper,
                           restarts=c.ik_restarts, q0=self.last_q,
                           orientation_weight=c.ik_orientation_weight,
@@ -217,6 +251,7 @@ class CalibrationSession:
         predicted, paired nor used by the offline phase; the poses it would have bracketed
         wait for the next accepted one.  The pairs completed are then learned.
         """
+        self._sync()
         accepted = [(stamp, q) for stamp, q in batch if self._accept_joint_state(stamp, q, now)]
         if publish is not None:
             chosen = [accepted[k] for k in self.throttle.take([s for s, _ in accepted], now)]
@@ -254,6 +289,7 @@ class CalibrationSession:
         Each is paired; the pairs completed are then learned.  A stale pose (the tracker
         holding its last frame while the joints move) is counted and not learned (`_queue`).
         """
+        self._sync()
         for stamp, T in batch:
             self._accept_pose(stamp, T, now)
         self._learn_waiting()
@@ -291,7 +327,13 @@ class CalibrationSession:
                 self.offset.add_pair(pair.stamp, pair.joint_stamp, pair.q, pair.T[:3, 3])
 
     def _learn_waiting(self, limit: int = LEARN_PER_BATCH) -> None:
-        """Learn up to `limit` waiting pairs, oldest first (at most learn_buffer wait)."""
+        """
+        Learn up to `limit` waiting pairs, oldest first (at most learn_buffer wait).
+
+        A learning process takes them all: sending a pair holds no answer back.
+        """
+        if isinstance(self.online, LearningProcess):
+            limit = self.config.learn_buffer
         for pair in self.waiting.take(limit):
             self.learn_pair(pair.stamp, pair.q, pair.T)
 
@@ -318,8 +360,11 @@ class CalibrationSession:
         sure = self.offset.confident or not self.config.estimate_time_offset
         if not self.timing_gate.admits(stamp, predicted, T, sure):
             return
-        if self.online.learn(q, T, self.config.mode, self.config.rates(),
-                             [o[0] for o in outputs]):
+        learned = self.online.learn(q, T, self.config.mode, self.config.rates(),
+                                    [o[0] for o in outputs])
+        if learned is None:             # sent to the learning process: counted by _sync
+            return
+        if learned:
             self.learned += 1
         else:
             self.refused += 1
@@ -333,6 +378,7 @@ class CalibrationSession:
         (estimate_time_offset) against the model every OFFSET_PERIOD s once trained: the
         pairing switches to an estimate only when the estimator is confident.
         """
+        self._sync()
         self.pairing.expire(now)
         self._learn_waiting(self.config.learn_buffer)
         if (not self.config.estimate_time_offset or not self.trained
@@ -396,6 +442,7 @@ class CalibrationSession:
 
     def status(self, now: int) -> SessionStatus:
         """Status values (contract keys); the rate is over the time since the last call."""
+        self._sync()
         learned, since = self._learned_at_last_status
         wall = time.monotonic()
         rate = (self.learned - learned) / max(wall - since, 1e-9)
@@ -407,7 +454,7 @@ class CalibrationSession:
                   contract.KEY_SAMPLES_LEARNED: self.learned,
                   contract.KEY_PREDICTIONS: self.predictions,
                   contract.KEY_PREDICTIONS_SKIPPED: self.throttle.skipped,
-                  contract.KEY_POSES_SKIPPED: self.waiting.skipped,
+                  contract.KEY_POSES_SKIPPED: self.waiting.skipped + self.learning_dropped,
                   contract.KEY_SAMPLES_REJECTED: self.rejections.total,
                   contract.KEY_UPDATES_REFUSED: self.refused,
                   contract.KEY_RATE_HZ: rate, contract.KEY_CLOCK_JUMPS: p.jumps,
@@ -420,8 +467,9 @@ class CalibrationSession:
         if self.offset.last is not None:
             values[contract.KEY_TIME_OFFSET_LAST_MS] = self.offset.last.offset * 1e3
         if self.online is not None:
-            values[contract.KEY_SHIFTS] = self.online.counters['shifts']
-            values[contract.KEY_SHIFTS_REVERTED] = self.online.counters['shifts_reverted']
+            counters = self.online.counters      # empty until a learning process reports
+            values[contract.KEY_SHIFTS] = counters.get('shifts', 0)
+            values[contract.KEY_SHIFTS_REVERTED] = counters.get('shifts_reverted', 0)
         values.update({contract.dropped_key(k): v for k, v in sorted(p.dropped.items())})
         values.update(self.rejections.values())
         warnings = self._conditions(now)

@@ -26,12 +26,13 @@ import copy
 from dataclasses import dataclass
 import multiprocessing
 import os
-import pickle
+import socket
 from typing import Callable, List, Optional, Tuple
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
+from .channel import Channel, channel_pair
 from .decomposition import Decomposition
 from .joint_refit import advance, run_steps, Steps
 
@@ -120,29 +121,32 @@ class SlicedRefit:
         self._steps = None
 
 
-def _serve(connection) -> None:
+def _serve(sock: socket.socket) -> None:
     """Refit each (model, job) received and answer its corrections: the worker process."""
     if hasattr(os, 'SCHED_IDLE'):       # Linux: runs only on a core nothing else wants
         os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
     else:
         os.nice(19)
+    channel = Channel(sock)
     with threadpool_limits(1, user_api='blas'):
         while True:
+            channel.wait()
             try:
-                model, job = pickle.loads(connection.recv_bytes())
+                jobs = channel.receive()
             except EOFError:                    # the learner is gone
                 return
-            try:
-                connection.send(job.run(model))
-            except Exception as exc:            # raised again in the learner (take)
-                connection.send(exc)
+            for model, job in jobs:
+                try:
+                    channel.send(job.run(model))
+                except Exception as exc:        # raised again in the learner (take)
+                    channel.send(exc)
 
 
 class ProcessRefit:
     """At most one refit in flight in a low-priority worker process; its corrections."""
 
     def __init__(self):
-        self._connection = None
+        self._channel = None
         self._process = None
         self._busy = False
         self._generation = None
@@ -150,7 +154,7 @@ class ProcessRefit:
     def _start(self) -> None:
         # spawn: a fork of a process with DDS threads running may deadlock the child.
         context = multiprocessing.get_context('spawn')
-        self._connection, theirs = context.Pipe()
+        self._channel, theirs = channel_pair()
         self._process = context.Process(target=_serve, args=(theirs,), daemon=True,
                                         name='kdecomp-refits')
         self._process.start()
@@ -166,10 +170,9 @@ class ProcessRefit:
             raise RuntimeError('a refit is already in flight')
         if self._process is None:
             self._start()
-        # A paper5 PSOM job is ~100 kB: the Pipe is a socket pair (net.core.wmem_default,
-        # ~200 kB here), so this does not wait for the worker to read it.  A job larger
-        # than that buffer (more samples or weights) waits here until the worker reads.
-        self._connection.send_bytes(pickle.dumps((decomp, job)))
+        # Pickled now (a paper5 PSOM job is ~100 kB); what the socket cannot take yet is
+        # written by the next calls of `take` (core.channel), which never wait for it.
+        self._channel.post((decomp, job))
         self._busy = True
         self._generation = generation
 
@@ -180,10 +183,16 @@ class ProcessRefit:
         `wait` blocks until the refit in flight is done.  An exception in the refit is
         raised here, in the learner's thread.
         """
-        if not self._busy or not (wait or self._connection.poll()):
+        if not self._busy:
+            return None
+        results = self._channel.receive()
+        while wait and not results:
+            self._channel.wait()
+            results = self._channel.receive()
+        if not results:
             return None
         self._busy = False
-        result = self._connection.recv()
+        (result,) = results
         if isinstance(result, Exception):
             raise result
         return result if self._generation == generation else None
@@ -193,6 +202,6 @@ class ProcessRefit:
         if self._process is not None:
             self._process.terminate()
             self._process.join(timeout=5.0)
-            self._connection.close()
+            self._channel.close()
             self._process = None
             self._busy = False

@@ -113,9 +113,11 @@ class Learner(Node):
         return run
 
     def destroy_node(self) -> None:
-        """Stop the offline phase's service thread first: it shares this node's context."""
+        """Stop the offline phase's service thread first (it shares this node's context)."""
         if self._offline_service is not None:
             self._offline_service.destroy()
+        if self.session is not None:
+            self.session.close()
         super().destroy_node()
 
     def _now(self) -> int:

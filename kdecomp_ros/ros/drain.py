@@ -14,12 +14,14 @@ from typing import List
 from rclpy.subscription import Subscription
 
 from .params import as_float, as_int, as_str, ParamSpec
+from ..calibration.session import LEARNING
 from ..core.online import REFITS
 
 __all__ = ['drain', 'SHEDDING_SPECS']
 
 # The learner's knobs of what it does with a drained batch (calibration/shedding.py), and
-# of keeping the thread that answers free of long refits (core/background_refit.py).
+# of keeping the thread that answers free of long refits (core/background_refit.py) or of
+# learning altogether (core/learning_process.py).
 SHEDDING_SPECS = [
     ParamSpec('predicted_pose_rate_hz', 0.0, 'Most predicted_pose answers per second (0: '
               'every joint state; the newest of those that arrived together when behind).',
@@ -38,6 +40,11 @@ SHEDDING_SPECS = [
               'refits off the node, but on 2 shared cores it measured a worse p99 latency, '
               'docs/BENCHMARKS.md) or in_place (holds the answers for the whole refit, '
               '~40 ms for paper5 PSOM).', as_str(tuple(REFITS))),
+    ParamSpec('learning', 'in_node', 'Where online learning runs: in_node (on the thread '
+              'that answers, a few pairs per batch) or process (a worker process of its '
+              'own, refits in place: no answer waits for learning; the node predicts with '
+              'the weights it last reported, a few ms old; refits is then unused).',
+              as_str(LEARNING)),
 ]
 
 
