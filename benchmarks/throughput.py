@@ -9,7 +9,7 @@ recorder running.  A third process (this one) receives the answers on `predicted
 
 Reported per target: joint states answered (% of those sent in the window), latency from
 a joint state's stamp to the reception of its answer (p50 / p99), poses learned (of the
-pairs the learner formed, and of the poses sent), what it shed (predictions_skipped /
+learnable pairs the learner formed: those max_learn_rate_hz admits; and of the poses sent), what it shed (predictions_skipped /
 poses_skipped of its status, summed over the robots), CPU of the answering processes and
 of the evaluator + recorder (% of one core), that CPU per message received (joint states +
 poses: the executor, DDS and the callbacks; lower than the cost of one message answered
@@ -134,7 +134,7 @@ class AnswerProbe:
 
 
 # Learner status counters summed over the robots (contract keys).
-COUNTERS = (contract.KEY_SAMPLES_LEARNED, contract.KEY_PAIRS,
+COUNTERS = (contract.KEY_SAMPLES_LEARNED, contract.KEY_PAIRS, contract.KEY_PAIRS_THINNED,
             contract.KEY_PREDICTIONS_SKIPPED, contract.KEY_POSES_SKIPPED)
 
 
@@ -289,13 +289,18 @@ def _fmt(value, spec: str) -> str:
 
 
 def _learned(r: dict) -> str:
-    """Return `learned of pairs (%), of poses sent (%)`, '-' without counters (raw)."""
+    """
+    Return `learned of learnable pairs (%), of poses sent (%)`, '-' without counters (raw).
+
+    Learnable: the pairs max_learn_rate_hz admits (pairs_thinned are not).
+    """
     c = r['counters']
     if c is None:
         return '-'
-    learned, pairs = c[contract.KEY_SAMPLES_LEARNED], c[contract.KEY_PAIRS]
-    return (f'{learned} of {pairs} pairs ({100 * learned / max(pairs, 1):.1f} %), '
-            f'{100 * learned / max(r["poses"], 1):.0f} % of poses')
+    learned = c[contract.KEY_SAMPLES_LEARNED]
+    learnable = c[contract.KEY_PAIRS] - c[contract.KEY_PAIRS_THINNED]
+    return (f'{learned} of {learnable} learnable pairs ({100 * learned / max(learnable, 1):.1f}'
+            f' %), {100 * learned / max(r["poses"], 1):.0f} % of poses')
 
 
 def _skipped(r: dict) -> str:

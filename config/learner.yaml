@@ -75,6 +75,10 @@ learner:
     # are answered too, oldest first (0: the newest only; ignored with predicted_pose_rate_hz); the
     # older ones are skipped.
     answer_window: 0.002
+    # Pairs learned per second at most, by their stamps: a faster tracker is thinned evenly to it
+    # (pairs_thinned). Online learning counts its memory, anchor and probation in samples, measured
+    # at 117 Hz (docs/LEARNERS.md); 0: every pair.
+    max_learn_rate_hz: 120.0
     # Pairs waiting to be learned, at most: when more complete at once (the learner was behind)
     # the oldest are skipped (poses_skipped).
     learn_buffer: 50

@@ -15,7 +15,7 @@ __all__ = [
     'DIAGNOSTICS', 'END_EFFECTOR_POSE', 'ERROR_KEYS', 'EVALUATOR_NODE', 'FK_ANSWER',
     'FK_QUERY', 'IK_GOAL', 'IK_SOLUTION', 'JOINT_COMMAND', 'JOINT_STATES', 'JOINT_TRAJECTORY',
     'KEY_CHAINS', 'KEY_CLOCK_JUMPS', 'KEY_HELD_FOR_TIME_OFFSET', 'KEY_LEARNER_TYPE', 'KEY_MODE',
-    'KEY_PAIRS', 'KEY_PHASE',
+    'KEY_PAIRS', 'KEY_PAIRS_THINNED', 'KEY_PHASE',
     'KEY_POSES_DROPPED', 'KEY_POSES_SKIPPED', 'KEY_PREDICTIONS', 'KEY_PREDICTIONS_SKIPPED',
     'KEY_RATE_HZ', 'KEY_REJECTED',
     'KEY_SAMPLES_LEARNED', 'KEY_SAMPLES_REJECTED', 'KEY_SHIFTS', 'KEY_SHIFTS_REVERTED',
@@ -90,6 +90,7 @@ KEY_UPDATES_REFUSED = 'updates_refused'   # pairs the online guards did not lear
 KEY_SHIFTS = 'shifts'                        # persistent shifts the online guards accepted
 KEY_SHIFTS_REVERTED = 'shifts_reverted'      # of those, undone: the stream contradicted them
 KEY_PAIRS = 'pairs'                          # poses paired with interpolated joints
+KEY_PAIRS_THINNED = 'pairs_thinned'          # pairs beyond max_learn_rate_hz, not learned
 KEY_POSES_DROPPED = 'poses_dropped'          # accepted poses never paired (all reasons)
 KEY_STALE_POSES = 'stale_poses'              # bit-identical poses while the joints moved
 KEY_TIME_OFFSET_MS = 'time_offset_ms'        # pose stamp minus capture time in use, ms

@@ -6,6 +6,7 @@ from kdecomp_ros import contract
 from kdecomp_ros.calibration.config import ConfigError, SessionConfig
 from kdecomp_ros.calibration.offline_phase import ArmTimeout
 from kdecomp_ros.calibration.session import CalibrationSession, LEARN_PER_BATCH
+from kdecomp_ros.calibration.shedding import LearnRate
 from kdecomp_ros.calibration.validation import Rejections
 from kdecomp_ros.core.arm import SimulatedArm
 from kdecomp_ros.core.model_io import ModelFileError
@@ -30,7 +31,9 @@ def make_config(**changes) -> SessionConfig:
               'joint_upper': tuple(ROBOT.upper), 'settle_time': 0.02, 'settle_poses': 3,
               # The feeder's arm is at each target at once: no joint speed limit, and its
               # stamps are exact (offset 0, given: not estimated, so no pair waits for it).
-              'max_joint_speed': (1e6,), 'estimate_time_offset': False}
+              'max_joint_speed': (1e6,), 'estimate_time_offset': False,
+              # Its pairs come 1 ms apart: every one is learned (LearnRate is tested below).
+              'max_learn_rate_hz': 0.0}
     values.update(changes)
     return SessionConfig(**values)
 
@@ -474,6 +477,30 @@ def test_a_learning_process_learns_the_pairs_the_session_would_learn(model_file)
         in_process.close()
 
 
+def test_pairs_beyond_the_learn_rate_are_thinned_evenly_and_counted(model_file):
+    session = trained(model_file, max_learn_rate_hz=100.0)
+    feeder = Feeder(session)
+    qs = ROBOT.random_configurations(250, np.random.default_rng(5))
+    for q in qs:                                # 1 kHz for 250 ms
+        feeder.pair(q)
+    values = session.status(0).values
+    learned = values[contract.KEY_SAMPLES_LEARNED]
+    # One every 10 ms of stamps (and one on the bucket's spare token).
+    assert 25 <= learned <= 27
+    assert values[contract.KEY_PAIRS_THINNED] == values[contract.KEY_PAIRS] - learned > 200
+    assert values[contract.KEY_POSES_SKIPPED] == 0
+
+
+def test_a_tracker_at_the_learn_rate_with_jitter_loses_no_pair():
+    rate = LearnRate(100.0)
+    # A tracker's frames on its own 10 ms clock, each stamped up to 2 ms early or late.
+    stamps = (np.arange(1, 1001) * 10e6
+              + np.random.default_rng(6).uniform(-2e6, 2e6, 1000)).astype(int)
+    assert all(rate.admits(int(stamp)) for stamp in stamps)
+    assert rate.thinned == 0
+    assert LearnRate(0.0).admits(0) and LearnRate(0.0).admits(0)      # 0: every pair
+
+
 def test_predicted_pose_rate_caps_the_answers(model_file):
     session = CalibrationSession(make_config(model_path=str(model_file),
                                              predicted_pose_rate_hz=100.0))
@@ -489,7 +516,8 @@ def test_predicted_pose_rate_caps_the_answers(model_file):
     ({'predicted_pose_rate_hz': -1.0}, 'predicted_pose_rate_hz'),
     ({'answer_window': -0.001}, 'answer_window'), ({'answer_window': np.nan}, 'answer_window'),
     ({'learn_buffer': 0}, 'learn_buffer'), ({'max_tracker_lag': -0.01}, 'max_tracker_lag'),
-    ({'learning': 'thread'}, 'learning'),
+    ({'learning': 'thread'}, 'learning'), ({'max_learn_rate_hz': -1.0}, 'max_learn_rate_hz'),
+    ({'max_learn_rate_hz': np.nan}, 'max_learn_rate_hz'),
     ({'max_tracker_lag': np.inf}, 'max_tracker_lag')])
 def test_bad_shedding_and_gate_settings_are_config_errors(change, match):
     with pytest.raises(ConfigError, match=match):

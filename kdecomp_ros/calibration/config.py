@@ -13,7 +13,7 @@ import numpy as np
 
 from .pairing import PairingConfig
 from .settling import SettleConfig
-from .shedding import PairBuffer, PredictionThrottle
+from .shedding import LearnRate, PairBuffer, PredictionThrottle
 from .timing_gate import TimingGate
 from ..core.decomposition import Decomposition
 from ..core.factory import make_decomposition
@@ -58,6 +58,7 @@ class SessionConfig:
     predicted_pose_rate_hz: float = 0.0      # 0: answer the newest of every batch
     answer_window: float = 0.002             # s: also answer those this close to the newest
     learn_buffer: int = 50                   # pairs waiting to be learned, at most
+    max_learn_rate_hz: float = 120.0         # pairs learned per s at most (0: all)
     refits: str = 'sliced'                   # where concurrent refits run (core.online)
     learning: str = 'in_node'                # or process (calibration.session.LEARNING)
     settle_tolerance: float = 1e-4
@@ -121,11 +122,11 @@ class SessionConfig:
         except ValueError as exc:
             raise ConfigError(f'parameter {exc}') from None
 
-    def shedding(self) -> Tuple[PredictionThrottle, PairBuffer]:
+    def shedding(self) -> Tuple[PredictionThrottle, LearnRate, PairBuffer]:
         """Return the load shedding of a session's samples; ConfigError if invalid."""
         try:
             return (PredictionThrottle(self.predicted_pose_rate_hz, self.answer_window),
-                    PairBuffer(self.learn_buffer))
+                    LearnRate(self.max_learn_rate_hz), PairBuffer(self.learn_buffer))
         except ValueError as exc:
             raise ConfigError(f'parameter {exc}') from None
 

@@ -105,7 +105,7 @@ class CalibrationSession:
         self._offset_checked = 0
         self.stale = StaleTracker(config.tracker_timeout)
         self._sample_prediction = sample_prediction
-        self.throttle, self.waiting = config.shedding()
+        self.throttle, self.learn_rate, self.waiting = config.shedding()
         # Built once; reset whenever the model is replaced (an offline phase), so its
         # covariance, residual history and replay memory describe the model it learns.
         self.online = self._new_online()
@@ -317,14 +317,16 @@ class CalibrationSession:
         """
         Put completed pairs in the learning buffer; a stale pose's pair is counted only.
 
-        The time-offset estimator's window takes the same pairs (calibration.time_offset).
+        The time-offset estimator's window takes them all; the learning buffer those
+        max_learn_rate_hz admits (calibration.shedding.LearnRate).
         """
         for pair in pairs:
             if self.stale.is_frozen(pair.T, pair.q):
                 self.stale_poses += 1
-            else:
+                continue
+            self.offset.add_pair(pair.stamp, pair.joint_stamp, pair.q, pair.T[:3, 3])
+            if self.learn_rate.admits(pair.stamp):
                 self.waiting.extend([pair])
-                self.offset.add_pair(pair.stamp, pair.joint_stamp, pair.q, pair.T[:3, 3])
 
     def _learn_waiting(self, limit: int = LEARN_PER_BATCH) -> None:
         """
@@ -459,6 +461,7 @@ class CalibrationSession:
                   contract.KEY_UPDATES_REFUSED: self.refused,
                   contract.KEY_RATE_HZ: rate, contract.KEY_CLOCK_JUMPS: p.jumps,
                   contract.KEY_PAIRS: p.pairs,
+                  contract.KEY_PAIRS_THINNED: self.learn_rate.thinned,
                   contract.KEY_POSES_DROPPED: sum(p.dropped.values()),
                   contract.KEY_STALE_POSES: self.stale_poses,
                   contract.KEY_TIME_OFFSET_MS: p.time_offset_ns / 1e6,

@@ -12,12 +12,20 @@ learns a few of them, the session's LEARN_PER_BATCH, so that the next answer is 
 back).  What was skipped is counted (`predictions_skipped`, `poses_skipped` in the
 status) rather than queued, so the latency of an answer stays bounded by one batch, not by
 the history depth.
+
+Before any of that, a tracker faster than `max_learn_rate_hz` has its pairs thinned
+evenly to that rate (`LearnRate`, counted as `pairs_thinned`): not load shedding but what
+the learner takes at any load.  Online learning is tuned and measured per sample, at the
+117 Hz of issue 11's trajectories (its memory ages, anchor periods, probation and refits
+are counted in samples), so a 250 Hz tracker would halve all of them in seconds; and
+consecutive poses of a smooth trajectory 4 ms apart add little, while each learning step
+costs ~1.7 ms of CPU (paper5 PSOM, concurrent).
 """
 
 from collections import deque
 from typing import Deque, Generic, Iterable, Iterator, List, Sequence, TypeVar
 
-__all__ = ['PairBuffer', 'PredictionThrottle']
+__all__ = ['LearnRate', 'PairBuffer', 'PredictionThrottle']
 
 T = TypeVar('T')
 
@@ -87,3 +95,35 @@ class PairBuffer(Generic[T]):
         """Yield up to `limit` waiting pairs, oldest first, removing each before it is yielded."""
         for _ in range(min(limit, len(self._pairs))):
             yield self._pairs.popleft()
+
+
+class LearnRate:
+    """
+    Admits pairs at `rate_hz` at most, by their stamps (a token bucket; 0: every pair).
+
+    A token accrues every 1 / rate_hz s of stamp time, up to two (so a tracker at the rate
+    itself, with jitter, loses none); a pair takes one.  `thinned` counts those refused.
+    """
+
+    def __init__(self, rate_hz: float):
+        if not (rate_hz >= 0 and rate_hz != float('inf')):
+            raise ValueError(f'max_learn_rate_hz: {rate_hz} is not a rate >= 0')
+        self.rate_hz = float(rate_hz)
+        self.thinned = 0
+        self._tokens = 2.0
+        self._last_ns = None
+
+    def admits(self, stamp_ns: int) -> bool:
+        """Return whether the pair stamped `stamp_ns` is learned (else counted as thinned)."""
+        if not self.rate_hz:
+            return True
+        if self._last_ns is not None:
+            # A stamp older than the last (a clock jumped back) earns nothing.
+            elapsed = max(0, stamp_ns - self._last_ns) / 1e9
+            self._tokens = min(2.0, self._tokens + elapsed * self.rate_hz)
+        self._last_ns = stamp_ns
+        if self._tokens >= 1.0:
+            self._tokens -= 1.0
+            return True
+        self.thinned += 1
+        return False

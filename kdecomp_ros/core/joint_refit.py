@@ -39,8 +39,8 @@ __all__ = ['advance', 'gauss_newton_refit', 'gauss_newton_steps', 'refit_chains'
 Steps = Generator[None, None, Any]
 # Sliced refits: samples per partial sum, right-hand sides per partial solve (each a few ms
 # for paper5 PSOM, whose whole refit takes ~40 ms).
-_SLICE_ROWS = 128
-_SLICE_COLUMNS = 128
+_SLICE_ROWS = 64
+_SLICE_COLUMNS = 64
 
 
 def refit_chains(decomp: Decomposition, q: np.ndarray, T: np.ndarray, chains: Sequence[int],

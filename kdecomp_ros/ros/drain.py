@@ -30,6 +30,10 @@ SHEDDING_SPECS = [
               'stamped within this many s of its newest are answered too, oldest first (0: '
               'the newest only; ignored with predicted_pose_rate_hz); the older ones are '
               'skipped.', as_float(0.0)),
+    ParamSpec('max_learn_rate_hz', 120.0, 'Pairs learned per second at most, by their '
+              'stamps: a faster tracker is thinned evenly to it (pairs_thinned). Online '
+              'learning counts its memory, anchor and probation in samples, measured at '
+              '117 Hz (docs/LEARNERS.md); 0: every pair.', as_float(0.0)),
     ParamSpec('learn_buffer', 50, 'Pairs waiting to be learned, at most: when more complete '
               'at once (the learner was behind) the oldest are skipped (poses_skipped).',
               as_int(1)),
