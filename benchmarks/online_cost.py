@@ -8,13 +8,13 @@ Printed per learner and mode: the CPU time per sample (mean, p50, p99, max; ms) 
 share of it spent in the concurrent joint refits (every `refit_every` samples).  Process
 CPU time, one BLAS thread, so other jobs on a shared machine stretch it less than wall
 time.  `--refits` is where the refits run (the learner's `refits`: in_place, sliced: a
-slice per learned sample, thread: a worker thread); `--clock wall` gives the wall time a
-`learn` call holds its caller instead (what an answer on the node's thread waits), the
-only fair measure for a worker thread.  The refit share is of the refits started (the
+slice per learned sample, process: a worker process); `--clock wall` gives the wall time
+a `learn` call holds its caller instead (what an answer on the node's thread waits), the
+only fair measure for a worker process.  The refit share is of the refits started (the
 slices of a sliced refit are counted in the samples that run them).  Not a test.
 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/online_cost.py [--samples 1500]
-        [--refits {in_place,sliced,thread}] [--clock {cpu,wall}]
+        [--refits {in_place,sliced,process}] [--clock {cpu,wall}]
 """
 
 import argparse

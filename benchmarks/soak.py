@@ -5,9 +5,10 @@ Part 1, soak (`--minutes`, default 10): sim_arm at `--rate` Hz (default 1000, pa
 moving at 1 rad/s to a new random target every 1.5 s, as a program drives it), a learner
 from a trained paper5 model learning online in mode concurrent, an evaluator every second.
 Printed per minute (a minute runs from one learner status to the next, and the joint
-states in it are counted by stamp): samples learned as a share of the joint states
-published, pairs shed because the learner was behind and pairs refused by its online
-guards, latency of `learner/predicted_pose` (receive time minus the joint state's stamp:
+states in it are counted by stamp): samples learned as a share of the learnable joint
+states published (one pose per joint state; learnable: those max_learn_rate_hz admits),
+pairs thinned to that rate, pairs shed because the learner was behind and pairs refused by
+its online guards, latency of `learner/predicted_pose` (receive time minus the joint state's stamp:
 transport + prediction + transport) p50/p99, the learner's RSS, error-level diagnostics;
 then RSS at start and end and the growth.
 Part 2, load: 8 sim_arm + 8 learners in 8 namespaces on this machine, every arm at each of
@@ -57,10 +58,11 @@ ONE_POSE_PER_STATE = {'tracker_rate_hz': 0.0}
 # Those stamps are exact: the learners take the offset as given (0), so no pair waits for an
 # estimate (calibration/timing_gate.py).
 EXACT_STAMPS = {'estimate_time_offset': False}
-# Counted per window from the learner status: learned, shed (the learner was behind) and
-# refused by the online guards; the three explain where the published samples went.
-WINDOW_COUNTS = (contract.KEY_SAMPLES_LEARNED, contract.KEY_POSES_SKIPPED,
-                 contract.KEY_UPDATES_REFUSED)
+# Counted per window from the learner status: learned, thinned (beyond max_learn_rate_hz),
+# shed (the learner was behind) and refused by the online guards; the four explain where
+# the published samples went.
+WINDOW_COUNTS = (contract.KEY_SAMPLES_LEARNED, contract.KEY_PAIRS_THINNED,
+                 contract.KEY_POSES_SKIPPED, contract.KEY_UPDATES_REFUSED)
 
 
 def trained_model(path: Path) -> Path:
@@ -216,11 +218,12 @@ def soak(args, tmp: Path) -> dict:
                 seen = probe.published_between(last_stamp, stamp)
                 delta = {k: counts[k] - last_counts[k] for k in WINDOW_COUNTS}
                 rss = proc.memory_info().rss
+                thinned = delta[contract.KEY_PAIRS_THINNED]
                 rows.append({'t_min': round((time.monotonic() - start) / 60, 2),
                              'published': seen, 'learned': delta[contract.KEY_SAMPLES_LEARNED],
                              'learned_pct': 100.0 * delta[contract.KEY_SAMPLES_LEARNED]
-                             / max(seen, 1),
-                             'shed': delta[contract.KEY_POSES_SKIPPED],
+                             / max(seen - thinned, 1),
+                             'thinned': thinned, 'shed': delta[contract.KEY_POSES_SKIPPED],
                              'refused': delta[contract.KEY_UPDATES_REFUSED],
                              'rejected_total': rejected,
                              'p50_ms': percentile(lat, 50), 'p99_ms': percentile(lat, 99),
@@ -249,7 +252,8 @@ def soak(args, tmp: Path) -> dict:
 def format_row(row: dict) -> str:
     """Render one soak window as a table row."""
     return (f'| {row["t_min"]:6.2f} | {row["published"]:8d} | {row["learned"]:8d} | '
-            f'{row["learned_pct"]:6.2f} | {row["shed"]:6d} | {row["refused"]:7d} | '
+            f'{row["learned_pct"]:6.2f} | {row["thinned"]:7d} | {row["shed"]:6d} | '
+            f'{row["refused"]:7d} | '
             f'{row["p50_ms"]:7.2f} | {row["p99_ms"]:7.2f} | '
             f'{row["rss_mb"]:7.1f} | {row["errors"]:3d} |')
 
@@ -327,9 +331,9 @@ def main(argv=None) -> int:
         if not args.no_soak:
             print(f'## Soak: paper5, concurrent, sim_arm {args.rate:g} Hz, '
                   f'{args.minutes:g} min')
-            print('| t (min) | published | learned | learned % | shed | refused | p50 ms | '
-                  'p99 ms | RSS MB | errors |')
-            print('|---|---|---|---|---|---|---|---|---|---|')
+            print('| t (min) | published | learned | learned % of learnable | thinned | shed | '
+                  'refused | p50 ms | p99 ms | RSS MB | errors |')
+            print('|---|---|---|---|---|---|---|---|---|---|---|')
             result['soak'] = soak(args, tmp)
             s = result['soak']
             print(f'RSS start {s["rss_start_mb"]:.1f} MB, end {s["rss_end_mb"]:.1f} MB, '

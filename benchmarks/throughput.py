@@ -9,8 +9,9 @@ recorder running.  A third process (this one) receives the answers on `predicted
 
 Reported per target: joint states answered (% of those sent in the window), latency from
 a joint state's stamp to the reception of its answer (p50 / p99), poses learned (of the
-learnable pairs the learner formed: those max_learn_rate_hz admits; and of the poses sent), what it shed (predictions_skipped /
-poses_skipped of its status, summed over the robots), CPU of the answering processes and
+learnable pairs the learner formed: those max_learn_rate_hz admits; and of the poses
+sent), what it shed (predictions_skipped / poses_skipped of its status, summed over the
+robots), CPU of the answering processes with their children (a learning process) and
 of the evaluator + recorder (% of one core), that CPU per message received (joint states +
 poses: the executor, DDS and the callbacks; lower than the cost of one message answered
 alone when the node drains batches), the 1-minute load average at the end of the row,

@@ -2,7 +2,7 @@
 The short soak: benchmarks/soak.py for 30 s at 200 Hz (the full 10 minutes is `make soak`).
 
 Asserts behaviour only, no speed: the learner keeps taking in the stream (most of the
-published samples learned in every window), no error-level diagnostics, the saved model is
+learnable samples learned in every window), no error-level diagnostics, the saved model is
 finite, every node stops cleanly with status 0.  The printed table is the same as the full
 soak's, so a failure shows where it went wrong.
 """
@@ -27,10 +27,11 @@ def test_short_soak(tmp_path):
     for row in soak['rows']:
         assert row['published'] > 0
         assert row['learned_pct'] > 80.0, row
-        # Every published sample is learned, shed or refused, and counted: a window runs
-        # from one learner status to the next, so only the pairs in flight at its edges
-        # (a few ms of samples) may fall on the other side.
-        accounted = row['learned'] + row['shed'] + row['refused']
+        # Every published sample is learned, thinned (200 Hz > max_learn_rate_hz), shed or
+        # refused, and counted: a window runs from one learner status to the next, so only
+        # the pairs in flight at its edges (a few ms of samples) may fall on the other side.
+        assert row['thinned'] > 0.2 * row['published'], row
+        accounted = row['learned'] + row['thinned'] + row['shed'] + row['refused']
         assert abs(accounted - row['published']) <= 0.03 * row['published'], row
         assert row['errors'] == 0, row
     assert soak['saved'] and soak['model_finite']
