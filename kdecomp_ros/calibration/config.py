@@ -59,7 +59,7 @@ class SessionConfig:
     answer_window: float = 0.002             # s: also answer those this close to the newest
     learn_buffer: int = 50                   # pairs waiting to be learned, at most
     max_learn_rate_hz: float = 120.0         # pairs learned per s at most (0: all)
-    refits: str = 'process'                  # where concurrent refits run (core.online)
+    refits: str = 'sliced'                   # where concurrent refits run (core.online)
     learning: str = 'in_node'                # or process (calibration.session.LEARNING)
     settle_tolerance: float = 1e-4
     settle_time: float = 0.3

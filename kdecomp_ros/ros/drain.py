@@ -37,13 +37,13 @@ SHEDDING_SPECS = [
     ParamSpec('learn_buffer', 50, 'Pairs waiting to be learned, at most: when more complete '
               'at once (the learner was behind) the oldest are skipped (poses_skipped).',
               as_int(1)),
-    ParamSpec('refits', 'process', 'Where the concurrent refits of the replay memory run: '
-              'process (on a copy in a worker process at idle CPU priority, its correction '
-              'applied when done: no answer waits for a refit; on a machine with no idle '
-              'CPU they come later and less often), sliced (on a copy, a slice of a few ms '
-              'per learned pair: deterministic; more answers are shed, docs/BENCHMARKS.md) '
-              'or in_place (holds the answers for the whole refit, ~100 ms for paper5 '
-              'PSOM).', as_str(tuple(REFITS))),
+    ParamSpec('refits', 'sliced', 'Where the concurrent refits of the replay memory run: '
+              'sliced (on a copy, a slice of a few ms per learned pair, its correction '
+              'applied when done: deterministic, and no answer waits for a whole refit), '
+              'process (on a copy in a worker process at idle CPU priority: takes the '
+              'refits off the node, but on 2 shared cores it measured a worse p99 latency, '
+              'docs/BENCHMARKS.md) or in_place (holds the answers for the whole refit, '
+              '~40 ms for paper5 PSOM).', as_str(tuple(REFITS))),
     ParamSpec('learning', 'in_node', 'Where online learning runs: in_node (on the thread '
               'that answers, a few pairs per batch) or process (a worker process of its '
               'own, refits in place: no answer waits for learning; the node predicts with '
