@@ -2,7 +2,7 @@
 Concurrent refits done beside learning, so that a live learner never waits for one.
 
 The learner node answers joint states on the thread that learns, and a joint refit of the
-replay memory (core.online, ~40 ms for paper5 PSOM) held every answer behind it.  Here the
+replay memory (core.online, ~100 ms for paper5 PSOM) held every answer behind it.  Here the
 refit runs on a copy of the model while learning goes on:
 
 * `SlicedRefit` runs one slice of it (a few ms: core.joint_refit's steps) per learned

@@ -38,7 +38,7 @@ __all__ = ['advance', 'gauss_newton_refit', 'gauss_newton_steps', 'refit_chains'
 # A refit cut into steps: a generator that yields between them and returns the result.
 Steps = Generator[None, None, Any]
 # Sliced refits: samples per partial sum, right-hand sides per partial solve (each a few ms
-# for paper5 PSOM, whose whole refit takes ~40 ms).
+# for paper5 PSOM, whose whole refit takes ~100 ms on one BLAS thread).
 _SLICE_ROWS = 64
 _SLICE_COLUMNS = 64
 

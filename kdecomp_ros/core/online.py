@@ -86,7 +86,7 @@ from .training import chain_targets, default_rates, learning_chains
 
 __all__ = ['OnlineLearner', 'REFITS']
 
-# Where the concurrent refits run: in place (deterministic, holds the caller ~40 ms for
+# Where the concurrent refits run: in place (deterministic, holds the caller ~100 ms for
 # paper5 PSOM), a slice of a few ms per learned sample on a copy (deterministic too), or
 # whole in a low-priority worker process (core.background_refit).
 REFITS = {'in_place': None, 'sliced': SlicedRefit, 'process': ProcessRefit}

@@ -43,7 +43,7 @@ SHEDDING_SPECS = [
               'process (on a copy in a worker process at idle CPU priority: takes the '
               'refits off the node, but on 2 shared cores it measured a worse p99 latency, '
               'docs/BENCHMARKS.md) or in_place (holds the answers for the whole refit, '
-              '~40 ms for paper5 PSOM).', as_str(tuple(REFITS))),
+              '~100 ms for paper5 PSOM).', as_str(tuple(REFITS))),
     ParamSpec('learning', 'in_node', 'Where online learning runs: in_node (on the thread '
               'that answers, a few pairs per batch) or process (a worker process of its '
               'own, refits in place: no answer waits for learning; the node predicts with '
