@@ -63,13 +63,13 @@ def test_a_stopped_worker_never_holds_the_caller_and_what_it_misses_is_counted()
     try:
         learning.wait()
         q, T = _stream(300)
-        os.kill(learning._process.pid, signal.SIGSTOP)
+        os.kill(learning._worker.process.pid, signal.SIGSTOP)
         try:
             for k in range(len(q)):                     # would hang if a send waited
                 learning.learn(q[k], T[k], 'concurrent')
             assert learning.dropped == 300 - 128        # _IN_FLIGHT unread, then dropped
         finally:
-            os.kill(learning._process.pid, signal.SIGCONT)
+            os.kill(learning._worker.process.pid, signal.SIGCONT)
         learning.wait()
         # The worker read what was in flight at once and kept the newest 10 (its backlog).
         assert learning.learned + learning.refused + learning.dropped == 300

@@ -24,7 +24,6 @@ dropped.
 
 import copy
 from dataclasses import dataclass
-import multiprocessing
 import os
 import socket
 from typing import Callable, List, Optional, Tuple
@@ -32,7 +31,7 @@ from typing import Callable, List, Optional, Tuple
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from .channel import Channel, channel_pair
+from .channel import Channel, Worker
 from .decomposition import Decomposition
 from .joint_refit import advance, run_steps, Steps
 
@@ -146,19 +145,9 @@ class ProcessRefit:
     """At most one refit in flight in a low-priority worker process; its corrections."""
 
     def __init__(self):
-        self._channel = None
-        self._process = None
+        self._worker: Optional[Worker] = None
         self._busy = False
         self._generation = None
-
-    def _start(self) -> None:
-        # spawn: a fork of a process with DDS threads running may deadlock the child.
-        context = multiprocessing.get_context('spawn')
-        self._channel, theirs = channel_pair()
-        self._process = context.Process(target=_serve, args=(theirs,), daemon=True,
-                                        name='kdecomp-refits')
-        self._process.start()
-        theirs.close()
 
     def busy(self) -> bool:
         """Return whether a refit is in flight (finished ones count until taken)."""
@@ -168,11 +157,11 @@ class ProcessRefit:
         """Send `job` with a copy of `decomp` (pickled now) to the worker."""
         if self._busy:
             raise RuntimeError('a refit is already in flight')
-        if self._process is None:
-            self._start()
+        if self._worker is None:
+            self._worker = Worker(_serve, (), 'kdecomp-refits')
         # Pickled now (a paper5 PSOM job is ~100 kB); what the socket cannot take yet is
         # written by the next calls of `take` (core.channel), which never wait for it.
-        self._channel.post((decomp, job))
+        self._worker.channel.post((decomp, job))
         self._busy = True
         self._generation = generation
 
@@ -185,10 +174,11 @@ class ProcessRefit:
         """
         if not self._busy:
             return None
-        results = self._channel.receive()
+        channel = self._worker.channel
+        results = channel.receive()
         while wait and not results:
-            self._channel.wait()
-            results = self._channel.receive()
+            channel.wait()
+            results = channel.receive()
         if not results:
             return None
         self._busy = False
@@ -199,9 +189,7 @@ class ProcessRefit:
 
     def close(self) -> None:
         """Stop the worker process (it also stops by itself when the learner is gone)."""
-        if self._process is not None:
-            self._process.terminate()
-            self._process.join(timeout=5.0)
-            self._channel.close()
-            self._process = None
+        if self._worker is not None:
+            self._worker.stop()
+            self._worker = None
             self._busy = False

@@ -13,14 +13,15 @@ own).  Here every message is one length-prefixed pickle on a local socket pair:
 waits.  `send` (the worker's) waits until the whole message is written.
 """
 
+import multiprocessing
 import pickle
 import select
 import socket
 import struct
 import time
-from typing import Any, List, Optional, Tuple
+from typing import Any, Callable, List, Optional, Tuple
 
-__all__ = ['Channel', 'channel_pair']
+__all__ = ['Channel', 'channel_pair', 'Worker']
 
 _LENGTH = struct.Struct('!Q')
 _CHUNK = 1 << 16
@@ -113,3 +114,22 @@ def channel_pair() -> Tuple[Channel, socket.socket]:
     """Return this process's end and the socket for the worker's (pass it to the Process)."""
     ours, theirs = socket.socketpair()
     return Channel(ours), theirs
+
+
+class Worker:
+    """A spawned worker process, `target(its socket, *args)`, and our end of its channel."""
+
+    def __init__(self, target: Callable[..., None], args: tuple, name: str):
+        # spawn: a fork of a process with DDS threads running may deadlock the child.
+        context = multiprocessing.get_context('spawn')
+        self.channel, theirs = channel_pair()
+        self.process = context.Process(target=target, args=(theirs, *args), daemon=True,
+                                       name=name)
+        self.process.start()
+        theirs.close()
+
+    def stop(self) -> None:
+        """Stop the worker (it also stops by itself once our end is closed)."""
+        self.process.terminate()
+        self.process.join(timeout=5.0)
+        self.channel.close()

@@ -26,7 +26,6 @@ process runs at a time, so only another process can learn beside the answers.  H
 
 from collections import deque
 from dataclasses import dataclass
-import multiprocessing
 import os
 import socket
 import time
@@ -36,7 +35,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from .channel import Channel, channel_pair
+from .channel import Channel, Worker
 from .decomposition import Decomposition
 from .online import OnlineLearner
 
@@ -163,14 +162,9 @@ class LearningProcess:
                  report_period: float = _REPORT_PERIOD):
         if int(backlog) < 1:
             raise ValueError(f'backlog must be >= 1, got {backlog}')
-        # spawn: a fork of a process with DDS threads running may deadlock the child.
-        context = multiprocessing.get_context('spawn')
-        self._channel, theirs = channel_pair()
-        self._process = context.Process(target=_serve, args=(theirs, int(backlog),
-                                                             float(report_period)),
-                                        daemon=True, name='kdecomp-learning')
-        self._process.start()
-        theirs.close()
+        self._worker: Optional[Worker] = Worker(
+            _serve, (int(backlog), float(report_period)), 'kdecomp-learning')
+        self._channel = self._worker.channel
         self._generation = 0
         self._sent = 0
         self._read = 0
@@ -246,8 +240,6 @@ class LearningProcess:
 
     def close(self) -> None:
         """Stop the worker process (it also stops by itself when the learner is gone)."""
-        if self._process is not None:
-            self._process.terminate()
-            self._process.join(timeout=5.0)
-            self._channel.close()
-            self._process = None
+        if self._worker is not None:
+            self._worker.stop()
+            self._worker = None
