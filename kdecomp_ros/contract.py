@@ -17,7 +17,7 @@ __all__ = [
     'KEY_CHAINS', 'KEY_CLOCK_JUMPS', 'KEY_HELD_FOR_TIME_OFFSET', 'KEY_LEARNER_TYPE', 'KEY_MODE',
     'KEY_PAIRS', 'KEY_PAIRS_THINNED', 'KEY_PHASE',
     'KEY_POSES_DROPPED', 'KEY_POSES_SKIPPED', 'KEY_PREDICTIONS', 'KEY_PREDICTIONS_SKIPPED',
-    'KEY_RATE_HZ', 'KEY_REJECTED',
+    'KEY_RATE_HZ', 'KEY_REFITS', 'KEY_REFITS_SKIPPED', 'KEY_REJECTED',
     'KEY_SAMPLES_LEARNED', 'KEY_SAMPLES_REJECTED', 'KEY_SHIFTS', 'KEY_SHIFTS_REVERTED',
     'KEY_STALE_POSES',
     'KEY_TIME_OFFSET_ESTIMATED', 'KEY_TIME_OFFSET_LAST_MS', 'KEY_TIME_OFFSET_MS',
@@ -89,6 +89,8 @@ KEY_POSES_SKIPPED = 'poses_skipped'          # pairs shed: the learner was behin
 KEY_UPDATES_REFUSED = 'updates_refused'   # pairs the online guards did not learn from
 KEY_SHIFTS = 'shifts'                        # persistent shifts the online guards accepted
 KEY_SHIFTS_REVERTED = 'shifts_reverted'      # of those, undone: the stream contradicted them
+KEY_REFITS = 'refits'                        # concurrent refits of the replay memory started
+KEY_REFITS_SKIPPED = 'refits_skipped'        # not started: a worker's refit still running
 KEY_PAIRS = 'pairs'                          # poses paired with interpolated joints
 KEY_PAIRS_THINNED = 'pairs_thinned'          # pairs beyond max_learn_rate_hz, not learned
 KEY_POSES_DROPPED = 'poses_dropped'          # accepted poses never paired (all reasons)

@@ -129,6 +129,19 @@ def test_deferred_refits_adapt_as_well_as_refits_in_place():
     assert errors['process'] < 1.1 * errors['in_place'], errors
 
 
+def test_a_sliced_refit_longer_than_the_refit_period_is_finished_not_skipped():
+    # A refit takes ~20-50 slices, one per learned sample: every 5 samples, each is due
+    # while the last is still in flight.
+    q, _ = motion_stream(Motion('trajectory'), ROBOT, 300, np.random.default_rng(9))
+    T = SHIFTED.fk(q)
+    online = OnlineLearner(_trained(), refits='sliced', refit_every=5)
+    for k in range(len(q)):
+        online.learn(q[k], T[k], 'concurrent')
+    counters = online.counters
+    assert counters['refits_skipped'] == 0
+    assert counters['refits'] >= counters['updates'] // 5 - 1 > 40, counters
+
+
 def test_an_unknown_place_for_refits_is_refused():
     with pytest.raises(ValueError, match='refits must be one of'):
         OnlineLearner(_trained(), refits='elsewhere')

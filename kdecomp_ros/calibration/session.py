@@ -473,6 +473,8 @@ class CalibrationSession:
             counters = self.online.counters      # empty until a learning process reports
             values[contract.KEY_SHIFTS] = counters.get('shifts', 0)
             values[contract.KEY_SHIFTS_REVERTED] = counters.get('shifts_reverted', 0)
+            values[contract.KEY_REFITS] = counters.get('refits', 0)
+            values[contract.KEY_REFITS_SKIPPED] = counters.get('refits_skipped', 0)
         values.update({contract.dropped_key(k): v for k, v in sorted(p.dropped.items())})
         values.update(self.rejections.values())
         warnings = self._conditions(now)

@@ -244,7 +244,7 @@ class OnlineLearner:
         self._probation_residuals: List[float] = []
         self.counters = {'updates': 0, 'updates_refused': 0, 'refused_outlier': 0,
                          'refused_non_finite': 0, 'shifts': 0, 'shifts_reverted': 0,
-                         'new_regions': 0}
+                         'new_regions': 0, 'refits': 0, 'refits_skipped': 0}
 
     def _new_memory(self) -> ReplayMemory:
         return ReplayMemory(self.decomp.lower, self.decomp.upper, *self._replay_settings)
@@ -510,10 +510,18 @@ class OnlineLearner:
         method = (gauss_newton_steps if sum(12 * len(r) for r in ridge) <= _GAUSS_NEWTON_MAX
                   else refit_chains_steps)
         job = RefitJob(method, q, T, tuple(chains), tuple(ridge), tuple(anchors), rows)
+        if isinstance(self._deferred, SlicedRefit):
+            # A refit of a full memory can take more slices than refit_every: the one in
+            # flight finishes now (its last slice or two) rather than this one being lost.
+            self._apply_deferred_refit(wait=True)
         if self._deferred is None:
             run_steps(job.steps(self.decomp, False))
-        elif not self._deferred.busy():     # else this one is skipped: one in flight
+        elif self._deferred.busy():         # a worker process's refit still in flight
+            self.counters['refits_skipped'] += 1
+            return
+        else:
             self._deferred.submit(self.decomp, job, self._generation)
+        self.counters['refits'] += 1
 
     def _apply_deferred_refit(self, wait: bool = False) -> None:
         """Run a deferred refit on; add its corrections to the weights as they are now."""
