@@ -465,8 +465,11 @@ def test_a_learning_process_learns_the_pairs_the_session_would_learn(model_file)
         qs = ROBOT.random_configurations(20, np.random.default_rng(4))
         for session in (in_node, in_process):
             feeder = Feeder(session)
-            for q in qs:
+            for k, q in enumerate(qs):
                 feeder.pair(q)
+                if session is in_process and k % 5 == 4:
+                    # Reports arrive while later pairs are sent, as on a live stream.
+                    in_process.online.wait()
         in_process.online.wait()
         values = in_process.status(0).values
         assert values[contract.KEY_SAMPLES_LEARNED] == in_node.learned == 20

@@ -185,7 +185,7 @@ class LearningProcess:
     def learn(self, q: np.ndarray, T: np.ndarray, mode: str,
               rates: Optional[Sequence[float]] = None, outputs=None) -> None:
         """Send a pair to be learned in `mode`; counted in the totals once it is done."""
-        self.update()
+        self._take_reports()            # how many the worker has read; `update` counts
         if self._sent - self._read >= _IN_FLIGHT:
             self.dropped += 1
             return
@@ -209,6 +209,7 @@ class LearningProcess:
         return since
 
     def _take_reports(self) -> None:
+        """Apply the reports that arrived: the totals, and the newest weights of this model."""
         newest = None
         try:
             reports = self._channel.receive()
