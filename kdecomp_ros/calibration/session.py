@@ -251,7 +251,6 @@ class CalibrationSession:
         predicted, paired nor used by the offline phase; the poses it would have bracketed
         wait for the next accepted one.  The pairs completed are then learned.
         """
-        self._sync()
         accepted = [(stamp, q) for stamp, q in batch if self._accept_joint_state(stamp, q, now)]
         if publish is not None:
             chosen = [accepted[k] for k in self.throttle.take([s for s, _ in accepted], now)]
