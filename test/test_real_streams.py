@@ -19,7 +19,9 @@ learner is told none of that timing (pose_time_offset 0).  One graph, in order:
    would hide what is measured; at 0.005 a learned stray would still cost mm (without
    the graph: 0.05 mm drift from noise alone, 4.6 mm with every fifth pair a stray).
 
-Timing assertions are loose (a loaded 2-core machine): only results are checked.
+The graph runs twice: learning on the learner's thread (`learning: in_node`) and in its
+learning process (`learning: process`).  Timing assertions are loose (a loaded 2-core
+machine): only results are checked.
 """
 
 import re
@@ -80,15 +82,16 @@ class Wander:
         self.client.node.destroy_publisher(self.pub)
 
 
-@pytest.fixture(scope='module')
-def rig(tmp_path_factory):
+@pytest.fixture(scope='module', params=['in_node', 'process'])
+def rig(tmp_path_factory, request):
+    # Each test once with learning on the learner's thread, once in its learning process.
     tmp = tmp_path_factory.mktemp('real_streams')
     group = ProcessGroup(allocate_domain_id(), tmp)
     group.start('outside_rig', {'robot': 'puma560', 'tracker_stamp': 'receive',
                                 'tracker_delay': DELAY, 'joint_speed': 1.5}, module=RIG)
     group.start('learner', {**JOINTS, 'learner_type': 'trig', 'grid': [3], 'mode': 'frozen',
                             'command_type': 'joint_trajectory', 'command_speed': 1.5,
-                            'settle_timeout': 10.0})
+                            'settle_timeout': 10.0, 'learning': request.param})
     group.start('evaluator', {**JOINTS, 'period': 1.0, 'test_size': 300})
     client = GraphClient(group.domain_id)
     yield {'group': group, 'client': client, 'tmp': tmp}
