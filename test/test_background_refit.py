@@ -36,13 +36,20 @@ def _job(decomp, q, T, method=gauss_newton_steps):
     return RefitJob(method, q, T, (0, 1), tuple(_ridge(decomp)), anchors, np.ones(len(q)))
 
 
+def _curved_ridge(decomp):
+    """Return the ridge plus each PSOM chain's curvature, as the online refits pull."""
+    return [np.diag(r) + 1e-3 * c.roughness() / np.trace(c.roughness()) * len(r)
+            for r, c in zip(_ridge(decomp), decomp.chains)]
+
+
+@pytest.mark.parametrize('ridge', [_ridge, _curved_ridge])
 @pytest.mark.parametrize('whole, steps', [(gauss_newton_refit, gauss_newton_steps),
                                           (refit_chains, refit_chains_steps)])
-def test_a_sliced_refit_is_the_whole_refit_in_steps_of_a_fraction_of_it(whole, steps):
+def test_a_sliced_refit_is_the_whole_refit_in_steps_of_a_fraction_of_it(whole, steps, ridge):
     q, T = _samples(300)
     sliced, in_one = _trained(), _trained()
-    assert whole(in_one, q, T, [0, 1], _ridge(in_one))
-    refit = steps(sliced, q, T, [0, 1], _ridge(sliced), sliced=True)
+    assert whole(in_one, q, T, [0, 1], ridge(in_one))
+    refit = steps(sliced, q, T, [0, 1], ridge(sliced), sliced=True)
     count, (done, result) = 1, advance(refit)
     while not done:
         count, (done, result) = count + 1, advance(refit)

@@ -9,6 +9,7 @@ from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.training import fit_offline
 import numpy as np
 import pytest
+from scipy.linalg import block_diag
 
 ROBOT = load_robot('paper5')
 
@@ -83,15 +84,24 @@ def _raw(decomp, q):
     return compose([c.predict(q[:, s]) for c, s in zip(decomp.chains, decomp.slices)])
 
 
+def _pull(size: int, kind: str) -> np.ndarray:
+    """Return a ridge of `size` weights: a diagonal (size,) or a positive matrix."""
+    diagonal = np.linspace(1e-3, 3e-3, size)
+    if kind == 'diagonal':
+        return diagonal
+    B = np.random.default_rng(size).normal(0.0, 1e-2, (size, size))
+    return np.diag(diagonal) + B @ B.T
+
+
+@pytest.mark.parametrize('pull', ['diagonal', 'matrix'])
 @pytest.mark.parametrize('chains', [[0, 1], [0], [1]])
-def test_gauss_newton_takes_the_step_of_the_dense_normal_equations(chains):
+def test_gauss_newton_takes_the_step_of_the_dense_normal_equations(chains, pull):
     """The step equals the dense (J^T W J + ridge) step, J by differences of the raw pose."""
     decomp = _trained('psom', '3')
     q = ROBOT.random_configurations(60, np.random.default_rng(5))
     T = ROBOT.with_encoder_offset(np.radians(3.0)).fk(q)
     rows = np.random.default_rng(6).uniform(0.5, 2.0, len(q))
-    ridge = [np.linspace(1e-3, 3e-3, len(decomp.chains[j].weights.reshape(-1, 12)))
-             for j in chains]
+    ridge = [_pull(len(decomp.chains[j].weights.reshape(-1, 12)), pull) for j in chains]
     anchors = [decomp.chains[j].weights.reshape(-1, 12) + 1e-3 for j in chains]
     start = [decomp.chains[j].weights.copy() for j in chains]
     base = flatten_poses(_raw(decomp, q))
@@ -104,10 +114,10 @@ def test_gauss_newton_takes_the_step_of_the_dense_normal_equations(chains):
             flat[k] -= 1.0
     J = np.array(columns).T
     W = np.repeat(rows, 12)
-    R = np.concatenate([np.repeat(r, 12) for r in ridge])
+    R = block_diag(*[np.kron(r if r.ndim == 2 else np.diag(r), np.eye(12)) for r in ridge])
     offset = np.concatenate([(s.reshape(-1, 12) - a).ravel() for s, a in zip(start, anchors)])
-    expected = np.linalg.solve(J.T @ (W[:, None] * J) + np.diag(R),
-                               J.T @ (W * (flatten_poses(T) - base).ravel()) - R * offset)
+    expected = np.linalg.solve(J.T @ (W[:, None] * J) + R,
+                               J.T @ (W * (flatten_poses(T) - base).ravel()) - R @ offset)
     assert gauss_newton_refit(decomp, q, T, chains, ridge, anchors=anchors, weights=rows)
     step = np.concatenate([(decomp.chains[j].weights - s).ravel()
                            for j, s in zip(chains, start)])

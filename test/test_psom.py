@@ -135,3 +135,16 @@ def test_arrays_round_trip():
     arrays['weights'] = arrays['weights'][:1]
     with pytest.raises(ValueError, match='shape'):
         PSOM.from_arrays(arrays)
+
+
+def test_roughness_is_the_mean_squared_curvature_along_each_joint():
+    """w^T R w = mean over the box of sum_j (d^2 y / dq_j^2)^2, exactly; 0 when linear."""
+    psom = PSOM([-1.0, -2.0], [2.0, 1.0], [5, 4])
+    x = psom.training_inputs()
+    R = psom.roughness()
+    cubic = x[:, 0] ** 2 + 3.0 * x[:, 1] ** 3
+    # d2/dq0^2 = 2; d2/dq1^2 = 18 q1, whose square has mean 324 E[q1^2] = 324 on [-2, 1].
+    assert cubic @ R @ cubic == pytest.approx(4.0 + 324.0, rel=1e-9)
+    bilinear = 2.0 * x[:, 0] - x[:, 1] + x[:, 0] * x[:, 1]
+    assert abs(bilinear @ R @ bilinear) < 1e-9
+    np.testing.assert_allclose(R, R.T, atol=1e-12)

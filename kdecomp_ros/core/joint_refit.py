@@ -79,9 +79,9 @@ def refit_chains_steps(decomp: Decomposition, q: np.ndarray, T: np.ndarray,
             H = chain.design(x)
             Hw = H * rows[:, None]
             A = Hw.T @ H
-            A[np.diag_indices_from(A)] += pull
+            _add_pull(A, pull, 1)
             try:
-                W_new = np.linalg.solve(A, Hw.T @ targets + pull[:, None] * anchor)
+                W_new = np.linalg.solve(A, Hw.T @ targets + _pulled(pull, anchor))
             except np.linalg.LinAlgError:
                 W_new = np.full(anchor.shape, np.nan)
             if not np.all(np.isfinite(W_new)):
@@ -167,7 +167,7 @@ def gauss_newton_steps(decomp: Decomposition, q: np.ndarray, T: np.ndarray,
         anchors = [w.reshape(-1, 12) for w in saved]
     # The pull towards the anchors enters the gradient at the current weights.
     offset = [saved[k].reshape(-1, 12) - anchors[k] for k in range(len(chains))]
-    g -= np.concatenate([(ridge[k][:, None] * offset[k]).ravel() for k in range(len(chains))])
+    g -= np.concatenate([_pulled(ridge[k], offset[k]).ravel() for k in range(len(chains))])
     if sliced:
         yield
     try:
@@ -177,7 +177,7 @@ def gauss_newton_steps(decomp: Decomposition, q: np.ndarray, T: np.ndarray,
     if not np.all(np.isfinite(step)):
         return False
     start = float(np.sum(rows * np.sum(residual ** 2, axis=1))) + sum(
-        float(np.sum(ridge[k][:, None] * offset[k] ** 2)) for k in range(len(chains)))
+        float(np.sum(offset[k] * _pulled(ridge[k], offset[k]))) for k in range(len(chains)))
     scale = 1.0
     for _ in range(halvings + 1):
         if sliced:
@@ -185,7 +185,8 @@ def gauss_newton_steps(decomp: Decomposition, q: np.ndarray, T: np.ndarray,
         penalty = 0.0
         for k, j in enumerate(chains):
             delta = scale * step[offsets[k]:offsets[k + 1]].reshape(-1, 12)
-            penalty += float(np.sum(ridge[k][:, None] * (offset[k] + delta) ** 2))
+            moved = offset[k] + delta
+            penalty += float(np.sum(moved * _pulled(ridge[k], moved)))
             decomp.chains[j].weights = (saved[k].reshape(-1, 12) + delta).reshape(
                 saved[k].shape)
         r = flatten_poses(T) - flatten_poses(compose(_raw_outputs(decomp, q)))
@@ -219,6 +220,19 @@ def run_steps(steps: Steps) -> Any:
         done, result = advance(steps)
         if done:
             return result
+
+
+def _pulled(pull: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """Return the pull (a diagonal (p,) or a matrix (p, p)) applied to X (p, m)."""
+    return pull[:, None] * X if pull.ndim == 1 else pull @ X
+
+
+def _add_pull(M: np.ndarray, pull: np.ndarray, outputs: int) -> None:
+    """Add pull kron I_outputs to M in place (M's rows: a weight's outputs side by side)."""
+    if pull.ndim == 1:
+        M[np.diag_indices_from(M)] += np.repeat(pull, outputs)
+    else:
+        M += np.kron(pull, np.eye(outputs))
 
 
 def _normal_block(La: np.ndarray, Ha: np.ndarray, Lb: np.ndarray, Hb: np.ndarray,
@@ -290,7 +304,7 @@ def _newton_step(maps, bases, rows: np.ndarray, ridge: Sequence[np.ndarray], g: 
             return Hw_SS.reshape(-1, 16 * p0).T @ H0[s]
         A = (yield from _summed(base_block, n, sliced)).reshape(p0, 4, 4, p0)
         A = A.transpose(0, 1, 3, 2).reshape(4 * p0, 4 * p0)
-        A[np.diag_indices_from(A)] += np.repeat(pull0, 4)
+        _add_pull(A, pull0, 4)
 
         def solve_first(V: np.ndarray) -> Steps:
             # (p0, 3, 4, m) -> A's (p0, 4) layout, the three rows side by side.
@@ -301,7 +315,7 @@ def _newton_step(maps, bases, rows: np.ndarray, ridge: Sequence[np.ndarray], g: 
     else:
         G00 = yield from _summed(lambda s: _normal_block(L0[s], H0[s], L0[s], H0[s], rows[s]),
                                  n, sliced)
-        G00[np.diag_indices_from(G00)] += np.repeat(pull0, 12)
+        _add_pull(G00, pull0, 12)
 
         def solve_first(V: np.ndarray) -> Steps:
             return (yield from _solved(G00, V, sliced))
@@ -320,7 +334,11 @@ def _newton_step(maps, bases, rows: np.ndarray, ridge: Sequence[np.ndarray], g: 
         for Lb, Hb in others:
             G11[a].append((yield from block(La, Ha, Lb, Hb)))
     G01, G11 = np.concatenate(G01, axis=1), np.block(G11)
-    G11[np.diag_indices_from(G11)] += np.concatenate([np.repeat(r, 12) for r in ridge[1:]])
+    lo = 0
+    for pull in ridge[1:]:
+        hi = lo + 12 * len(pull)
+        _add_pull(G11[lo:hi, lo:hi], pull, 12)
+        lo = hi
     first = yield from solve_first(np.concatenate([G01, g0], axis=1))   # one factorisation
     Z, x0 = first[:, :-1], first[:, -1:]
     schur = G11 - (yield from _summed(lambda s: G01[s].T @ Z[s], len(Z), sliced,

@@ -12,6 +12,7 @@ import functools
 from typing import Sequence
 
 import numpy as np
+from numpy.polynomial import polynomial as poly
 
 from .grid import axis_nodes, grid_points
 from .learner import flatten_poses, unflatten_poses
@@ -61,6 +62,25 @@ def lagrange_basis_derivative(nodes: np.ndarray, x: np.ndarray) -> np.ndarray:
         others[:, :, b] = 1.0
         out += others.prod(axis=2) * inv_diff[:, b][None]
     return out
+
+
+def _axis_grams(nodes: np.ndarray, lower: float, upper: float) -> tuple:
+    """
+    Return the mean of L_a L_b and of L_a'' L_b'' over [lower, upper], each (m, m).
+
+    L_a are the Lagrange polynomials of `nodes` (degree m - 1), written in the monomials of
+    s = (x - mid) / half on [-1, 1], where m Gauss-Legendre points integrate them exactly.
+    """
+    m = len(nodes)
+    mid, half = (lower + upper) / 2.0, (upper - lower) / 2.0
+    coefficients = np.linalg.inv(poly.polyvander((nodes - mid) / half, m - 1))
+    s, w = np.polynomial.legendre.leggauss(m)
+    w = w / 2.0
+    L = poly.polyvander(s, m - 1) @ coefficients
+    if m < 3:
+        return L.T @ (w[:, None] * L), np.zeros((m, m))
+    L2 = poly.polyvander(s, m - 3) @ poly.polyder(coefficients, 2, axis=0) / half ** 2
+    return L.T @ (w[:, None] * L), L2.T @ (w[:, None] * L2)
 
 
 def _stack_axes(nodes: list, inv_diff: list) -> tuple:
@@ -278,6 +298,25 @@ class PSOM:
         for j in range(self.n_inputs):
             out[:, j, :3, :] = self._contract(self._bases(q, j)).reshape(-1, 3, 4)
         return out
+
+    def roughness(self) -> np.ndarray:
+        """
+        Return R (size, size): w^T R w is the mean of sum_j (d^2 y / dq_j^2)^2 over the box.
+
+        y = H(q) @ w is one output number; the mean is over uniform q in [lower, upper], so
+        R is the curvature of the map along each joint as a quadratic form in its weights
+        (0 for outputs linear in each joint).  Exact: per joint, Gauss-Legendre quadrature
+        of the Lagrange polynomials and their second derivatives; the joints multiply.
+        """
+        mass, curvature = zip(*(_axis_grams(n, lo, hi)
+                                for n, lo, hi in zip(self.nodes, self.lower, self.upper)))
+        R = np.zeros((self._size, self._size))
+        for j in range(self.n_inputs):
+            term = np.ones((1, 1))
+            for i in range(self.n_inputs):
+                term = np.kron(term, curvature[i] if i == j else mass[i])
+            R += term
+        return R
 
     def learn(self, q: np.ndarray, T: np.ndarray, rate: float) -> None:
         """
