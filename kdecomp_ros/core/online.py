@@ -35,9 +35,14 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
   memory again and again then converges to one regularised solution instead of creeping
   towards the memory's plain least squares, whose noise the barely excited directions
   amplify (paper5 trig, intact, concurrent, noise, 10,000 trajectory samples: 0.98 ->
-  0.2 mm).  The ridge is refit_ridge E|h|^2 (the trust of a fresh model, as in the Kalman
-  path), `shift_ridge` times that right after a persistent shift: adaptation is fast, the
-  adapted model becomes the anchor and the trust doubles at every move of the anchor.
+  0.2 mm).  The ridge is refit_ridge E|h|^2 (the trust in a fresh model: 64, so that
+  noise the memory barely averages out does not move an intact model, paper5 trig
+  intact: 0.18 -> 0.075 mm), `shift_ridge` times that right after a persistent shift
+  (0.01 E|h|^2): adaptation is fast, the adapted model becomes the anchor and the trust
+  doubles at every move of the anchor.  A PSOM chain is also pulled by its curvature, so
+  that the correction learned where the arm went is carried smoothly to where it has
+  not been (its Lagrange basis is local: pulled towards the old model alone, the regions
+  a trajectory missed keep the old error; paper5, encoders +5 deg: 7.7 -> 1.2 mm).
   Rows are weighted by the samples' precisions (below) relative to their mean, and a
   cell keeps a weightier older sample over a newer one (core.replay), so the poses taken
   at rest carry the fit when the joint states are a few ms off.
@@ -135,7 +140,7 @@ class OnlineLearner:
     to its ridge: the correction a trajectory teaches is carried smoothly into the regions
     it has not visited, 0: none),
     `shift_ridge` (factor on refit_ridge right after a persistent shift, doubled at every
-    move of the anchor until back to 1), `probation` (samples after a shift over which
+    move of the anchor until back to 1: a pull of 0.01 E|h|^2 then), `probation` (samples after a shift over which
     the model before it may be restored, 0: never), `refits` (where the concurrent
     refits run, `REFITS`: in_place; sliced, a slice per learned sample, or process, their
     corrections applied when done, core.background_refit: for a live stream).
@@ -146,8 +151,8 @@ class OnlineLearner:
                  outlier_factor: float = 8.0, outlier_floor: float = 0.02,
                  shift_run: int = 5, gauge: bool = True, replay: int = 3,
                  replay_bins: int = 12, replay_age: int = 6000, stamp_periods: float = 1.0,
-                 refit_every: int = 50, refit_ridge: float = 4.0, refit_samples: int = 500,
-                 shift_ridge: float = 0.0025, probation: int = 400,
+                 refit_every: int = 50, refit_ridge: float = 64.0, refit_samples: int = 500,
+                 shift_ridge: float = 0.01 / 64.0, probation: int = 400,
                  refits: str = 'in_place', refit_smoothness: float = 20.0):
         for name, value in (('prior_std', prior_std), ('noise_std', noise_std),
                             ('memory', memory)):
@@ -542,17 +547,17 @@ class OnlineLearner:
 
         refit_ridge * E|h|^2 on every weight (the basis scale differs between PSOM and
         trig), times the trust in the anchor.  A chain pulled by its curvature too has
-        its ridge on the weights fall with the trust faster, as trust^1.5: right after a
+        its ridge on the weights fall faster with the trust, as trust^(4/3): right after a
         shift the old model is a poor guide to the regions a trajectory has not reached
         yet, while a smooth correction is as likely as ever.  Between them the two carry
         the correction learned where the arm went smoothly to where it has not been
         (paper5 PSOM, encoders +5 deg, 10,000 trajectory samples: 7.7 -> 1.2 mm).
         """
         ridge, curvature = self._pull[j]
-        trust = self.refit_ridge * self._trust
+        pull = self.refit_ridge * self._trust
         if curvature is None:
-            return trust * ridge
-        return np.diag(np.sqrt(self._trust) * trust * ridge) + trust * curvature
+            return pull * ridge
+        return np.diag(np.cbrt(self._trust) * pull * ridge) + pull * curvature
 
     def _apply_deferred_refit(self, wait: bool = False) -> None:
         """Run a deferred refit on; add its corrections to the weights as they are now."""

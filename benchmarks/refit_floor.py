@@ -1,0 +1,93 @@
+"""
+What a refit over all the online samples at once can reach: the floor of concurrent learning.
+
+The online learner refits its chains to a memory of at most 500 samples every 50 pairs.
+This runs the same refit (a joint Gauss-Newton step, then an alternating least-squares
+pass, core.joint_refit) over every sample of the stream at once, from the offline model
+and towards it, until it has converged (8 rounds), and prints the test-set mean error
+after each round.  No online learner can do better from these samples with this prior, so
+the floor tells a target the data cannot reach from one the learner misses.
+
+paper5, encoders +5 deg, 0.2 mm / 0.05 deg pose noise, the stream of `kdecomp adapt`
+(seed 0).  The pull towards the offline model is `--ridge` E|h|^2 on every weight plus, for
+PSOM chains, `--smoothness` times their curvature (PSOM.roughness, scaled to that trace),
+as core.online pulls.  Not a test: nothing is asserted.
+
+    .venv/bin/python benchmarks/refit_floor.py [--learner psom] [--motion trajectory]
+        [--samples 10000] [--ridge 1e-2] [--smoothness 0 100]
+"""
+
+import argparse
+
+from kdecomp_ros.core.arm import add_pose_noise, SimulatedArm
+from kdecomp_ros.core.factory import make_decomposition
+from kdecomp_ros.core.joint_refit import gauss_newton_refit, refit_chains
+from kdecomp_ros.core.recipes import recipe_rng, train_offline
+from kdecomp_ros.core.robot import load_robot
+from kdecomp_ros.experiments.fit_adapt import evaluate, evaluation_set, parse_deformation
+from kdecomp_ros.experiments.motion import Motion, motion_stream
+import numpy as np
+
+GRID = {'psom': '5', 'trig': '3'}
+ROUNDS = 8
+
+
+def pulls(decomp, ridge: float, smoothness: float) -> list:
+    """Return each chain's pull: ridge E|h|^2 I, plus smoothness times its curvature."""
+    out = []
+    for chain in decomp.chains:
+        H = chain.design(chain.training_inputs())
+        diagonal = np.full(H.shape[1], ridge * float(np.mean(np.sum(H ** 2, axis=1))))
+        if smoothness and hasattr(chain, 'roughness'):
+            R = chain.roughness()
+            out.append(np.diag(diagonal) + smoothness * np.sum(diagonal) / np.trace(R) * R)
+        else:
+            out.append(diagonal)
+    return out
+
+
+def floor(learner: str, motion: str, samples: int, ridge: float, smoothness: float,
+          seed: int = 0) -> list:
+    """Return the test-set mean error (mm) before and after each round of batch refits."""
+    robot = load_robot('paper5')
+    deformed = parse_deformation('encoder:5')(robot)
+    q_test, T_test = evaluation_set(robot, deformed, 1000, seed)
+    decomp = make_decomposition(learner, robot.joint_names, robot.lower, robot.upper,
+                                GRID[learner])
+    train_offline(decomp, SimulatedArm(robot), recipe_rng(seed))
+    # The stream and its noise exactly as adapt_experiment draws them.
+    q, observed = motion_stream(Motion(motion), robot, samples, np.random.default_rng(seed + 1))
+    T = add_pose_noise(deformed.fk(observed), 0.2e-3, np.radians(0.05),
+                       np.random.default_rng(seed + 3))
+    pull = pulls(decomp, ridge, smoothness)
+    anchors = [c.weights.reshape(-1, 12).copy() for c in decomp.chains]
+    errors = [evaluate(decomp, q_test, T_test)['mean_mm']]
+    for _ in range(ROUNDS):
+        gauss_newton_refit(decomp, q, T, [0, 1], pull, anchors)
+        refit_chains(decomp, q, T, [0, 1], pull, 1, anchors)
+        errors.append(evaluate(decomp, q_test, T_test)['mean_mm'])
+    return errors
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--learner', choices=sorted(GRID), default='psom')
+    parser.add_argument('--motion', choices=('random', 'trajectory'), default='trajectory')
+    parser.add_argument('--samples', type=int, default=10000)
+    parser.add_argument('--ridge', type=float, nargs='+', default=[1e-2])
+    parser.add_argument('--smoothness', type=float, nargs='+', default=[0.0, 100.0])
+    args = parser.parse_args()
+    print(f'paper5 {args.learner}, encoders +5 deg, {args.samples} {args.motion} samples at '
+          f'once; test-set mean mm after each of {ROUNDS} rounds')
+    print('| ridge | smoothness | start | ' + ' | '.join(str(k + 1) for k in range(ROUNDS)) +
+          ' |')
+    print('|---|---|' + '---:|' * (ROUNDS + 1))
+    for ridge in args.ridge:
+        for smoothness in args.smoothness:
+            errors = floor(args.learner, args.motion, args.samples, ridge, smoothness)
+            print(f'| {ridge:g} | {smoothness:g} | ' + ' | '.join(f'{e:.3g}' for e in errors) +
+                  ' |', flush=True)
+
+
+if __name__ == '__main__':
+    main()
