@@ -11,7 +11,8 @@ the floor tells a target the data cannot reach from one the learner misses.
 paper5, encoders +5 deg, 0.2 mm / 0.05 deg pose noise, the stream of `kdecomp adapt`
 (seed 0).  The pull towards the offline model is `--ridge` E|h|^2 on every weight plus, for
 PSOM chains, `--smoothness` times their curvature (PSOM.roughness, scaled to that trace),
-as core.online pulls.  Not a test: nothing is asserted.
+as core.online pulls; then the error by the test points' distance from the samples.  Not a
+test: nothing is asserted.
 
     .venv/bin/python benchmarks/refit_floor.py [--learner psom] [--motion trajectory]
         [--samples 10000] [--ridge 1e-2] [--smoothness 0 100]
@@ -27,6 +28,7 @@ from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.experiments.fit_adapt import evaluate, evaluation_set, parse_deformation
 from kdecomp_ros.experiments.motion import Motion, motion_stream
 import numpy as np
+from scipy.spatial import cKDTree
 
 GRID = {'psom': '5', 'trig': '3'}
 ROUNDS = 8
@@ -66,7 +68,22 @@ def floor(learner: str, motion: str, samples: int, ridge: float, smoothness: flo
         gauss_newton_refit(decomp, q, T, [0, 1], pull, anchors)
         refit_chains(decomp, q, T, [0, 1], pull, 1, anchors)
         errors.append(evaluate(decomp, q_test, T_test)['mean_mm'])
-    return errors
+    return errors, by_distance(decomp, q, q_test, T_test)
+
+
+def by_distance(decomp, q: np.ndarray, q_test: np.ndarray, T_test: np.ndarray) -> list:
+    """
+    Return (farthest distance rad, mean mm) of each fifth of the test points.
+
+    Sorted by their distance from the nearest stream sample in the base chain's joints:
+    how the error grows where the arm has not been.
+    """
+    joints = decomp.slices[0]
+    distance = cKDTree(q[:, joints]).query(q_test[:, joints])[0]
+    error = 1000.0 * np.linalg.norm(decomp.predict(q_test)[:, :3, 3] - T_test[:, :3, 3],
+                                    axis=1)
+    return [(float(distance[part].max()), float(error[part].mean()))
+            for part in np.array_split(np.argsort(distance), 5)]
 
 
 def main() -> None:
@@ -82,11 +99,17 @@ def main() -> None:
     print('| ridge | smoothness | start | ' + ' | '.join(str(k + 1) for k in range(ROUNDS)) +
           ' |')
     print('|---|---|' + '---:|' * (ROUNDS + 1))
+    rows = []
     for ridge in args.ridge:
         for smoothness in args.smoothness:
-            errors = floor(args.learner, args.motion, args.samples, ridge, smoothness)
+            errors, fifths = floor(args.learner, args.motion, args.samples, ridge, smoothness)
+            rows.append(f'| {ridge:g} | {smoothness:g} | ' +
+                        ', '.join(f'<= {d:.2f}: {e:.3g}' for d, e in fifths) + ' |')
             print(f'| {ridge:g} | {smoothness:g} | ' + ' | '.join(f'{e:.3g}' for e in errors) +
                   ' |', flush=True)
+    print('\nMean mm by fifths of the test set, sorted by the distance (rad) from the nearest '
+          'sample in the base chain\'s joints')
+    print('| ridge | smoothness | fifths |\n|---|---|---|\n' + '\n'.join(rows))
 
 
 if __name__ == '__main__':
