@@ -138,7 +138,8 @@ class OnlineLearner:
     `refit_samples` (memory samples a refit uses at most: bounds its cost),
     `refit_smoothness` (weight of a PSOM chain's curvature in the refits' pull, relative
     to its ridge: the correction a trajectory teaches is carried smoothly into the regions
-    it has not visited, 0: none),
+    it has not visited, 0: none), `curved_ridge_power` (such a chain's ridge on its
+    weights scales with the trust to this power, 1: as a trig chain's),
     `shift_ridge` (factor on refit_ridge right after a persistent shift, doubled at every
     move of the anchor until back to 1: a pull of 0.01 E|h|^2 then), `probation` (samples after a shift over which
     the model before it may be restored, 0: never), `refits` (where the concurrent
@@ -153,7 +154,8 @@ class OnlineLearner:
                  replay_bins: int = 12, replay_age: int = 6000, stamp_periods: float = 1.0,
                  refit_every: int = 50, refit_ridge: float = 64.0, refit_samples: int = 500,
                  shift_ridge: float = 0.01 / 64.0, probation: int = 400,
-                 refits: str = 'in_place', refit_smoothness: float = 20.0):
+                 refits: str = 'in_place', refit_smoothness: float = 20.0,
+                 curved_ridge_power: float = 4.0 / 3.0):
         for name, value in (('prior_std', prior_std), ('noise_std', noise_std),
                             ('memory', memory)):
             if not (np.isfinite(value) and value > 0.0):
@@ -191,6 +193,10 @@ class OnlineLearner:
             raise ValueError(f'refit_smoothness must be a finite number >= 0, got '
                              f'{refit_smoothness}')
         self.refit_smoothness = float(refit_smoothness)
+        if not (np.isfinite(curved_ridge_power) and curved_ridge_power >= 1.0):
+            raise ValueError(f'curved_ridge_power must be a finite number >= 1, got '
+                             f'{curved_ridge_power}')
+        self.curved_ridge_power = float(curved_ridge_power)
         if int(refit_samples) < 1:
             raise ValueError(f'refit_samples must be >= 1, got {refit_samples}')
         self.refit_samples = int(refit_samples)
@@ -547,9 +553,10 @@ class OnlineLearner:
 
         refit_ridge * E|h|^2 on every weight (the basis scale differs between PSOM and
         trig), times the trust in the anchor.  A chain pulled by its curvature too has
-        its ridge on the weights fall faster with the trust, as trust^(4/3): right after a
-        shift the old model is a poor guide to the regions a trajectory has not reached
-        yet, while a smooth correction is as likely as ever.  Between them the two carry
+        its ridge on the weights fall faster with the trust, as trust^curved_ridge_power
+        (4/3): right after a shift the old model is a poor guide to the regions a
+        trajectory has not reached yet, while a smooth correction is as likely as ever.
+        Between them the two carry
         the correction learned where the arm went smoothly to where it has not been
         (paper5 PSOM, encoders +5 deg, 10,000 trajectory samples: 7.7 -> 1.2 mm).
         """
@@ -557,7 +564,8 @@ class OnlineLearner:
         pull = self.refit_ridge * self._trust
         if curvature is None:
             return pull * ridge
-        return np.diag(np.cbrt(self._trust) * pull * ridge) + pull * curvature
+        return (np.diag(self._trust ** (self.curved_ridge_power - 1.0) * pull * ridge)
+                + pull * curvature)
 
     def _apply_deferred_refit(self, wait: bool = False) -> None:
         """Run a deferred refit on; add its corrections to the weights as they are now."""
