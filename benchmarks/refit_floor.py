@@ -9,13 +9,13 @@ after each round.  No online learner can do better from these samples with this 
 the floor tells a target the data cannot reach from one the learner misses.
 
 paper5, encoders +5 deg, 0.2 mm / 0.05 deg pose noise, the stream of `kdecomp adapt`
-(seed 0).  The pull towards the offline model is `--ridge` E|h|^2 on every weight plus, for
+(seed 0), its joint states `--stamp-error-ms` off.  The pull towards the offline model is `--ridge` E|h|^2 on every weight plus, for
 PSOM chains, `--smoothness` times their curvature (PSOM.roughness, scaled to that trace),
 as core.online pulls; then the error by the test points' distance from the samples.  Not a
 test: nothing is asserted.
 
     .venv/bin/python benchmarks/refit_floor.py [--learner psom] [--motion trajectory]
-        [--samples 10000] [--ridge 1e-2] [--smoothness 0 100]
+        [--samples 10000] [--ridge 1e-2] [--smoothness 0 100] [--stamp-error-ms 0]
 """
 
 import argparse
@@ -49,7 +49,7 @@ def pulls(decomp, ridge: float, smoothness: float) -> list:
 
 
 def floor(learner: str, motion: str, samples: int, ridge: float, smoothness: float,
-          seed: int = 0) -> list:
+          stamp_ms: float = 0.0, seed: int = 0) -> list:
     """Return the test-set mean error (mm) before and after each round of batch refits."""
     robot = load_robot('paper5')
     deformed = parse_deformation('encoder:5')(robot)
@@ -58,7 +58,8 @@ def floor(learner: str, motion: str, samples: int, ridge: float, smoothness: flo
                                 GRID[learner])
     train_offline(decomp, SimulatedArm(robot), recipe_rng(seed))
     # The stream and its noise exactly as adapt_experiment draws them.
-    q, observed = motion_stream(Motion(motion), robot, samples, np.random.default_rng(seed + 1))
+    q, observed = motion_stream(Motion(motion, stamp_error_ms=stamp_ms), robot, samples,
+                                np.random.default_rng(seed + 1))
     T = add_pose_noise(deformed.fk(observed), 0.2e-3, np.radians(0.05),
                        np.random.default_rng(seed + 3))
     pull = pulls(decomp, ridge, smoothness)
@@ -93,23 +94,26 @@ def main() -> None:
     parser.add_argument('--samples', type=int, default=10000)
     parser.add_argument('--ridge', type=float, nargs='+', default=[1e-2])
     parser.add_argument('--smoothness', type=float, nargs='+', default=[0.0, 100.0])
+    parser.add_argument('--stamp-error-ms', type=float, nargs='+', default=[0.0])
     args = parser.parse_args()
     print(f'paper5 {args.learner}, encoders +5 deg, {args.samples} {args.motion} samples at '
           f'once; test-set mean mm after each of {ROUNDS} rounds')
-    print('| ridge | smoothness | start | ' + ' | '.join(str(k + 1) for k in range(ROUNDS)) +
-          ' |')
-    print('|---|---|' + '---:|' * (ROUNDS + 1))
+    print('| stamp ms | ridge | smoothness | start | ' +
+          ' | '.join(str(k + 1) for k in range(ROUNDS)) + ' |')
+    print('|---|---|---|' + '---:|' * (ROUNDS + 1))
     rows = []
-    for ridge in args.ridge:
-        for smoothness in args.smoothness:
-            errors, fifths = floor(args.learner, args.motion, args.samples, ridge, smoothness)
-            rows.append(f'| {ridge:g} | {smoothness:g} | ' +
-                        ', '.join(f'<= {d:.2f}: {e:.3g}' for d, e in fifths) + ' |')
-            print(f'| {ridge:g} | {smoothness:g} | ' + ' | '.join(f'{e:.3g}' for e in errors) +
-                  ' |', flush=True)
+    for stamp_ms in args.stamp_error_ms:
+        for ridge in args.ridge:
+            for smoothness in args.smoothness:
+                errors, fifths = floor(args.learner, args.motion, args.samples, ridge,
+                                       smoothness, stamp_ms)
+                setting = f'| {stamp_ms:+g} | {ridge:g} | {smoothness:g} | '
+                rows.append(setting + ', '.join(f'<= {d:.2f}: {e:.3g}' for d, e in fifths) +
+                            ' |')
+                print(setting + ' | '.join(f'{e:.3g}' for e in errors) + ' |', flush=True)
     print('\nMean mm by fifths of the test set, sorted by the distance (rad) from the nearest '
           'sample in the base chain\'s joints')
-    print('| ridge | smoothness | fifths |\n|---|---|---|\n' + '\n'.join(rows))
+    print('| stamp ms | ridge | smoothness | fifths |\n|---|---|---|---|\n' + '\n'.join(rows))
 
 
 if __name__ == '__main__':
