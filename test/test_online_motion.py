@@ -110,6 +110,42 @@ def test_concurrent_follows_an_encoder_shift_on_a_trajectory(trig_encoder_runs):
     assert trajectory['mean_mm'] <= 2.0 * trig_encoder_runs['random']['mean_mm']
 
 
+def test_psom_carries_an_encoder_correction_smoothly_where_the_trajectory_was_not(paper5):
+    # A PSOM chain's basis is local: pulled only towards the old model, the regions a
+    # trajectory misses keep the old error (13.2 mm here); pulled by its curvature too,
+    # the correction learned where the arm went reaches them (1.7 mm; docs/LEARNERS.md).
+    def final(**online):
+        return adapt_experiment(paper5, 'encoder:5', 'concurrent', 5000, grid='5',
+                                eval_every=5000, motion=Motion('trajectory'), online=online,
+                                **NOISE)['curve']
+    curved, flat = final(), final(refit_smoothness=0.0)
+    assert curved[0][1] > 50.0
+    assert curved[-1][1] < 3.0
+    assert curved[-1][1] < 0.3 * flat[-1][1]
+
+
+def test_psom_concurrent_does_no_harm_to_an_intact_robot_on_a_trajectory(paper5):
+    # The do-no-harm case with noise: the refits average the noise, they do not fit it
+    # into the regions the trajectory barely excites.
+    errors = _errors(_run(paper5, 'psom', 'none', 'concurrent', 10000))
+    assert np.all(np.isfinite(errors))
+    assert errors[1:].max() <= 1.2 * errors[0]
+
+
+def test_a_psom_of_two_nodes_per_joint_has_no_curvature_to_pull(paper5):
+    # Linear along every joint: its roughness is 0, and the refits pull its ridge alone.
+    decomp = make_decomposition('psom', paper5.joint_names, paper5.lower, paper5.upper, '2')
+    fit_offline(decomp, SimulatedArm(paper5))
+    assert not np.any(decomp.chains[0].roughness())
+    q = paper5.random_configurations(120, np.random.default_rng(3))
+    T = paper5.with_encoder_offset(np.radians(2.0)).fk(q)
+    online = OnlineLearner(decomp, refit_every=20)
+    for qi, Ti in zip(q, T):
+        online.learn(qi, Ti, 'concurrent')
+    assert online.counters['refits'] > 0
+    assert all(np.all(np.isfinite(c.weights)) for c in decomp.chains)
+
+
 def _trained(paper5, learner='psom'):
     decomp = make_decomposition(learner, paper5.joint_names, paper5.lower, paper5.upper,
                                 GRID[learner])

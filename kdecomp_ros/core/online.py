@@ -141,8 +141,8 @@ class OnlineLearner:
     it has not visited, 0: none), `curved_ridge_power` (such a chain's ridge on its
     weights scales with the trust to this power, 1: as a trig chain's),
     `shift_ridge` (factor on refit_ridge right after a persistent shift, doubled at every
-    move of the anchor until back to 1: a pull of 0.01 E|h|^2 then), `probation` (samples after a shift over which
-    the model before it may be restored, 0: never), `refits` (where the concurrent
+    move of the anchor until back to 1: a pull of 0.01 E|h|^2 then), `probation`
+    (samples after a shift over which the model before it may be restored, 0: never), `refits` (where the concurrent
     refits run, `REFITS`: in_place; sliced, a slice per learned sample, or process, their
     corrections applied when done, core.background_refit: for a live stream).
     """
@@ -238,8 +238,10 @@ class OnlineLearner:
         self._pull = []
         for chain, p in zip(self.decomp.chains, prior):
             ridge, curvature = self.prior_std ** 2 / p, None
-            if self.refit_smoothness and hasattr(chain, 'roughness'):
-                R = chain.roughness()
+            R = (chain.roughness() if self.refit_smoothness and hasattr(chain, 'roughness')
+                 else None)
+            # A grid of 2 nodes per joint is linear along each: nothing to smooth.
+            if R is not None and np.trace(R) > 0.0:
                 curvature = (self.refit_smoothness * np.sum(ridge) / np.trace(R)) * R
             self._pull.append((ridge, curvature))
         bounds = np.cumsum([0] + [len(p) for p in prior])
@@ -556,9 +558,9 @@ class OnlineLearner:
         its ridge on the weights fall faster with the trust, as trust^curved_ridge_power
         (4/3): right after a shift the old model is a poor guide to the regions a
         trajectory has not reached yet, while a smooth correction is as likely as ever.
-        Between them the two carry
-        the correction learned where the arm went smoothly to where it has not been
-        (paper5 PSOM, encoders +5 deg, 10,000 trajectory samples: 7.7 -> 1.2 mm).
+        Between them the two carry the correction learned where the arm went smoothly to
+        where it has not been (paper5 PSOM, encoders +5 deg, 10,000 trajectory samples:
+        7.7 -> 1.2 mm).
         """
         ridge, curvature = self._pull[j]
         pull = self.refit_ridge * self._trust
