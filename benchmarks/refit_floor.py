@@ -9,10 +9,10 @@ after each round.  No online learner can do better from these samples with this 
 the floor tells a target the data cannot reach from one the learner misses.
 
 paper5, encoders +5 deg, 0.2 mm / 0.05 deg pose noise, the stream of `kdecomp adapt`
-(seed 0), its joint states `--stamp-error-ms` off.  The pull towards the offline model is `--ridge` E|h|^2 on every weight plus, for
-PSOM chains, `--smoothness` times their curvature (PSOM.roughness, scaled to that trace),
-as core.online pulls; then the error by the test points' distance from the samples.  Not a
-test: nothing is asserted.
+(seed 0), its joint states `--stamp-error-ms` off.  The pull towards the offline model
+is `--ridge` E|h|^2 on every weight plus, for PSOM chains, `--smoothness` times their
+curvature (PSOM.roughness, scaled to that trace), as core.online pulls; then the error by
+the test points' distance from the samples.  Not a test: nothing is asserted.
 
     .venv/bin/python benchmarks/refit_floor.py [--learner psom] [--motion trajectory]
         [--samples 10000] [--ridge 1e-2] [--smoothness 0 100] [--stamp-error-ms 0]
@@ -112,7 +112,7 @@ def main() -> None:
                             ' |')
                 print(setting + ' | '.join(f'{e:.3g}' for e in errors) + ' |', flush=True)
     print('\nMean mm by fifths of the test set, sorted by the distance (rad) from the nearest '
-          'sample in the base chain\'s joints')
+          "sample in the base chain's joints")
     print('| stamp ms | ridge | smoothness | fifths |\n|---|---|---|---|\n' + '\n'.join(rows))
 
 

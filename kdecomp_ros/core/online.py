@@ -142,9 +142,10 @@ class OnlineLearner:
     weights scales with the trust to this power, 1: as a trig chain's),
     `shift_ridge` (factor on refit_ridge right after a persistent shift, doubled at every
     move of the anchor until back to 1: a pull of 0.01 E|h|^2 then), `probation`
-    (samples after a shift over which the model before it may be restored, 0: never), `refits` (where the concurrent
-    refits run, `REFITS`: in_place; sliced, a slice per learned sample, or process, their
-    corrections applied when done, core.background_refit: for a live stream).
+    (samples after a shift over which the model before it may be restored, 0: never),
+    `refits` (where the concurrent refits run, `REFITS`: in_place; sliced, a slice per
+    learned sample, or process, their corrections applied when done,
+    core.background_refit: for a live stream).
     """
 
     def __init__(self, decomp: Decomposition, prior_std: float = 0.1,
