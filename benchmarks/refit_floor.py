@@ -23,6 +23,7 @@ import argparse
 from kdecomp_ros.core.arm import add_pose_noise, SimulatedArm
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.joint_refit import gauss_newton_refit, refit_chains
+from kdecomp_ros.core.online import curvature_pull
 from kdecomp_ros.core.recipes import recipe_rng, train_offline
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.experiments.fit_adapt import evaluate, evaluation_set, parse_deformation
@@ -35,16 +36,13 @@ ROUNDS = 8
 
 
 def pulls(decomp, ridge: float, smoothness: float) -> list:
-    """Return each chain's pull: ridge E|h|^2 I, plus smoothness times its curvature."""
+    """Return each chain's pull: ridge E|h|^2 I, plus its curvature pull (core.online)."""
     out = []
     for chain in decomp.chains:
         H = chain.design(chain.training_inputs())
         diagonal = np.full(H.shape[1], ridge * float(np.mean(np.sum(H ** 2, axis=1))))
-        if smoothness and hasattr(chain, 'roughness'):
-            R = chain.roughness()
-            out.append(np.diag(diagonal) + smoothness * np.sum(diagonal) / np.trace(R) * R)
-        else:
-            out.append(diagonal)
+        curvature = curvature_pull(chain, diagonal, smoothness)
+        out.append(diagonal if curvature is None else np.diag(diagonal) + curvature)
     return out
 
 

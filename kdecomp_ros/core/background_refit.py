@@ -76,6 +76,10 @@ class RefitJob:
 class SlicedRefit:
     """At most one refit in flight, on a copy of the model, a slice per call of `take`."""
 
+    # Finishing the refit in flight takes its last slices, on the caller's thread: cheaper
+    # than losing the refit that is due.
+    finishes_in_caller = True
+
     def __init__(self):
         self._steps: Optional[Steps] = None
         self._done: Optional[Callable[[], Corrections]] = None
@@ -143,6 +147,10 @@ def _serve(sock: socket.socket) -> None:
 
 class ProcessRefit:
     """At most one refit in flight in a low-priority worker process; its corrections."""
+
+    # Finishing the refit in flight means waiting for another process: a refit due while
+    # one runs is skipped instead.
+    finishes_in_caller = False
 
     def __init__(self):
         self._worker: Optional[Worker] = None

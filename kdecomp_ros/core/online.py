@@ -89,7 +89,7 @@ from .replay import ReplayMemory
 from .se3 import invert
 from .training import chain_targets, default_rates, learning_chains
 
-__all__ = ['OnlineLearner', 'REFITS']
+__all__ = ['curvature_pull', 'OnlineLearner', 'REFITS']
 
 # Where the concurrent refits run: in place (deterministic, holds the caller ~100 ms for
 # paper5 PSOM), a slice of a few ms per learned sample on a copy (deterministic too), or
@@ -119,6 +119,25 @@ _REVERT_FACTOR = 2.0
 # What a shift replaces besides the weights, kept for the probation and restored with them.
 _SHIFT_STATE = ('covariance', '_residuals', 'replay_memory', '_trust', '_anchor',
                 '_since_anchor', '_since_shift', '_since_refit', '_weight_level')
+
+
+def curvature_pull(chain, ridge: np.ndarray, smoothness: float) -> Optional[np.ndarray]:
+    """
+    Return a chain's curvature pull (p, p) for the refits beside its `ridge` (p,), or None.
+
+    A chain with a local basis (PSOM: `roughness`) is pulled by its curvature, scaled to
+    `smoothness` times the ridge's trace, so that a correction learned where the arm went
+    is carried smoothly to where it has not been.  None for a chain without `roughness`
+    (trig: its global features carry a correction everywhere), for one linear along every
+    joint (a PSOM of 2 nodes per joint: nothing to smooth) and for smoothness 0.
+    """
+    if not smoothness or not hasattr(chain, 'roughness'):
+        return None
+    R = chain.roughness()
+    trace = float(np.trace(R))
+    if not trace > 0.0:
+        return None
+    return (smoothness * float(np.sum(ridge)) / trace) * R
 
 
 class OnlineLearner:
@@ -233,18 +252,9 @@ class OnlineLearner:
             scale = float(np.mean(np.sum(H ** 2, axis=1)))
             prior.append(np.full(len(H[0]), self.prior_std ** 2 / scale))
         self._prior = np.concatenate(prior)
-        # The refits' pull per unit of trust, per chain: E|h|^2 on every weight (the prior
-        # variance per weight is prior_std^2 / E|h|^2), and for a chain with a local basis
-        # (PSOM) its curvature (`roughness`, scaled to refit_smoothness times that trace).
-        self._pull = []
-        for chain, p in zip(self.decomp.chains, prior):
-            ridge, curvature = self.prior_std ** 2 / p, None
-            R = (chain.roughness() if self.refit_smoothness and hasattr(chain, 'roughness')
-                 else None)
-            # A grid of 2 nodes per joint is linear along each: nothing to smooth.
-            if R is not None and np.trace(R) > 0.0:
-                curvature = (self.refit_smoothness * np.sum(ridge) / np.trace(R)) * R
-            self._pull.append((ridge, curvature))
+        # The refits' curvature pull per unit of trust, per chain (None: ridge alone).
+        self._curvature = [curvature_pull(c, self.prior_std ** 2 / p, self.refit_smoothness)
+                           for c, p in zip(self.decomp.chains, prior)]
         bounds = np.cumsum([0] + [len(p) for p in prior])
         self._blocks = [slice(int(lo), int(hi)) for lo, hi in zip(bounds[:-1], bounds[1:])]
         # A fresh model is trusted to noise_std (its offline fit); a persistent shift (also
@@ -531,21 +541,23 @@ class OnlineLearner:
         q, T, weights = self.replay_memory.samples(self.refit_samples)
         if not len(q):
             return
+        if self._deferred is not None:
+            if self._deferred.finishes_in_caller:
+                # A refit of a full memory can take more slices than refit_every: the one
+                # in flight finishes now (its last slice or two) rather than this one
+                # being lost.
+                self._apply_deferred_refit(wait=True)
+            elif self._deferred.busy():     # a worker process's refit still in flight
+                self.counters['refits_skipped'] += 1
+                return
         ridge = [self._ridge(j) for j in chains]
         anchors = [self._anchor[j].copy() for j in chains]
         rows = weights / np.mean(weights)
         method = (gauss_newton_steps if sum(12 * len(r) for r in ridge) <= _GAUSS_NEWTON_MAX
                   else refit_chains_steps)
         job = RefitJob(method, q, T, tuple(chains), tuple(ridge), tuple(anchors), rows)
-        if isinstance(self._deferred, SlicedRefit):
-            # A refit of a full memory can take more slices than refit_every: the one in
-            # flight finishes now (its last slice or two) rather than this one being lost.
-            self._apply_deferred_refit(wait=True)
         if self._deferred is None:
             run_steps(job.steps(self.decomp, False))
-        elif self._deferred.busy():         # a worker process's refit still in flight
-            self.counters['refits_skipped'] += 1
-            return
         else:
             self._deferred.submit(self.decomp, job, self._generation)
         self.counters['refits'] += 1
@@ -563,7 +575,9 @@ class OnlineLearner:
         where it has not been (paper5 PSOM, encoders +5 deg, 10,000 trajectory samples:
         7.7 -> 1.2 mm).
         """
-        ridge, curvature = self._pull[j]
+        # E|h|^2 per weight: the prior variance per weight is prior_std^2 / E|h|^2.
+        ridge = self.prior_std ** 2 / self._prior[self._blocks[j]]
+        curvature = self._curvature[j]
         pull = self.refit_ridge * self._trust
         if curvature is None:
             return pull * ridge

@@ -77,10 +77,11 @@ def _axis_grams(nodes: np.ndarray, lower: float, upper: float) -> tuple:
     s, w = np.polynomial.legendre.leggauss(m)
     w = w / 2.0
     L = poly.polyvander(s, m - 1) @ coefficients
+    mass = L.T @ (w[:, None] * L)
     if m < 3:
-        return L.T @ (w[:, None] * L), np.zeros((m, m))
+        return mass, np.zeros((m, m))
     L2 = poly.polyvander(s, m - 3) @ poly.polyder(coefficients, 2, axis=0) / half ** 2
-    return L.T @ (w[:, None] * L), L2.T @ (w[:, None] * L2)
+    return mass, L2.T @ (w[:, None] * L2)
 
 
 def _stack_axes(nodes: list, inv_diff: list) -> tuple:
