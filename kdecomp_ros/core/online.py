@@ -72,10 +72,14 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
   about that times the model's step since the last sample, so the Kalman noise grows with
   it (capped at 100x): samples at rest weigh more than fast ones.  The concurrent path
   weighs its replayed steps and refit rows by the same precision.
-* Residual lag: given the samples' stamps, the lag of the joint states behind the poses
-  left after the pairing is estimated from consecutive samples and undone
-  (core.residual_lag): a lag of 4 ms leaves mm a map cannot average out (paper5 trig,
-  encoders +5 deg, 10,000 trajectory samples: 3.55 -> ~1 mm).
+* Residual lag: given the joints' velocity at each sample, or the samples' stamps, the lag
+  of the joint states behind the poses that the pairing left is estimated and undone
+  (core.residual_lag): 4 ms at 1 rad/s are mm that no map averages out (paper5 trig,
+  encoders +5 deg, 10,000 trajectory samples, +4 ms: 3.55 -> 0.8 mm).
+* Calm replay: a replayed step fits its sample's noise at Algorithm 3's rate, so a
+  trusted model random-walked between refits; its rate falls with the trust in the
+  anchor, from 1 right after a shift to `trusted_replay_rate` (paper5 trig, intact, 0 ms:
+  0.06 mm after a refit, 0.3 mm 50 samples later at rate 1, 0.06-0.08 at 0.1).
 * An update that would make any weight non-finite is refused and the model kept.
   Refusals are counted in `counters` (`updates_refused` and one key per reason), which
   also carry the residual lag in use (`residual_lag_ms`).
@@ -173,8 +177,10 @@ class OnlineLearner:
     `refits` (where the concurrent refits run, `REFITS`: in_place; sliced, a slice per
     learned sample, or process, their corrections applied when done,
     core.background_refit: for a live stream), `lag_window` (samples over which the
-    residual lag of stamped samples is estimated, 0: none, core.residual_lag) and
-    `max_lag` (s, the largest lag believed).
+    residual lag of samples with a velocity or a stamp is estimated, 0: none,
+    core.residual_lag), `max_lag` (s, the largest lag believed) and
+    `trusted_replay_rate` (factor on the replayed steps' rate once the anchor is fully
+    trusted; 1 right after a shift, geometric in the trust in between).
     """
 
     def __init__(self, decomp: Decomposition, prior_std: float = 0.1,
@@ -582,10 +588,8 @@ class OnlineLearner:
         # The sample joins the memory and is learned only when drawn, like every cell: a
         # region the arm dwells in gets no more weight than one it passed through.
         self.replay_memory.add(q, T, weight)
-        # Each step fits its sample's noise at Algorithm 3's rate, and a trusted model
-        # random-walked between refits (paper5 trig, intact, 0.06 mm after a refit, 0.3 mm
-        # 50 samples later): the rate falls from 1 right after a shift to trusted_replay_rate
-        # at full trust, geometrically in the trust.
+        # Calm replay (above): the rate falls from 1 right after a shift to
+        # trusted_replay_rate at full trust, geometrically in the trust.
         distrust = (np.log(self._trust) / np.log(self.shift_ridge)
                     if self.shift_ridge < 1.0 else 0.0)
         calm = min(1.0, self.trusted_replay_rate ** (1.0 - distrust))

@@ -46,8 +46,10 @@ __all__ = ['ResidualLag', 'Stamped']
 # learned before, they teach the model the lag (paper5 trig, intact, -4 ms: 0.6 mm after
 # 100 samples).
 SETTLE_PAIRS = 200
-# The share of the residuals' variance a lag must explain to be used.
-MIN_EXPLAINED = 0.25
+# The share of the residuals' variance a lag must explain to be used: noise alone
+# explains about 1 / window of it, a lag of a few ms nearly all once the model has
+# adapted (paper5, encoders +5 deg, +4 ms: PSOM 1.7 mm at 0.1, 2.5 at 0.25).
+MIN_EXPLAINED = 0.1
 
 
 @dataclass
@@ -138,7 +140,7 @@ class ResidualLag:
             return
         # Used only when it explains the residuals: after a deformation they are the
         # model's error, which a lag fitted to them would only add to (paper5 PSOM,
-        # encoders +5 deg, 0 ms: 1.2 -> 1.6 mm).
+        # encoders +5 deg, 0 ms: 1.24 mm, 1.40 with the lag always used).
         explained = self._ev ** 2 / (self._vv * self._ee)
         self.lag = (float(np.clip(self._ev / self._vv, -self.max_lag, self.max_lag))
                     if explained >= MIN_EXPLAINED else 0.0)
