@@ -76,10 +76,18 @@ def test_the_lag_waits_for_enough_pairs_and_is_clipped():
     lag = ResidualLag(max_lag=0.01)
     v = np.ones(12)
     for _ in range(SETTLE_PAIRS - 1):
-        lag.update(0.03 * v, v)          # residuals of a 30 ms lag
+        lag.update(0.0102 * v, v)        # residuals of a 10.2 ms lag
     assert not lag.settled and lag.lag == 0.0
-    lag.update(0.03 * v, v)
+    lag.update(0.0102 * v, v)
     assert lag.settled and lag.lag == 0.01
+
+
+def test_residuals_no_lag_up_to_max_lag_can_make_are_not_used():
+    lag = ResidualLag(max_lag=0.01)
+    v = np.ones(12)
+    for _ in range(2 * SETTLE_PAIRS):
+        lag.update(0.03 * v, v)          # 30 ms: the model's error, not a lag
+    assert not lag.settled and lag.lag == 0.0
 
 
 def test_a_lag_that_does_not_explain_the_residuals_is_not_used():
@@ -101,6 +109,16 @@ def test_moving_the_pairing_moves_the_lag_left():
     assert lag.lag == pytest.approx(0.0, abs=1e-12)
     lag.update(0.0 * v, v)               # and the residuals agree
     assert lag.lag == pytest.approx(0.0, abs=1e-12)
+
+
+def test_moving_the_pairing_makes_up_no_lag_where_none_was_estimated():
+    # A live session's first offset estimate moves the pairing by 8 ms while the learner
+    # has seen only pairs at rest: nothing is known of the lag left.
+    lag = ResidualLag()
+    for _ in range(10):
+        lag.update(np.full(12, 1e-5), np.zeros(12))
+    lag.move(0.008)
+    assert not lag.settled and lag.lag == 0.0
 
 
 def test_bad_settings_are_refused():

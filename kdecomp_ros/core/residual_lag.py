@@ -132,11 +132,19 @@ class ResidualLag:
         the current model, without evaluating it there).
         """
         given = residual + self.lag * pose_velocity
+        # A residual no lag up to max_lag can make tells nothing of the lag: it is the
+        # model's error (after a deformation, an encoder shift J dq even looks like J q').
+        if np.linalg.norm(given) > np.linalg.norm(pose_velocity) * self.max_lag + self.tolerance:
+            return
         self._ev = self.forgetting * self._ev + float(given @ pose_velocity)
         self._vv = self.forgetting * self._vv + float(pose_velocity @ pose_velocity)
         self._ee = self.forgetting * self._ee + float(given @ given)
         self.pairs += self.moving(pose_velocity)
+        self._estimate()
+
+    def _estimate(self) -> None:
         if not (self.settled and self._vv > 0.0 and self._ee > 0.0):
+            self.lag = 0.0
             return
         # Used only when it explains the residuals: after a deformation they are the
         # model's error, which a lag fitted to them would only add to (paper5 PSOM,
@@ -152,7 +160,9 @@ class ResidualLag:
 
     def move(self, seconds: float) -> None:
         """Move the lag left with the pairing, whose time offset grew by `seconds`."""
-        # The residuals at the q as given change by v seconds.
+        # The residuals at the q as given change by v seconds.  Without an estimate in use
+        # none is made up: the offset that moved the pairing was fitted to the same
+        # streams, so what it left is as unknown as before.
         self._ee += 2.0 * seconds * self._ev + seconds ** 2 * self._vv
         self._ev += seconds * self._vv
-        self.lag = float(np.clip(self.lag + seconds, -self.max_lag, self.max_lag))
+        self._estimate()
