@@ -87,7 +87,8 @@ def test_residuals_no_lag_up_to_max_lag_can_make_are_not_used():
     v = np.ones(12)
     for _ in range(2 * SETTLE_PAIRS):
         lag.update(0.03 * v, v)          # 30 ms: the model's error, not a lag
-    assert not lag.settled and lag.lag == 0.0
+    # Settled all the same (the learner waits no longer), with no lag to use.
+    assert lag.settled and lag.lag == 0.0
 
 
 def test_a_lag_that_does_not_explain_the_residuals_is_not_used():

@@ -132,14 +132,14 @@ class ResidualLag:
         the current model, without evaluating it there).
         """
         given = residual + self.lag * pose_velocity
+        # Counted either way: with a model far off, waiting for the estimate must end.
+        self.pairs += self.moving(pose_velocity)
         # A residual no lag up to max_lag can make tells nothing of the lag: it is the
         # model's error (after a deformation, an encoder shift J dq even looks like J q').
-        if np.linalg.norm(given) > np.linalg.norm(pose_velocity) * self.max_lag + self.tolerance:
-            return
-        self._ev = self.forgetting * self._ev + float(given @ pose_velocity)
-        self._vv = self.forgetting * self._vv + float(pose_velocity @ pose_velocity)
-        self._ee = self.forgetting * self._ee + float(given @ given)
-        self.pairs += self.moving(pose_velocity)
+        if np.linalg.norm(given) <= np.linalg.norm(pose_velocity) * self.max_lag + self.tolerance:
+            self._ev = self.forgetting * self._ev + float(given @ pose_velocity)
+            self._vv = self.forgetting * self._vv + float(pose_velocity @ pose_velocity)
+            self._ee = self.forgetting * self._ee + float(given @ given)
         self._estimate()
 
     def _estimate(self) -> None:
