@@ -366,9 +366,11 @@ class CalibrationSession:
         if not self.timing_gate.admits(stamp, predicted, T, sure, previous):
             return
         # With the joints' velocity the learner undoes the lag the pairing left
-        # (core.residual_lag).
-        learned = self.online.learn(q, T, self.config.mode, self.config.rates(),
-                                    [o[0] for o in outputs], velocity=velocity)
+        # (core.residual_lag): when the offset is given, not estimated here (one
+        # estimator per stream; two chased each other in the demo's concurrent stage).
+        learned = self.online.learn(
+            q, T, self.config.mode, self.config.rates(), [o[0] for o in outputs],
+            velocity=None if self.config.estimate_time_offset else velocity)
         # None: sent to the learning process (counted by _sync), or only fed the lag
         # estimate (held_for_lag).
         if learned is None:
