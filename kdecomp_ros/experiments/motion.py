@@ -11,13 +11,12 @@ How the arm moves while it is learned online: the stream of (joint state, pose) 
 
 `stamp_error_ms` L pairs each pose with the joint state L ms earlier on the trajectory
 (L < 0: later, as with a tracker stamped on arrival): a residual timing error the learner
-must tolerate.  It needs a trajectory; i.i.d. samples have no neighbours in time.  The
-learner is given the poses' times (`Motion.stamps`) as a live one is given their stamps.
+must tolerate.  It needs a trajectory; i.i.d. samples have no neighbours in time.
 """
 
 from dataclasses import asdict, dataclass
 import math
-from typing import Optional, Tuple
+from typing import Tuple
 
 import numpy as np
 
@@ -51,10 +50,6 @@ class Motion:
             raise ValueError('a stamp error needs --motion trajectory (i.i.d. samples have '
                              'no neighbours in time)')
 
-    def stamps(self, count: int) -> Optional[np.ndarray]:
-        """Return the poses' times (s) of a stream of `count`, None for i.i.d. samples."""
-        return None if self.kind == 'random' else np.arange(count) / self.sample_hz
-
     def to_dict(self) -> dict:
         """Return the parameters as a JSON-ready dict."""
         return asdict(self)
@@ -71,7 +66,7 @@ def motion_stream(motion: Motion, robot: Robot, count: int,
     if motion.kind == 'random':
         q = robot.random_configurations(count, rng)
         return q, q
-    times = motion.stamps(count)
+    times = np.arange(count) / motion.sample_hz
     segments = int(times[-1] // motion.segment_s) + 2
     targets = robot.random_configurations(segments, rng)
     starts = np.empty_like(targets)
