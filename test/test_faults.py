@@ -234,10 +234,16 @@ def test_learner_killed_while_learning_and_saving_leaves_a_complete_model(graph)
             # learner's answer (sent just before the kill, ahead of the last save by a few
             # samples: 3.6e-6 mm once): the restarted learner must come to the file's error
             # (TimeoutError naming the last status if it never does).
-            status = client.wait_for_status(
-                contract.TEST_SET_STATUS, lambda s: not_stale(s)
-                and 'learner' not in s.message and abs(mean_mm(s) - expected) < 1e-6,
-                timeout=40)
+            try:
+                status = client.wait_for_status(
+                    contract.TEST_SET_STATUS, lambda s: not_stale(s)
+                    and 'learner' not in s.message and abs(mean_mm(s) - expected) < 1e-6,
+                    timeout=40)
+            except TimeoutError as exc:
+                # Seen once in CI (round 2), never here: say where every node was.
+                for node in group.nodes:
+                    node.dump_stacks()
+                raise AssertionError(f'{exc}\n{group.logs()}') from exc
             print(f'round {round_}: file error {expected:.4f} mm, restarted learner '
                   f'{mean_mm(status):.4f} mm')
             # A request sent before DDS matched the new server is lost: ask again.

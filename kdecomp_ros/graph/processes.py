@@ -97,12 +97,16 @@ class NodeProcess:
                 self.kill_hung()
         return self.popen.returncode
 
-    def kill_hung(self) -> None:
-        """SIGKILL a node that did not stop, after it dumped its threads' stacks to its log."""
+    def dump_stacks(self) -> None:
+        """Have a running node write every thread's stack to its log (to see where it hangs)."""
         if self.alive():
             # The nodes' faulthandler signal (ros/spin.py DUMP_SIGNAL; rclpy-free here).
             self.popen.send_signal(signal.SIGUSR1)
             time.sleep(1.0)
+
+    def kill_hung(self) -> None:
+        """SIGKILL a node that did not stop, after it dumped its threads' stacks to its log."""
+        self.dump_stacks()
         self.kill()
 
     def kill(self) -> None:
