@@ -14,10 +14,11 @@ __all__ = [
     'CONDITION_TRACKER_SILENT',
     'DIAGNOSTICS', 'END_EFFECTOR_POSE', 'ERROR_KEYS', 'EVALUATOR_NODE', 'FK_ANSWER',
     'FK_QUERY', 'IK_GOAL', 'IK_SOLUTION', 'JOINT_COMMAND', 'JOINT_STATES', 'JOINT_TRAJECTORY',
-    'KEY_CHAINS', 'KEY_CLOCK_JUMPS', 'KEY_HELD_FOR_TIME_OFFSET', 'KEY_LEARNER_TYPE', 'KEY_MODE',
+    'KEY_CHAINS', 'KEY_CLOCK_JUMPS', 'KEY_HELD_FOR_LAG', 'KEY_HELD_FOR_TIME_OFFSET',
+    'KEY_LEARNER_TYPE', 'KEY_MODE',
     'KEY_PAIRS', 'KEY_PAIRS_THINNED', 'KEY_PHASE',
     'KEY_POSES_DROPPED', 'KEY_POSES_SKIPPED', 'KEY_PREDICTIONS', 'KEY_PREDICTIONS_SKIPPED',
-    'KEY_RATE_HZ', 'KEY_REFITS', 'KEY_REFITS_SKIPPED', 'KEY_REJECTED',
+    'KEY_RATE_HZ', 'KEY_REFITS', 'KEY_REFITS_SKIPPED', 'KEY_REJECTED', 'KEY_RESIDUAL_LAG_MS',
     'KEY_SAMPLES_LEARNED', 'KEY_SAMPLES_REJECTED', 'KEY_SHIFTS', 'KEY_SHIFTS_REVERTED',
     'KEY_STALE_POSES',
     'KEY_TIME_OFFSET_ESTIMATED', 'KEY_TIME_OFFSET_LAST_MS', 'KEY_TIME_OFFSET_MS',
@@ -91,6 +92,8 @@ KEY_SHIFTS = 'shifts'                        # persistent shifts the online guar
 KEY_SHIFTS_REVERTED = 'shifts_reverted'      # of those, undone: the stream contradicted them
 KEY_REFITS = 'refits'                        # concurrent refits of the replay memory started
 KEY_REFITS_SKIPPED = 'refits_skipped'        # not started: a worker's refit still running
+KEY_RESIDUAL_LAG_MS = 'residual_lag_ms'      # joint states behind the poses, left after pairing
+KEY_HELD_FOR_LAG = 'held_for_lag'            # moving pairs that only fed that estimate
 KEY_PAIRS = 'pairs'                          # poses paired with interpolated joints
 KEY_PAIRS_THINNED = 'pairs_thinned'          # pairs beyond max_learn_rate_hz, not learned
 KEY_POSES_DROPPED = 'poses_dropped'          # accepted poses never paired (all reasons)

@@ -9,6 +9,7 @@ from bag_readers import read_both
 from kdecomp_ros.analysis.bag_data import read_bag
 from kdecomp_ros.graph.processes import allocate_domain_id
 import matplotlib.image
+import numpy as np
 import psutil
 import pytest
 
@@ -45,7 +46,10 @@ def test_bag_opens_with_both_readers(demo):
 def _stage(data, start: float, end: float):
     """Peak and last test-set mean (mm) of the evaluations in [start, end)."""
     inside = (data.test_set.t >= start) & (data.test_set.t < end)
+    # A STALE row (the learner did not answer the evaluator in time) has no mean: it is
+    # not an evaluation.
     mean = data.test_set.values['mean_mm'][inside]
+    mean = mean[np.isfinite(mean)]
     assert len(mean) >= 1, (start, end)
     return float(mean.max()), float(mean[-1])
 

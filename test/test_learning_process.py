@@ -58,6 +58,27 @@ def test_the_worker_learns_exactly_what_a_learner_in_the_caller_learns(process, 
                for a, b in zip(process.decomp.chains, _trained().chains)) > 1e-3
 
 
+def test_the_worker_learns_with_the_velocity_and_moves_its_lag_with_the_pairing(process):
+    # As the session sends them: each pair with the joints' velocity, and a retime when
+    # its time offset estimate moves the pairing.
+    q, T = _stream(300)
+    velocity = np.gradient(q, 1.0 / 117.0, axis=0)
+    here = OnlineLearner(_trained())
+    with threadpool_limits(1, user_api='blas'):
+        for k in range(len(q)):
+            here.learn(q[k], T[k], 'concurrent', velocity=velocity[k])
+        here.retime(0.002)
+    for k in range(len(q)):
+        process.learn(q[k], T[k], 'concurrent', velocity=velocity[k])
+        if k % 100 == 99:
+            process.wait()
+    process.retime(0.002)
+    process.learn(q[-1], T[-1], 'frozen')       # a report after the retime
+    process.wait()
+    assert process.counters == here.counters
+    assert here.counters['residual_lag_ms'] != 0.0
+
+
 def test_a_stopped_worker_never_holds_the_caller_and_what_it_misses_is_counted():
     learning = LearningProcess(_trained(), backlog=10)
     try:

@@ -95,6 +95,19 @@ def test_trig_concurrent_never_diverges_with_stamp_error(paper5):
     assert errors[1:].max() <= max(2.0 * errors[0], errors[0] + 0.5)
 
 
+@pytest.mark.parametrize('stamp_ms', [4.0, -4.0])
+def test_a_residual_lag_is_estimated_and_undone(paper5, stamp_ms):
+    # 4 ms at 1 rad/s is mm of pose error no map averages out (core.residual_lag).
+    def run(**online):
+        return adapt_experiment(paper5, 'none', 'concurrent', 3000, grid='3', learner='trig',
+                                eval_every=3000, online=online,
+                                motion=Motion('trajectory', stamp_error_ms=stamp_ms), **NOISE)
+    undone, kept = run(), run(lag_window=0)
+    assert undone['residual_lag_ms'] == pytest.approx(stamp_ms, abs=0.3)
+    assert kept['residual_lag_ms'] is None
+    assert undone['mean_mm'] < 0.5 * kept['mean_mm']
+
+
 @pytest.fixture(scope='module')
 def trig_encoder_runs(paper5):
     """trig, encoders +5 deg, concurrent, noise, 10,000 samples: trajectory and i.i.d."""

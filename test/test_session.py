@@ -14,6 +14,7 @@ from kdecomp_ros.core.online import OnlineLearner
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.se3 import identity
 from kdecomp_ros.core.training import fit_offline
+from kdecomp_ros.experiments.motion import Motion, motion_stream
 from kdecomp_ros.graph.motion import smooth_configuration
 import numpy as np
 import pytest
@@ -187,6 +188,25 @@ def test_until_the_offset_is_estimated_moving_pairs_wait_and_are_counted(model_f
     for q in ROBOT.random_configurations(5, rng):
         feeder.pair(q)
     assert session.learned == learned + 5 and session.timing_gate.held == held
+
+
+def test_a_lag_the_pairing_left_is_estimated_by_the_learner(model_file):
+    """A tracker stamping on arrival, 4 ms late, with the offset 0 and not estimated."""
+    session = trained(model_file)
+    feeder = Feeder(session, np.eye(4))             # the intact robot
+    _, q = motion_stream(Motion('trajectory', sample_hz=500.0), ROBOT, 3000,
+                         np.random.default_rng(6))
+    for k in range(len(q)):
+        feeder.joint_state(q[k], stamp=2 * k * MS)
+        if k >= 2 and (k - 2) % 5 == 0:             # a 100 Hz tracker, poses 4 ms late
+            feeder.pose(q[k - 2], 2 * k * MS)
+    session.tick(feeder.stamp)                      # the pairs still waiting
+    values = session.status(feeder.stamp).values
+    # The joint states paired are 4 ms later than the poses' capture: a lag of -4 ms.
+    assert values[contract.KEY_RESIDUAL_LAG_MS] == pytest.approx(-4.0, abs=0.2)
+    assert values[contract.KEY_HELD_FOR_LAG] == 0      # live, the timing gate's job
+    # Every pair learned, but the few the stale-tracker guard held (the arm at rest).
+    assert session.learned == session.pairing.pairs - values[contract.KEY_STALE_POSES] > 550
 
 
 def test_no_tracker_lag_holds_nothing_back(model_file):

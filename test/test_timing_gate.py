@@ -43,3 +43,17 @@ def test_after_a_gap_the_speed_is_unknown_and_the_pair_waits():
     assert gate.admits(0, pose_at(0.0), pose_at(0.0), False) is False
     assert gate.admits(PERIOD_NS, pose_at(0.0), pose_at(0.0), False) is True
     assert gate.admits(PERIOD_NS + 10 ** 9, pose_at(0.0), pose_at(0.0), False) is False
+
+
+def test_the_model_learning_at_rest_is_no_motion():
+    # At rest the model moves towards the pose by half the residual per pair: judged by
+    # its own change that is motion; with its pose at the previous joints, by the
+    # current model, the gate sees the arm at rest.
+    told, untold = TimingGate(), TimingGate()
+    T = pose_at(0.01)
+    for k in range(8):
+        x = 0.01 * (1.0 - 0.5 ** k)
+        told.admits(k * PERIOD_NS, pose_at(x), T, False, pose_at(x))
+        untold.admits(k * PERIOD_NS, pose_at(x), T, False)
+    assert told.held == 1                      # the first pair: no speed yet
+    assert untold.held == 8

@@ -93,6 +93,7 @@ class Pair:
     joint_stamp: int            # stamp - time offset: where q was interpolated, ns
     q: np.ndarray
     T: np.ndarray
+    velocity: np.ndarray        # rad/s, between the joint states q was interpolated from
 
 
 @dataclass
@@ -361,13 +362,19 @@ class TimePairing:
         i = bisect_left(self._stamps, t)
         if self._stamps[i] == t:
             q = self._q[i]
+            # The velocity over the interval before it (after it for the first state).
+            a = max(i - 1, 0)
+            b = min(a + 1, len(self._stamps) - 1)
         else:
-            s_a, s_b = self._stamps[i - 1], self._stamps[i]
-            if s_b - s_a > self._gap_ns:
+            a, b = i - 1, i
+            if self._stamps[b] - self._stamps[a] > self._gap_ns:
                 return 'joint_state_gap'
-            w = (t - s_a) / (s_b - s_a)
-            q = (1.0 - w) * self._q[i - 1] + w * self._q[i]
-        return Pair(pose.stamp, t, q, pose.T)
+            w = (t - self._stamps[a]) / (self._stamps[b] - self._stamps[a])
+            q = (1.0 - w) * self._q[a] + w * self._q[b]
+        span = self._stamps[b] - self._stamps[a]
+        velocity = (np.zeros_like(q) if a == b or span > self._gap_ns
+                    else (self._q[b] - self._q[a]) / (span * 1e-9))
+        return Pair(pose.stamp, t, q, pose.T, velocity)
 
     def _release(self, now_ns: int) -> List[Pair]:
         pairs = []

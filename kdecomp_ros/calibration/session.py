@@ -102,6 +102,7 @@ class CalibrationSession:
         self.pairing = TimePairing(config.pairing())
         self.offset = TimeOffsetEstimator(config.pose_time_offset)
         self.timing_gate = config.timing_gate()
+        self._gate_q: Optional[np.ndarray] = None      # the joints of the gate's last pair
         self._offset_checked = 0
         self.stale = StaleTracker(config.tracker_timeout)
         self._sample_prediction = sample_prediction
@@ -336,9 +337,10 @@ class CalibrationSession:
         if isinstance(self.online, LearningProcess):
             limit = self.config.learn_buffer
         for pair in self.waiting.take(limit):
-            self.learn_pair(pair.stamp, pair.q, pair.T)
+            self.learn_pair(pair.stamp, pair.q, pair.T, pair.velocity)
 
-    def learn_pair(self, stamp: int, q: np.ndarray, T: np.ndarray) -> None:
+    def learn_pair(self, stamp: int, q: np.ndarray, T: np.ndarray,
+                   velocity: Optional[np.ndarray] = None) -> None:
         """
         Use one pair online: publish its prediction, then one learning step.
 
@@ -359,11 +361,19 @@ class CalibrationSession:
             return
         # With estimate_time_offset the offset in use is a guess until the estimate is sure.
         sure = self.offset.confident or not self.config.estimate_time_offset
-        if not self.timing_gate.admits(stamp, predicted, T, sure):
+        last_q, self._gate_q = self._gate_q, q
+        previous = None if sure or last_q is None else self.decomp.predict(last_q[None])[0]
+        if not self.timing_gate.admits(stamp, predicted, T, sure, previous):
             return
-        learned = self.online.learn(q, T, self.config.mode, self.config.rates(),
-                                    [o[0] for o in outputs])
-        if learned is None:             # sent to the learning process: counted by _sync
+        # With the joints' velocity the learner undoes the lag the pairing left
+        # (core.residual_lag): when the offset is given, not estimated here (one
+        # estimator per stream; two chased each other in the demo's concurrent stage).
+        learned = self.online.learn(
+            q, T, self.config.mode, self.config.rates(), [o[0] for o in outputs],
+            velocity=None if self.config.estimate_time_offset else velocity)
+        # None: sent to the learning process (counted by _sync), or only fed the lag
+        # estimate (held_for_lag).
+        if learned is None:
             return
         if learned:
             self.learned += 1
@@ -390,6 +400,8 @@ class CalibrationSession:
         before, was_sure = self.pairing.time_offset_ns, self.offset.confident
         if self.offset.update(lambda q: decomp.predict(q)[:, :3, 3]):
             self.pairing.time_offset_ns = int(round(self.offset.offset * 1e9))
+            # The learner's own residual lag is relative to the pairing in use.
+            self.online.retime((self.pairing.time_offset_ns - before) * 1e-9)
             # Said when it matters; the status always has the value in use.
             if not was_sure or abs(self.pairing.time_offset_ns - before) >= OFFSET_LOG_STEP_NS:
                 self._info(f'time offset now {self.offset.offset_ms:.2f} ms (estimated)')
@@ -474,6 +486,8 @@ class CalibrationSession:
             values[contract.KEY_SHIFTS_REVERTED] = counters.get('shifts_reverted', 0)
             values[contract.KEY_REFITS] = counters.get('refits', 0)
             values[contract.KEY_REFITS_SKIPPED] = counters.get('refits_skipped', 0)
+            values[contract.KEY_RESIDUAL_LAG_MS] = counters.get('residual_lag_ms', 0.0)
+            values[contract.KEY_HELD_FOR_LAG] = counters.get('held_for_lag', 0)
         values.update({contract.dropped_key(k): v for k, v in sorted(p.dropped.items())})
         values.update(self.rejections.values())
         warnings = self._conditions(now)

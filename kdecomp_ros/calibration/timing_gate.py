@@ -38,12 +38,16 @@ class TimingGate:
         self.held = 0                       # pairs held back, for the status
         self._last: Optional[Tuple[int, np.ndarray]] = None
 
-    def admits(self, stamp: int, predicted: np.ndarray, T: np.ndarray, sure: bool) -> bool:
+    def admits(self, stamp: int, predicted: np.ndarray, T: np.ndarray, sure: bool,
+               previous: Optional[np.ndarray] = None) -> bool:
         """
         Tell whether the pair (pose T at `stamp` ns, the model's pose `predicted`) is learned.
 
         Always True once the offset is `sure` (or no lag is possible); the speed is the
         model's end-effector speed since the previous pair (unknown after a gap: held back).
+        `previous`, the current model's pose at the previous pair's joints, makes it the
+        arm's speed: the model's own change from learning in between is no motion (at
+        rest, steps that correct a tenth of the residual each looked like one).
         """
         last, self._last = self._last, (stamp, predicted[:3, 3].copy())
         if sure or self.uncertainty == 0.0:
@@ -52,7 +56,8 @@ class TimingGate:
         if not 0.0 < dt <= MAX_GAP:
             self.held += 1
             return False
-        timing_error = np.linalg.norm(predicted[:3, 3] - last[1]) / dt * self.uncertainty
+        before = last[1] if previous is None else previous[:3, 3]
+        timing_error = np.linalg.norm(predicted[:3, 3] - before) / dt * self.uncertainty
         residual = np.linalg.norm(T[:3, 3] - predicted[:3, 3])
         if timing_error <= max(self.floor, residual):
             return True

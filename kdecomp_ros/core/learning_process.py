@@ -59,7 +59,7 @@ class _Report:
     read: int                       # pairs read so far, of every generation
     idle: bool                      # nothing left waiting when it was sent
     weights: List[np.ndarray]       # one array per chain
-    counters: Dict[str, int]        # OnlineLearner.counters
+    counters: Dict[str, float]      # OnlineLearner.counters
     learned: int
     refused: int
     dropped: int
@@ -109,20 +109,26 @@ class _Worker:
             self.waiting.clear()
             self.unreported = True
             return
-        _, generation, q, T, mode, rates = message
+        if message[0] == 'retime':
+            if self.learner is not None:
+                self.learner.retime(message[1])
+            return
+        _, generation, q, T, mode, rates, stamp, velocity = message
         self.read += 1
         self.unreported = True
         if generation != self.generation:
             self.tally[2] += 1              # sent for a model replaced since
             return
-        self.waiting.append((q, T, mode, rates))
+        self.waiting.append((q, T, mode, rates, stamp, velocity))
         if len(self.waiting) > self.backlog:
             self.waiting.popleft()
             self.tally[2] += 1
 
     def learn(self) -> None:
-        q, T, mode, rates = self.waiting.popleft()
-        self.tally[0 if self.learner.learn(q, T, mode, rates) else 1] += 1
+        q, T, mode, rates, stamp, velocity = self.waiting.popleft()
+        learned = self.learner.learn(q, T, mode, rates, stamp=stamp, velocity=velocity)
+        if learned is not None:         # None: held, or only fed the lag estimate
+            self.tally[0 if learned else 1] += 1
         self.unreported = True
 
     def report(self) -> None:
@@ -171,7 +177,7 @@ class LearningProcess:
         self._idle = True
         self.learned = self.refused = self.dropped = 0
         self._returned = (0, 0, 0)          # the totals at the last `update`
-        self.counters: Dict[str, int] = {}
+        self.counters: Dict[str, float] = {}
         self.reset(decomp)
 
     def reset(self, decomp: Decomposition) -> None:
@@ -183,7 +189,8 @@ class LearningProcess:
         self._channel.post(('reset', self._generation, decomp))
 
     def learn(self, q: np.ndarray, T: np.ndarray, mode: str,
-              rates: Optional[Sequence[float]] = None, outputs=None) -> None:
+              rates: Optional[Sequence[float]] = None, outputs=None,
+              stamp: Optional[float] = None, velocity: Optional[np.ndarray] = None) -> None:
         """Send a pair to be learned in `mode`; counted in the totals once it is done."""
         self._take_reports()            # how many the worker has read; `update` counts
         if self._sent - self._read >= _IN_FLIGHT:
@@ -191,9 +198,14 @@ class LearningProcess:
             return
         rates = None if rates is None else list(rates)
         self._channel.post(('learn', self._generation, np.asarray(q, dtype=float),
-                            np.asarray(T, dtype=float), mode, rates))
+                            np.asarray(T, dtype=float), mode, rates, stamp,
+                            None if velocity is None else np.asarray(velocity, dtype=float)))
         self._sent += 1
         self._idle = False
+
+    def retime(self, seconds: float) -> None:
+        """Tell the learner the pairing's time offset grew by `seconds` (OnlineLearner.retime)."""
+        self._channel.post(('retime', float(seconds)))
 
     def update(self) -> Tuple[int, int, int]:
         """

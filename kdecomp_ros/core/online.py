@@ -72,8 +72,17 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
   about that times the model's step since the last sample, so the Kalman noise grows with
   it (capped at 100x): samples at rest weigh more than fast ones.  The concurrent path
   weighs its replayed steps and refit rows by the same precision.
+* Residual lag: given the joints' velocity at each sample, or the samples' stamps, the lag
+  of the joint states behind the poses that the pairing left is estimated and undone
+  (core.residual_lag): 4 ms at 1 rad/s are mm that no map averages out (paper5 trig,
+  encoders +5 deg, 10,000 trajectory samples, +4 ms: 3.55 -> 0.8 mm).
+* Calm replay: a replayed step fits its sample's noise at Algorithm 3's rate, so a
+  trusted model random-walked between refits; its rate falls with the trust in the
+  anchor, from 1 right after a shift to `trusted_replay_rate` (paper5 trig, intact, 0 ms:
+  0.06 mm after a refit, 0.3 mm 50 samples later at rate 1, 0.06-0.08 at 0.1).
 * An update that would make any weight non-finite is refused and the model kept.
-  Refusals are counted in `counters` (`updates_refused` and one key per reason).
+  Refusals are counted in `counters` (`updates_refused` and one key per reason), which
+  also carry the residual lag in use (`residual_lag_ms`).
 """
 
 from collections import deque
@@ -86,6 +95,7 @@ from .decomposition import compose, Decomposition
 from .joint_refit import gauss_newton_steps, refit_chains_steps, run_steps
 from .learner import flatten_poses
 from .replay import ReplayMemory
+from .residual_lag import ResidualLag, Stamped
 from .se3 import invert
 from .training import chain_targets, default_rates, learning_chains
 
@@ -116,6 +126,8 @@ _WEIGHT_WINDOW = 500
 # cannot tell: after a run of wrong pairs, the adapted PSOM fits the trajectory's next
 # samples as well as the old model while it is off by metres elsewhere.
 _REVERT_FACTOR = 2.0
+# s over which the pose velocity of a sample with the joints' velocity is differenced.
+_VELOCITY_STEP = 1e-3
 # What a shift replaces besides the weights, kept for the probation and restored with them.
 _SHIFT_STATE = ('covariance', '_residuals', 'replay_memory', '_trust', '_anchor',
                 '_since_anchor', '_since_shift', '_since_refit', '_weight_level')
@@ -164,7 +176,11 @@ class OnlineLearner:
     (samples after a shift over which the model before it may be restored, 0: never),
     `refits` (where the concurrent refits run, `REFITS`: in_place; sliced, a slice per
     learned sample, or process, their corrections applied when done,
-    core.background_refit: for a live stream).
+    core.background_refit: for a live stream), `lag_window` (samples over which the
+    residual lag of samples with a velocity or a stamp is estimated, 0: none,
+    core.residual_lag), `max_lag` (s, the largest lag believed) and
+    `trusted_replay_rate` (factor on the replayed steps' rate once the anchor is fully
+    trusted; 1 right after a shift, geometric in the trust in between).
     """
 
     def __init__(self, decomp: Decomposition, prior_std: float = 0.1,
@@ -175,7 +191,8 @@ class OnlineLearner:
                  refit_every: int = 50, refit_ridge: float = 64.0, refit_samples: int = 500,
                  shift_ridge: float = 0.01 / 64.0, probation: int = 400,
                  refits: str = 'in_place', refit_smoothness: float = 20.0,
-                 curved_ridge_power: float = 4.0 / 3.0):
+                 curved_ridge_power: float = 4.0 / 3.0, lag_window: float = 500.0,
+                 max_lag: float = 0.05, trusted_replay_rate: float = 0.1):
         for name, value in (('prior_std', prior_std), ('noise_std', noise_std),
                             ('memory', memory)):
             if not (np.isfinite(value) and value > 0.0):
@@ -224,15 +241,22 @@ class OnlineLearner:
         if not (np.isfinite(shift_ridge) and shift_ridge > 0.0):
             raise ValueError(f'shift_ridge must be a finite number > 0, got {shift_ridge}')
         self.shift_ridge = float(shift_ridge)
+        if not (np.isfinite(trusted_replay_rate) and 0.0 < trusted_replay_rate <= 1.0):
+            raise ValueError(f'trusted_replay_rate must be in (0, 1], got {trusted_replay_rate}')
+        self.trusted_replay_rate = float(trusted_replay_rate)
         if int(probation) < 0:
             raise ValueError(f'probation must be >= 0, got {probation}')
         self.probation = int(probation)
         if refits not in REFITS:
             raise ValueError(f'refits must be one of {", ".join(REFITS)}, got {refits!r}')
         self._deferred = REFITS[refits]() if REFITS[refits] else None
+        if not (np.isfinite(lag_window) and lag_window >= 0.0):
+            raise ValueError(f'lag_window must be a finite number >= 0, got {lag_window}')
+        self.lag = (ResidualLag(lag_window, max_lag, tolerance=self.noise_std) if lag_window
+                    else None)
         # Bumped by every reset and shift: a deferred refit of an older model is dropped.
         self._generation = 0
-        self.counters: Dict[str, int] = {}
+        self.counters: Dict[str, float] = {}
         self.reset(decomp)
 
     def reset(self, decomp: Optional[Decomposition] = None) -> None:
@@ -266,6 +290,8 @@ class OnlineLearner:
         self._since_shift = self._anchor_every
         self._fresh = True
         self._last = None
+        if self.lag is not None:
+            self.lag.reset()
         self._constants: Dict[int, np.ndarray] = {}
         self._since_refit = 0
         self._generation += 1
@@ -285,7 +311,8 @@ class OnlineLearner:
         self._probation_residuals: List[float] = []
         self.counters = {'updates': 0, 'updates_refused': 0, 'refused_outlier': 0,
                          'refused_non_finite': 0, 'shifts': 0, 'shifts_reverted': 0,
-                         'new_regions': 0, 'refits': 0, 'refits_skipped': 0}
+                         'new_regions': 0, 'refits': 0, 'refits_skipped': 0,
+                         'held_for_lag': 0, 'residual_lag_ms': 0.0}
 
     def _new_memory(self) -> ReplayMemory:
         return ReplayMemory(self.decomp.lower, self.decomp.upper, *self._replay_settings)
@@ -394,38 +421,99 @@ class OnlineLearner:
 
     def learn(self, q: np.ndarray, T: np.ndarray, mode: str,
               rates: Optional[Sequence[float]] = None,
-              outputs: Optional[List[np.ndarray]] = None) -> bool:
+              outputs: Optional[List[np.ndarray]] = None,
+              stamp: Optional[float] = None,
+              velocity: Optional[np.ndarray] = None) -> Optional[bool]:
         """
         Learn one sample in `mode`; return True if learned, False if refused (counted).
 
         `rates` scale each chain's correction (default 1: the Kalman gain shares the error
         between the learning chains by itself); `outputs` may pass the orthonormalised chain
-        outputs at q, each (4, 4), computed with the current model.
+        outputs at q, each (4, 4), computed with the current model.  `velocity` (rad/s,
+        the joints' at q) or else `stamp` (s, the pose's time) let the learner estimate and
+        undo a residual lag of the joint states behind the poses (core.residual_lag); with
+        a stamp alone the sample is held until the next stamped one, its neighbour in
+        time, and the one held before is learned instead.  None: nothing was learned or
+        refused (none was held, or it only fed the lag estimate: `held_for_lag`).
         """
         decomp = self.decomp
-        chains = learning_chains(mode, decomp.d)
         q = np.asarray(q, dtype=float)
         T = np.asarray(T, dtype=float)
         if q.shape != (decomp.n_joints,) or T.shape != (4, 4):
             raise ValueError(f'learn needs q ({decomp.n_joints},) and T (4, 4), got '
                              f'{q.shape} and {T.shape}')
-        if not chains:
+        if not learning_chains(mode, decomp.d):
             return False
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(T))):
             return self._refuse('refused_non_finite')
+        if velocity is not None and self.lag is not None:
+            velocity = np.asarray(velocity, dtype=float)
+            if velocity.shape != q.shape:
+                raise ValueError(f'learn needs velocity {q.shape}, got {velocity.shape}')
+            if not np.all(np.isfinite(velocity)):
+                return self._refuse('refused_non_finite')
+            q_at_pose = self.lag.at_pose(q, velocity)
+            if q_at_pose is not None:
+                return self._learn_moving(q_at_pose, T, mode, rates, velocity)
         if outputs is None:
             outputs = [o[0] for o in decomp.chain_outputs(q[None])]
+        if stamp is None or self.lag is None:
+            return self._learn(q, T, mode, rates, outputs)
+        held = self.lag.push(Stamped(q, T, float(stamp), flatten_poses(compose(outputs))))
+        if held is None:
+            return None
+        sample, q_at_pose, pose_velocity = held
+        # Nothing else guards these pairs' timing: moving ones wait for the lag estimate.
+        return self._learn(q_at_pose, sample.T, mode, rates,
+                           [o[0] for o in decomp.chain_outputs(q_at_pose[None])],
+                           pose_velocity, wait_for_lag=True)
+
+    def _learn_moving(self, q: np.ndarray, T: np.ndarray, mode: str,
+                      rates: Optional[Sequence[float]], velocity: np.ndarray) -> Optional[bool]:
+        """Learn at q, the joint state at the pose's time, with the joints' velocity there."""
+        # The pose velocity J q' by a difference over _VELOCITY_STEP s back: both
+        # configurations in one evaluation of the chains.
+        both = self.decomp.chain_outputs(np.stack([q, q - _VELOCITY_STEP * velocity]))
+        outputs = [o[0] for o in both]
+        pose_velocity = (flatten_poses(compose(outputs))
+                         - flatten_poses(compose([o[1] for o in both]))) / _VELOCITY_STEP
+        return self._learn(q, T, mode, rates, outputs, pose_velocity)
+
+    def _learn(self, q: np.ndarray, T: np.ndarray, mode: str,
+               rates: Optional[Sequence[float]], outputs: List[np.ndarray],
+               pose_velocity: Optional[np.ndarray] = None,
+               wait_for_lag: bool = False) -> Optional[bool]:
+        """
+        Learn a valid sample at q (the joint state at the pose's time, lag undone).
+
+        `outputs` are the chain outputs at q, `pose_velocity` the model's pose velocity
+        there when the sample had a neighbour in time (core.residual_lag).  With
+        `wait_for_lag` a moving sample only feeds the lag estimate until it is settled (a
+        live session's pairs wait for its own time offset estimate instead).
+        """
+        chains = learning_chains(mode, self.decomp.d)
         predicted = flatten_poses(compose(outputs))
         # How far the model moved since the last sample: a timing error of `stamp_periods`
         # sample periods makes a pose error of about that times this step, so a moving
-        # sample is a noisier measurement than one taken at rest.
+        # sample is a noisier measurement than one taken at rest.  Both poses come from the
+        # current model: across a refit the previous prediction is of another model.
         step = 0.0 if self._last is None else float(np.sum((predicted - self._last) ** 2))
         self._last = predicted
-        residual = float(np.linalg.norm(flatten_poses(T) - predicted))
+        error = flatten_poses(T) - predicted
+        residual = float(np.linalg.norm(error))
+        if (wait_for_lag and pose_velocity is not None and not self.lag.settled
+                and self.lag.moving(pose_velocity)):
+            self._update_lag(error, pose_velocity)
+            self.counters['held_for_lag'] += 1
+            return None
         if self._before_shift is not None and self._on_probation(q, T):
             return self.learn(q, T, mode, rates)      # with the restored model
         if not self._screen(residual):
             return self._refuse('refused_outlier')
+        # Not from a shift's probation: its samples carry the deformation not yet learned
+        # as much as the lag.
+        if pose_velocity is not None and self._before_shift is None:
+            self._update_lag(error, pose_velocity)
         # Capped at 100x the noise variance: i.i.d. samples (a jump per sample) must not
         # weigh less than a fast trajectory sample does.
         noise = self.noise_std ** 2 * (1.0 + min(
@@ -439,6 +527,16 @@ class OnlineLearner:
             return self._refuse('refused_non_finite')
         self.counters['updates'] += 1
         return True
+
+    def _update_lag(self, error: np.ndarray, pose_velocity: np.ndarray) -> None:
+        self.lag.update(error, pose_velocity)
+        self.counters['residual_lag_ms'] = self.lag.lag * 1e3
+
+    def retime(self, seconds: float) -> None:
+        """Move the residual lag left with the pairing, whose time offset grew by `seconds`."""
+        if self.lag is not None:
+            self.lag.move(float(seconds))
+            self.counters['residual_lag_ms'] = self.lag.lag * 1e3
 
     def _kalman(self, q: np.ndarray, T: np.ndarray, outputs: List[np.ndarray], j: int,
                 rate: float, noise: float) -> bool:
@@ -490,11 +588,16 @@ class OnlineLearner:
         # The sample joins the memory and is learned only when drawn, like every cell: a
         # region the arm dwells in gets no more weight than one it passed through.
         self.replay_memory.add(q, T, weight)
+        # Calm replay (above): the rate falls from 1 right after a shift to
+        # trusted_replay_rate at full trust, geometrically in the trust.
+        distrust = (np.log(self._trust) / np.log(self.shift_ridge)
+                    if self.shift_ridge < 1.0 else 0.0)
+        calm = min(1.0, self.trusted_replay_rate ** (1.0 - distrust))
         # A step that overflows is undone below: the finiteness check is the guard, so the
         # NaN/inf arithmetic after it stays silent.
         with np.errstate(over='ignore', invalid='ignore'):
             for qi, Ti, wi in self.replay_memory.draw(self.replay):
-                share = min(1.0, wi / self._weight_level)
+                share = min(1.0, wi / self._weight_level) * calm
                 targets = chain_targets(decomp, qi, Ti)
                 for j in chains:
                     h = decomp.chains[j].basis(qi[decomp.slices[j]])

@@ -197,8 +197,9 @@ def adapt_experiment(robot: Robot, deformation: str, mode: str = 'concurrent',
     curve = [[0, evaluate(model, q_test, T_test)['mean_mm']]]
     learner_state = OnlineLearner(model, **(online or {}))
     start = time.perf_counter()
+    stamps = motion.stamps(samples)
     for i, (q, T) in enumerate(zip(stream, T_stream), start=1):
-        learner_state.learn(q, T, mode, rates)
+        learner_state.learn(q, T, mode, rates, stamp=None if stamps is None else stamps[i - 1])
         if i % eval_every == 0 or i == samples:
             curve.append([i, evaluate(model, q_test, T_test)['mean_mm']])
     seconds = time.perf_counter() - start
@@ -212,5 +213,7 @@ def adapt_experiment(robot: Robot, deformation: str, mode: str = 'concurrent',
     result['fit_seconds'] = seconds
     for key in ('updates_refused', 'shifts', 'shifts_reverted'):
         result[key] = learner_state.counters[key]
+    lag = learner_state.lag
+    result['residual_lag_ms'] = None if lag is None or stamps is None else lag.lag * 1000.0
     result['curve'] = curve
     return result

@@ -11,12 +11,13 @@ How the arm moves while it is learned online: the stream of (joint state, pose) 
 
 `stamp_error_ms` L pairs each pose with the joint state L ms earlier on the trajectory
 (L < 0: later, as with a tracker stamped on arrival): a residual timing error the learner
-must tolerate.  It needs a trajectory; i.i.d. samples have no neighbours in time.
+must tolerate.  It needs a trajectory; i.i.d. samples have no neighbours in time.  The
+learner is given the poses' times (`Motion.stamps`) as a live one is given their stamps.
 """
 
 from dataclasses import asdict, dataclass
 import math
-from typing import Tuple
+from typing import Optional, Tuple
 
 import numpy as np
 
@@ -50,6 +51,10 @@ class Motion:
             raise ValueError('a stamp error needs --motion trajectory (i.i.d. samples have '
                              'no neighbours in time)')
 
+    def stamps(self, count: int) -> Optional[np.ndarray]:
+        """Return the poses' times (s) of a stream of `count`, None for i.i.d. samples."""
+        return None if self.kind == 'random' else np.arange(count) / self.sample_hz
+
     def to_dict(self) -> dict:
         """Return the parameters as a JSON-ready dict."""
         return asdict(self)
@@ -66,7 +71,7 @@ def motion_stream(motion: Motion, robot: Robot, count: int,
     if motion.kind == 'random':
         q = robot.random_configurations(count, rng)
         return q, q
-    times = np.arange(count) / motion.sample_hz
+    times = motion.stamps(count)
     segments = int(times[-1] // motion.segment_s) + 2
     targets = robot.random_configurations(segments, rng)
     starts = np.empty_like(targets)
