@@ -3,7 +3,7 @@ Online learning on trajectory data never diverges: the long runs of issue 11.
 
 Usage: .venv/bin/python benchmarks/online_motion.py [--samples 100000] [--robots paper5 ...]
        [--learners psom trig] [--stamps 4 -4] [--deformations none tool:0.1 encoder:5]
-       [--modes concurrent n2_only n1_only]
+       [--modes concurrent n2_only n1_only] [--motion trajectory|random]
 
 For each robot, learner, deformation (intact, tool +0.1 m, encoders +5 deg), mode
 (concurrent, n2_only, n1_only) and stamp error, runs `adapt_experiment` on a trajectory
@@ -11,7 +11,8 @@ For each robot, learner, deformation (intact, tool +0.1 m, encoders +5 deg), mod
 noise, evaluating every 1000 samples, and prints one Markdown row: the error at the start
 of adaptation, the worst and the final evaluation, the bound of the issue
 (max(2x start, start + 0.5 mm)), whether every evaluation was finite and within it, and the
-refused updates.  Seeded; nothing is asserted (test/test_online_motion.py runs 20,000).
+refused updates.  `--motion random --stamps 0` gives the i.i.d. figures the issue compares
+with.  Seeded; nothing is asserted (test/test_online_motion.py runs 20,000).
 """
 
 import argparse
@@ -21,7 +22,7 @@ import time
 
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.experiments.fit_adapt import adapt_experiment
-from kdecomp_ros.experiments.motion import Motion
+from kdecomp_ros.experiments.motion import Motion, MOTIONS
 
 GRID = {'psom': '5', 'trig': '3'}
 DEFORMATIONS = ('none', 'tool:0.1', 'encoder:5')
@@ -30,12 +31,12 @@ NOISE = {'noise_position_mm': 0.2, 'noise_orientation_deg': 0.05}
 
 
 def run_one(robot, learner: str, deformation: str, mode: str, samples: int,
-            stamp_ms: float) -> dict:
-    """One long trajectory run; returns the row's numbers."""
+            motion: Motion) -> dict:
+    """One long run; returns the row's numbers."""
     start = time.perf_counter()
     result = adapt_experiment(robot, deformation, mode, samples, grid=GRID[learner],
                               learner=learner, eval_every=1000, test_size=500,
-                              motion=Motion('trajectory', stamp_error_ms=stamp_ms), **NOISE)
+                              motion=motion, **NOISE)
     errors = [e for _, e in result['curve']]
     first = errors[0]
     bound = max(2.0 * first, first + 0.5)
@@ -54,8 +55,13 @@ def main(argv=None) -> int:
     parser.add_argument('--stamps', nargs='+', type=float, default=[4.0, -4.0])
     parser.add_argument('--deformations', nargs='+', default=list(DEFORMATIONS))
     parser.add_argument('--modes', nargs='+', default=list(MODES), choices=MODES)
+    parser.add_argument('--motion', default='trajectory', choices=MOTIONS)
     args = parser.parse_args(argv)
-    print(f'{args.samples} trajectory samples, 0.2 mm / 0.05 deg noise, mean error in mm')
+    try:
+        motions = [Motion(args.motion, stamp_error_ms=stamp) for stamp in args.stamps]
+    except ValueError as exc:
+        parser.error(str(exc))
+    print(f'{args.samples} {args.motion} samples, 0.2 mm / 0.05 deg noise, mean error in mm')
     print('| robot | learner | deformation | mode | stamp ms | start | worst | final | bound '
           '| ok | refused | s |')
     print('|' + '---|' * 12)
@@ -65,8 +71,8 @@ def main(argv=None) -> int:
         for learner in args.learners:
             for deformation in args.deformations:
                 for mode in args.modes:
-                    for stamp in args.stamps:
-                        r = run_one(robot, learner, deformation, mode, args.samples, stamp)
+                    for stamp, motion in zip(args.stamps, motions):
+                        r = run_one(robot, learner, deformation, mode, args.samples, motion)
                         failures += not r['ok']
                         print(f'| {name} | {learner} | {deformation} | {mode} | {stamp:+g} | '
                               f'{r["start"]:.3g} | {r["worst"]:.3g} | {r["final"]:.3g} | '
