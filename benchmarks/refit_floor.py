@@ -8,14 +8,15 @@ and towards it, until it has converged (8 rounds), and prints the test-set mean 
 after each round.  No online learner can do better from these samples with this prior, so
 the floor tells a target the data cannot reach from one the learner misses.
 
-paper5, encoders +5 deg, 0.2 mm / 0.05 deg pose noise, the stream of `kdecomp adapt`
+`--robot` (paper5), encoders +5 deg, 0.2 mm / 0.05 deg pose noise, the stream of `kdecomp adapt`
 (seed 0), its joint states `--stamp-error-ms` off.  The pull towards the offline model
 is `--ridge` E|h|^2 on every weight plus, for PSOM chains, `--smoothness` times their
 curvature (PSOM.roughness, scaled to that trace), as core.online pulls; then the error by
 the test points' distance from the samples.  Not a test: nothing is asserted.
 
-    .venv/bin/python benchmarks/refit_floor.py [--learner psom] [--motion trajectory]
-        [--samples 10000] [--ridge 1e-2] [--smoothness 0 100] [--stamp-error-ms 0]
+    .venv/bin/python benchmarks/refit_floor.py [--robot paper5] [--learner psom]
+        [--motion trajectory] [--samples 10000] [--ridge 1e-2] [--smoothness 0 100]
+        [--stamp-error-ms 0]
 """
 
 import argparse
@@ -46,10 +47,9 @@ def pulls(decomp, ridge: float, smoothness: float) -> list:
     return out
 
 
-def floor(learner: str, motion: str, samples: int, ridge: float, smoothness: float,
+def floor(robot, learner: str, motion: str, samples: int, ridge: float, smoothness: float,
           stamp_ms: float = 0.0, seed: int = 0) -> list:
     """Return the test-set mean error (mm) before and after each round of batch refits."""
-    robot = load_robot('paper5')
     deformed = parse_deformation('encoder:5')(robot)
     q_test, T_test = evaluation_set(robot, deformed, 1000, seed)
     decomp = make_decomposition(learner, robot.joint_names, robot.lower, robot.upper,
@@ -87,6 +87,7 @@ def by_distance(decomp, q: np.ndarray, q_test: np.ndarray, T_test: np.ndarray) -
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    parser.add_argument('--robot', default='paper5')
     parser.add_argument('--learner', choices=sorted(GRID), default='psom')
     parser.add_argument('--motion', choices=('random', 'trajectory'), default='trajectory')
     parser.add_argument('--samples', type=int, default=10000)
@@ -94,7 +95,8 @@ def main() -> None:
     parser.add_argument('--smoothness', type=float, nargs='+', default=[0.0, 100.0])
     parser.add_argument('--stamp-error-ms', type=float, nargs='+', default=[0.0])
     args = parser.parse_args()
-    print(f'paper5 {args.learner}, encoders +5 deg, {args.samples} {args.motion} samples at '
+    robot = load_robot(args.robot)
+    print(f'{robot.name} {args.learner}, encoders +5 deg, {args.samples} {args.motion} samples at '
           f'once; test-set mean mm after each of {ROUNDS} rounds')
     print('| stamp ms | ridge | smoothness | start | ' +
           ' | '.join(str(k + 1) for k in range(ROUNDS)) + ' |')
@@ -103,7 +105,7 @@ def main() -> None:
     for stamp_ms in args.stamp_error_ms:
         for ridge in args.ridge:
             for smoothness in args.smoothness:
-                errors, fifths = floor(args.learner, args.motion, args.samples, ridge,
+                errors, fifths = floor(robot, args.learner, args.motion, args.samples, ridge,
                                        smoothness, stamp_ms)
                 setting = f'| {stamp_ms:+g} | {ridge:g} | {smoothness:g} | '
                 rows.append(setting + ', '.join(f'<= {d:.2f}: {e:.3g}' for d, e in fifths) +

@@ -149,9 +149,15 @@ class ResidualLag:
         # Used only when it explains the residuals: after a deformation they are the
         # model's error, which a lag fitted to them would only add to (paper5 PSOM,
         # encoders +5 deg, 0 ms: 1.24 mm, 1.40 with the lag always used).
-        explained = self._ev ** 2 / (self._vv * self._ee)
         self.lag = (float(np.clip(self._ev / self._vv, -self.max_lag, self.max_lag))
-                    if explained >= MIN_EXPLAINED else 0.0)
+                    if self.explained >= MIN_EXPLAINED else 0.0)
+
+    @property
+    def explained(self) -> float:
+        """Return the share of the residuals' variance the lag estimate explains (0: no data)."""
+        if not (self._vv > 0.0 and self._ee > 0.0):
+            return 0.0
+        return self._ev ** 2 / (self._vv * self._ee)
 
     @property
     def settled(self) -> bool:
