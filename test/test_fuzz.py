@@ -18,7 +18,7 @@ import time
 import zipfile
 
 from geometry_msgs.msg import PoseStamped
-from hypothesis import given, HealthCheck, settings
+from hypothesis import example, given, HealthCheck, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 from kdecomp_ros import contract
@@ -40,7 +40,7 @@ from kdecomp_ros.ros.params import (as_float, as_float_list, as_int, as_int_or_l
                                     as_str_list)
 import numpy as np
 import pytest
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -210,6 +210,7 @@ FK_CDR = FkCdr('base')
 @given(st.lists(names, max_size=6),
        st.lists(st.lists(floats, max_size=6), max_size=5),
        st.booleans(), st.integers(0, 400))
+@example(joint_names=['\x00'], points=[], moving=False, cut=0)     # found by CI
 def test_fk_query_bytes_are_read_as_the_message_says_or_left_to_it(joint_names, points,
                                                                    moving, cut):
     # The CDR reader gives the message's own names and positions, or None (the message
@@ -218,10 +219,12 @@ def test_fk_query_bytes_are_read_as_the_message_says_or_left_to_it(joint_names, 
         positions=p, velocities=[1.0] * len(p) if moving else []) for p in points])
     msg.header.stamp.sec, msg.header.frame_id = 12, 'world'
     data = serialize_message(msg)
+    # What the message says: a CDR string ends at its first NUL ('\x00' is sent as '').
+    sent_names = list(deserialize_message(data, JointTrajectory).joint_names)
     parsed = FK_CDR.parse(data)
     if parsed is not None:
         stamp, read_names, positions = parsed
-        assert stamp == (12, 0) and read_names == joint_names
+        assert stamp == (12, 0) and read_names == sent_names
         assert not (moving and any(points))          # velocities: the message path's
         assert positions.shape == (len(points), len(joint_names))
         np.testing.assert_array_equal(positions, np.array(points, dtype=float).reshape(
