@@ -38,8 +38,12 @@ BAG_LEARNERS = ('trig', 'psom', 'dh')
 # Largest time offset the estimate may find (s), as the learner node's estimator.
 _MAX_OFFSET = 0.25
 # Rounds of (estimate the lag, refit), and the change (s) below which the lag has settled.
-_OFFSET_ROUNDS = 3
-_OFFSET_SETTLED = 2e-4
+# Each round closes only part of the gap (the model was fitted at the previous lag), so
+# a settled change must be far below what the poses resolve: stopping at 0.2 ms left the
+# demo's 8 ms tracker at 7.81 ms, 0.1 mm at 0.5 m/s (trig 0.083 mm on a uniform test set;
+# 7.998 ms and 0.015 mm after 10 rounds to 10 us).
+_OFFSET_ROUNDS = 10
+_OFFSET_SETTLED = 1e-5
 # Fewest training pairs per joint for trig: the fit has a chain per joint, 36 unknowns,
 # and each pair gives 12 numbers; 3 pairs per joint would determine it exactly, leaving
 # nothing to average the noise over.
