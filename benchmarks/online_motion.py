@@ -71,10 +71,11 @@ def main(argv=None) -> int:
         for learner in args.learners:
             for deformation in args.deformations:
                 for mode in args.modes:
-                    for stamp, motion in zip(args.stamps, motions):
+                    for motion in motions:
                         r = run_one(robot, learner, deformation, mode, args.samples, motion)
                         failures += not r['ok']
-                        print(f'| {name} | {learner} | {deformation} | {mode} | {stamp:+g} | '
+                        print(f'| {name} | {learner} | {deformation} | {mode} | '
+                              f'{motion.stamp_error_ms:+g} | '
                               f'{r["start"]:.3g} | {r["worst"]:.3g} | {r["final"]:.3g} | '
                               f'{r["bound"]:.3g} | {"yes" if r["ok"] else "NO"} | '
                               f'{r["refused"]} | {r["seconds"]:.0f} |', flush=True)

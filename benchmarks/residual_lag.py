@@ -21,8 +21,7 @@ from kdecomp_ros.core.residual_lag import MIN_EXPLAINED
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.experiments import fit_adapt
 from kdecomp_ros.experiments.motion import Motion
-
-GRID = {'psom': '5', 'trig': '3'}
+from online_motion import GRID, NOISE
 
 
 class TracedLearner(OnlineLearner):
@@ -31,10 +30,14 @@ class TracedLearner(OnlineLearner):
     every = 250
     rows: list = []
 
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._seen = 0
+
     def learn(self, *args, **kwargs):
         """Learn as the OnlineLearner does, then record the estimate now and then."""
         result = super().learn(*args, **kwargs)
-        self._seen = getattr(self, '_seen', 0) + 1
+        self._seen += 1
         if self._seen % self.every == 0:
             self.rows.append((self._seen, self.lag.lag * 1e3, self.lag.explained,
                               self.lag.pairs, self.counters['held_for_lag']))
@@ -60,7 +63,7 @@ def main(argv=None) -> int:
                                         eval_every=args.every, test_size=300,
                                         motion=Motion('trajectory',
                                                       stamp_error_ms=args.stamp_error_ms),
-                                        noise_position_mm=0.2, noise_orientation_deg=0.05)
+                                        **NOISE)
     curve = dict(result['curve'])
     print(f'{args.robot} {args.learner}, {args.deformation}, {args.mode}, '
           f'{args.stamp_error_ms:+g} ms; a lag is used from an explained share of '

@@ -143,14 +143,11 @@ class ResidualLag:
         self._estimate()
 
     def _estimate(self) -> None:
-        if not (self.settled and self._vv > 0.0 and self._ee > 0.0):
-            self.lag = 0.0
-            return
         # Used only when it explains the residuals: after a deformation they are the
         # model's error, which a lag fitted to them would only add to (paper5 PSOM,
         # encoders +5 deg, 0 ms: 1.24 mm, 1.40 with the lag always used).
         self.lag = (float(np.clip(self._ev / self._vv, -self.max_lag, self.max_lag))
-                    if self.explained >= MIN_EXPLAINED else 0.0)
+                    if self.settled and self.explained >= MIN_EXPLAINED else 0.0)
 
     @property
     def explained(self) -> float:
