@@ -75,7 +75,11 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
 * Residual lag: given the joints' velocity at each sample, or the samples' stamps, the lag
   of the joint states behind the poses that the pairing left is estimated and undone
   (core.residual_lag): 4 ms at 1 rad/s are mm that no map averages out (paper5 trig,
-  encoders +5 deg, 10,000 trajectory samples, +4 ms: 3.55 -> 0.8 mm).
+  encoders +5 deg, 10,000 trajectory samples, +4 ms: 3.55 -> 0.8 mm).  One learning
+  chain's Kalman filter estimates it beside its weights instead (core.lag_bias): from the
+  residuals' level a lag shows only once the deformation is learned, while the filter
+  learns the lagged pairs (ur5 trig, tool +0.1 m, n2_only, +4 ms: 2.02 -> 0.109 mm, 0 ms
+  0.084).
 * Calm replay: a replayed step fits its sample's noise at Algorithm 3's rate, so a
   trusted model random-walked between refits; its rate falls with the trust in the
   anchor, from 1 right after a shift to `trusted_replay_rate` (paper5 trig, intact, 0 ms:
@@ -93,6 +97,7 @@ import numpy as np
 from .background_refit import ProcessRefit, RefitJob, SlicedRefit
 from .decomposition import compose, Decomposition
 from .joint_refit import gauss_newton_steps, refit_chains_steps, run_steps
+from .lag_bias import LagBias
 from .learner import flatten_poses
 from .replay import ReplayMemory
 from .residual_lag import ResidualLag, Stamped
@@ -178,9 +183,11 @@ class OnlineLearner:
     learned sample, or process, their corrections applied when done,
     core.background_refit: for a live stream), `lag_window` (samples over which the
     residual lag of samples with a velocity or a stamp is estimated, 0: none,
-    core.residual_lag), `max_lag` (s, the largest lag believed) and
+    core.residual_lag), `max_lag` (s, the largest lag believed),
     `trusted_replay_rate` (factor on the replayed steps' rate once the anchor is fully
-    trusted; 1 right after a shift, geometric in the trust in between).
+    trusted; 1 right after a shift, geometric in the trust in between) and `lag_bias`
+    (one learning chain's Kalman filter estimates the lag beside its weights,
+    core.lag_bias, instead of from the residuals' level; needs lag_window).
     """
 
     def __init__(self, decomp: Decomposition, prior_std: float = 0.1,
@@ -192,7 +199,8 @@ class OnlineLearner:
                  shift_ridge: float = 0.01 / 64.0, probation: int = 400,
                  refits: str = 'in_place', refit_smoothness: float = 20.0,
                  curved_ridge_power: float = 4.0 / 3.0, lag_window: float = 500.0,
-                 max_lag: float = 0.05, trusted_replay_rate: float = 0.1):
+                 max_lag: float = 0.05, trusted_replay_rate: float = 0.1,
+                 lag_bias: bool = True):
         for name, value in (('prior_std', prior_std), ('noise_std', noise_std),
                             ('memory', memory)):
             if not (np.isfinite(value) and value > 0.0):
@@ -254,6 +262,7 @@ class OnlineLearner:
             raise ValueError(f'lag_window must be a finite number >= 0, got {lag_window}')
         self.lag = (ResidualLag(lag_window, max_lag, tolerance=self.noise_std) if lag_window
                     else None)
+        self.lag_bias = LagBias(max_lag, lag_window, max_lag) if lag_window and lag_bias else None
         # Bumped by every reset and shift: a deferred refit of an older model is dropped.
         self._generation = 0
         self.counters: Dict[str, float] = {}
@@ -292,6 +301,8 @@ class OnlineLearner:
         self._last = None
         if self.lag is not None:
             self.lag.reset()
+        if self.lag_bias is not None:
+            self.lag_bias.reset()
         self._constants: Dict[int, np.ndarray] = {}
         self._since_refit = 0
         self._generation += 1
@@ -459,7 +470,8 @@ class OnlineLearner:
             outputs = [o[0] for o in decomp.chain_outputs(q[None])]
         if stamp is None or self.lag is None:
             return self._learn(q, T, mode, rates, outputs)
-        held = self.lag.push(Stamped(q, T, float(stamp), flatten_poses(compose(outputs))))
+        held = self.lag.push(Stamped(q, T, float(stamp), flatten_poses(compose(outputs))),
+                             self.residual_lag)
         if held is None:
             return None
         sample, q_at_pose, pose_velocity = held
@@ -492,6 +504,10 @@ class OnlineLearner:
         live session's pairs wait for its own time offset estimate instead).
         """
         chains = learning_chains(mode, self.decomp.d)
+        # One chain small enough learns by a Kalman step, its lag estimated beside its
+        # weights (core.lag_bias) instead of from the residuals' level.
+        kalman = len(chains) == 1 and len(self._prior[self._blocks[chains[0]]]) <= _KALMAN_MAX
+        biased = kalman and self.lag_bias is not None
         predicted = flatten_poses(compose(outputs))
         # How far the model moved since the last sample: a timing error of `stamp_periods`
         # sample periods makes a pose error of about that times this step, so a moving
@@ -501,7 +517,7 @@ class OnlineLearner:
         self._last = predicted
         error = flatten_poses(T) - predicted
         residual = float(np.linalg.norm(error))
-        if (wait_for_lag and pose_velocity is not None and not self.lag.settled
+        if (wait_for_lag and not biased and pose_velocity is not None and not self.lag.settled
                 and self.lag.moving(pose_velocity)):
             self._update_lag(error, pose_velocity)
             self.counters['held_for_lag'] += 1
@@ -512,15 +528,16 @@ class OnlineLearner:
             return self._refuse('refused_outlier')
         # Not from a shift's probation: its samples carry the deformation not yet learned
         # as much as the lag.
-        if pose_velocity is not None and self._before_shift is None:
+        if pose_velocity is not None and self._before_shift is None and not biased:
             self._update_lag(error, pose_velocity)
         # Capped at 100x the noise variance: i.i.d. samples (a jump per sample) must not
         # weigh less than a fast trajectory sample does.
         noise = self.noise_std ** 2 * (1.0 + min(
             self.stamp_periods ** 2 * step / 12.0 / self.noise_std ** 2, _STEP_NOISE_MAX))
-        if len(chains) == 1 and len(self._prior[self._blocks[chains[0]]]) <= _KALMAN_MAX:
+        if kalman:
             learned = self._kalman(q, T, outputs, chains[0], 1.0 if rates is None
-                                   else rates[chains[0]], noise)
+                                   else rates[chains[0]], noise,
+                                   pose_velocity if biased else None)
         else:
             learned = self._replayed(q, T, mode, rates, self.noise_std ** 2 / noise)
         if not learned:
@@ -530,33 +547,66 @@ class OnlineLearner:
 
     def _update_lag(self, error: np.ndarray, pose_velocity: np.ndarray) -> None:
         self.lag.update(error, pose_velocity)
-        self.counters['residual_lag_ms'] = self.lag.lag * 1e3
+        self.counters['residual_lag_ms'] = self.residual_lag * 1e3
+
+    @property
+    def residual_lag(self) -> Optional[float]:
+        """Return the lag (s) of the joint states behind the poses in use, None: not estimated."""
+        if self.lag is None:
+            return None
+        return self.lag.lag + (self.lag_bias.lag if self.lag_bias is not None else 0.0)
 
     def retime(self, seconds: float) -> None:
         """Move the residual lag left with the pairing, whose time offset grew by `seconds`."""
         if self.lag is not None:
             self.lag.move(float(seconds))
-            self.counters['residual_lag_ms'] = self.lag.lag * 1e3
+            if self.lag_bias is not None:
+                self.lag_bias.move(float(seconds))
+            self.counters['residual_lag_ms'] = self.residual_lag * 1e3
 
     def _kalman(self, q: np.ndarray, T: np.ndarray, outputs: List[np.ndarray], j: int,
-                rate: float, noise: float) -> bool:
-        """Kalman step of the one learning chain j: the model is linear in its weights."""
+                rate: float, noise: float, pose_velocity: Optional[np.ndarray]) -> bool:
+        """
+        Kalman step of the one learning chain j: the model is linear in its weights.
+
+        With a lag estimated beside the weights (core.lag_bias), `pose_velocity` is the
+        sample's (None: it has no neighbour in time, or no lag is estimated).
+        """
         decomp = self.decomp
         target = chain_targets(decomp, q, T, outputs)[j]
         block = self._blocks[j]
         h = decomp.chains[j].basis(q[decomp.slices[j]])
         P = self.covariance[block, block]
         Ph = P @ h
-        gain = Ph / (h @ Ph + noise)
-        W = self._weights(j)
-        W_new = W + np.outer(rate * gain, flatten_poses(target) - h @ W)
+        variance = h @ Ph + noise
+        gain = Ph / variance
+        if self.lag_bias is None:
+            W = self._weights(j)
+            W_new = W + np.outer(rate * gain, flatten_poses(target) - h @ W)
+        else:
+            saved = self.lag_bias.snapshot()
+            W = self.lag_bias.weights(self._weights(j))
+            velocity = np.zeros(12)
+            if pose_velocity is not None:
+                # The lag's pose error v lag in chain j's target space (linear in the pose).
+                V = np.zeros((4, 4))
+                V[:3] = pose_velocity.reshape(3, 4)
+                velocity = flatten_poses(chain_targets(decomp, q, V, outputs)[j])
+            # A step that overflows is undone below (the finiteness check is the guard).
+            with np.errstate(over='ignore', invalid='ignore'):
+                W_new = self.lag_bias.step(h, rate * gain, flatten_poses(target) - h @ W,
+                                           velocity, variance)
         P_new = P - np.outer(gain, Ph)
         P_new = (1.0 - self.relaxation) * (P_new + P_new.T) / 2.0
         P_new[np.diag_indices_from(P_new)] += self.relaxation * self._prior[block]
         if not (np.all(np.isfinite(W_new)) and np.all(np.isfinite(P_new))):
+            if self.lag_bias is not None:
+                self.lag_bias.restore(saved)
             return False
         self._set_weights(j, W_new)
         self.covariance[block, block] = P_new
+        if self.lag_bias is not None:
+            self.counters['residual_lag_ms'] = self.residual_lag * 1e3
         return True
 
     def _replayed(self, q: np.ndarray, T: np.ndarray, mode: str,

@@ -88,19 +88,22 @@ class ResidualLag:
         self._before: Optional[Stamped] = None
         self._held: Optional[Stamped] = None
 
-    def push(self, sample: Stamped
+    def push(self, sample: Stamped, side: Optional[float] = None
              ) -> Optional[Tuple[Stamped, np.ndarray, Optional[np.ndarray]]]:
         """
         Hold `sample`; return the sample held before it, now that its neighbours are known.
 
         Returns (sample, q at its pose's time, pose velocity v there or None when it has no
-        neighbour on the lag's side), or None when nothing was held.
+        neighbour on the lag's side), or None when nothing was held.  `side` is the lag
+        whose sign picks the neighbour when another estimate than this one's is in use
+        (core.lag_bias); q is corrected by this one's.
         """
         ready, before = self._held, self._before
         self._before, self._held = ready, sample
         if ready is None:
             return None
-        earlier, later = (ready, sample) if self.lag >= 0.0 else (before, ready)
+        lag = self.lag if side is None else side
+        earlier, later = (ready, sample) if lag >= 0.0 else (before, ready)
         if earlier is None:
             return ready, ready.q, None
         dt = later.stamp - earlier.stamp
