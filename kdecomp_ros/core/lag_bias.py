@@ -38,6 +38,7 @@ class LagBias:
         self.max_lag = float(max_lag)
         self.lag = 0.0
         self.information = self.prior_information
+        self.moving = 0
         self.base: Optional[np.ndarray] = None
         self.sensitivity: Optional[np.ndarray] = None
         self._weights: Optional[np.ndarray] = None
@@ -46,6 +47,7 @@ class LagBias:
         """Forget the lag and the chain's filter state."""
         self.lag = 0.0
         self.information = self.prior_information
+        self.moving = 0             # steps with a velocity: none, no lag estimated
         self.rebase(None)
 
     def rebase(self, weights: Optional[np.ndarray]) -> None:
@@ -67,14 +69,23 @@ class LagBias:
 
     def snapshot(self) -> tuple:
         """Return the state a step changes (its arrays are replaced, never written)."""
-        return (self.lag, self.information, self.base, self.sensitivity, self._weights)
+        return (self.lag, self.information, self.moving, self.base, self.sensitivity,
+                self._weights)
 
     def restore(self, state: tuple) -> None:
         """Undo the steps since `snapshot` (a step that made the weights non-finite)."""
-        self.lag, self.information, self.base, self.sensitivity, self._weights = state
+        (self.lag, self.information, self.moving, self.base, self.sensitivity,
+         self._weights) = state
 
     def move(self, seconds: float) -> None:
-        """Add `seconds` to the lag (the pairing moved): same weights, base re-expressed."""
+        """
+        Add `seconds` to the lag (the pairing moved): same weights, base re-expressed.
+
+        Without a velocity seen no lag was estimated, and none is made up: the pairing's
+        offset was fitted to the same streams.
+        """
+        if not self.moving:
+            return
         if self.base is not None:
             self.base = self.base - self.sensitivity * seconds
         self.lag += seconds
@@ -89,6 +100,7 @@ class LagBias:
         the target's change per s of lag (12,; zero without a neighbour in time) and
         `variance` the innovation variance of one output, h^T P h + r.
         """
+        self.moving += bool(np.any(velocity))
         S = h @ self.sensitivity + velocity
         self.information = (self.forgetting * self.information
                             + (1.0 - self.forgetting) * self.prior_information

@@ -1,0 +1,111 @@
+"""A lag estimated beside one chain's Kalman filter (core.lag_bias; issue 11)."""
+
+from kdecomp_ros.core.lag_bias import LagBias
+from kdecomp_ros.core.robot import load_robot
+from kdecomp_ros.experiments.fit_adapt import adapt_experiment
+from kdecomp_ros.experiments.motion import Motion
+import numpy as np
+import pytest
+
+NOISE = {'noise_position_mm': 0.2, 'noise_orientation_deg': 0.05}
+
+
+def _segments(count, rng, p=6, length=100):
+    """Yield a linear stand-in for a trajectory: h drifts, c is constant per segment."""
+    h = np.ones(p)
+    c = rng.normal(size=12)
+    for k in range(count):
+        if k % length == 0:
+            c = rng.normal(size=12)
+        h = h + 0.02 * rng.normal(size=p)
+        yield h.copy(), c
+
+
+def _filter(lag, steps, W_true, tau, noise=1e-4, seed=0):
+    """Run a Kalman filter of the weights with `lag` beside it; return its weights."""
+    rng = np.random.default_rng(seed)
+    p = len(W_true)
+    P = np.eye(p)
+    W = np.zeros_like(W_true)
+    for h, c in steps:
+        y = h @ W_true + tau * c + noise * rng.normal(size=12)
+        Ph = P @ h
+        variance = h @ Ph + noise ** 2
+        gain = Ph / variance
+        if lag is None:
+            W = W + np.outer(gain, y - h @ W)
+        else:
+            base = lag.weights(W)
+            W = lag.step(h, gain, y - h @ base, c, variance)
+        P = P - np.outer(gain, Ph) + 1e-6 * np.eye(p)
+    return W
+
+
+def test_the_lag_is_told_from_the_map_where_the_velocity_changes():
+    # Along a segment the lag's error tau c is a constant the weights can absorb; a plain
+    # filter does, and its map is off.  Beside it the lag is found and the map is right.
+    rng = np.random.default_rng(1)
+    W_true = rng.normal(size=(6, 12))
+    steps = list(_segments(3000, np.random.default_rng(2)))
+    lag = LagBias(prior_std=0.05, window=500, max_lag=0.05)
+    W = _filter(lag, steps, W_true, tau=0.004)
+    plain = _filter(None, steps, W_true, tau=0.004)
+    assert lag.lag == pytest.approx(0.004, abs=2e-4)
+    error = np.abs(W - W_true).max()
+    assert error < 0.5 * np.abs(plain - W_true).max()
+    # No lag: none is made up.
+    none = LagBias(prior_std=0.05, window=500, max_lag=0.05)
+    _filter(none, steps, W_true, tau=0.0)
+    assert abs(none.lag) < 2e-4
+
+
+def test_a_move_keeps_the_weights_and_a_restore_undoes_a_step():
+    lag = LagBias(prior_std=0.05, window=500, max_lag=0.05)
+    rng = np.random.default_rng(3)
+    W = lag.weights(rng.normal(size=(4, 12)))
+    h, c = rng.normal(size=4), rng.normal(size=12)
+    state = lag.snapshot()
+    stepped = lag.step(h, 0.1 * h, rng.normal(size=12), c, 1.0)
+    assert lag.lag != 0.0 and not np.array_equal(stepped, W)
+    before = lag.base + lag.sensitivity * lag.lag
+    lag.move(0.002)
+    assert np.allclose(lag.base + lag.sensitivity * lag.lag, before)
+    lag.restore(state)
+    assert lag.lag == 0.0 and np.array_equal(lag.base, W)
+    lag.move(0.002)                                   # nothing estimated: none made up
+    assert lag.lag == 0.0
+
+
+def test_weights_moved_by_anything_else_start_the_filter_afresh():
+    lag = LagBias(prior_std=0.05, window=500, max_lag=0.05)
+    rng = np.random.default_rng(4)
+    W = lag.weights(rng.normal(size=(4, 12)))
+    W = lag.step(rng.normal(size=4), rng.normal(size=4), rng.normal(size=12),
+                 rng.normal(size=12), 1.0)
+    assert np.any(lag.sensitivity)
+    assert lag.weights(W) is lag.base                 # what it set: kept
+    other = W + 1.0
+    assert np.array_equal(lag.weights(other), other)  # a revert or a load: rebased
+    assert not np.any(lag.sensitivity)
+
+
+@pytest.mark.parametrize('bad', [{'prior_std': 0.0}, {'window': -1.0},
+                                 {'max_lag': float('nan')}])
+def test_bad_settings_are_refused(bad):
+    settings = {'prior_std': 0.05, 'window': 500.0, 'max_lag': 0.05}
+    settings.update(bad)
+    with pytest.raises(ValueError, match=next(iter(bad))):
+        LagBias(**settings)
+
+
+def test_a_lag_is_estimated_while_the_tool_is_learned():
+    # ur5 trig, tool +0.1 m, n2_only, joint states 4 ms late: from the residuals' level no
+    # lag shows while the tool's error dominates, and the filter learns the lagged pairs.
+    def run(**online):
+        return adapt_experiment(load_robot('ur5'), 'tool:0.1', 'n2_only', 3000, grid='3',
+                                learner='trig', eval_every=3000, test_size=300,
+                                online=online, **NOISE,
+                                motion=Motion('trajectory', stamp_error_ms=4.0))
+    beside, level = run(), run(lag_bias=False)
+    assert beside['residual_lag_ms'] == pytest.approx(4.0, abs=0.5)
+    assert beside['mean_mm'] < 0.5 * level['mean_mm']
