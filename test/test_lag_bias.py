@@ -1,6 +1,7 @@
 """A lag estimated beside one chain's Kalman filter (core.lag_bias; issue 11)."""
 
 from kdecomp_ros.core.lag_bias import LagBias
+from kdecomp_ros.core.residual_lag import MIN_EXPLAINED
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.experiments.fit_adapt import adapt_experiment
 from kdecomp_ros.experiments.motion import Motion
@@ -10,7 +11,7 @@ import pytest
 NOISE = {'noise_position_mm': 0.2, 'noise_orientation_deg': 0.05}
 
 
-def _segments(count, rng, p=6, length=100):
+def _segments(count, rng, p=6, length=10):
     """Yield a linear stand-in for a trajectory: h drifts, c is constant per segment."""
     h = np.ones(p)
     c = rng.normal(size=12)
@@ -52,11 +53,31 @@ def test_the_lag_is_told_from_the_map_where_the_velocity_changes():
     plain = _filter(None, steps, W_true, tau=0.004)
     assert lag.lag == pytest.approx(0.004, abs=2e-4)
     error = np.abs(W - W_true).max()
-    assert error < 0.5 * np.abs(plain - W_true).max()
+    assert error < 0.2 * np.abs(plain - W_true).max()
     # No lag: none is made up.
     none = LagBias(prior_std=0.05, window=500, max_lag=0.05)
     _filter(none, steps, W_true, tau=0.0)
     assert abs(none.lag) < 2e-4
+
+
+def test_a_misfit_the_chain_cannot_express_is_not_taken_for_a_lag():
+    # The stream depends on a variable the chain does not see (as n2_only after an encoder
+    # shift in N1), and that variable moves with the velocity: its estimate is not used.
+    rng = np.random.default_rng(5)
+    W_true = rng.normal(size=(6, 12))
+    hidden = rng.normal(size=12)
+    lag = LagBias(prior_std=0.05, window=500, max_lag=0.05)
+    P = np.eye(6)
+    W = np.zeros_like(W_true)
+    for k, (h, c) in enumerate(_segments(3000, np.random.default_rng(6))):
+        y = h @ W_true + np.sin(0.05 * k) * hidden + 0.004 * c * (k % 7 == 0)
+        Ph = P @ h
+        variance = h @ Ph + 1e-8
+        gain = Ph / variance
+        W = lag.step(h, gain, y - h @ lag.weights(W), c, variance)
+        P = P - np.outer(gain, Ph) + 1e-6 * np.eye(6)
+    assert abs(lag.estimate) > 1e-4               # its misfit read as a lag...
+    assert lag.explained < MIN_EXPLAINED and lag.lag == 0.0    # ...explains nothing: unused
 
 
 def test_a_move_keeps_the_weights_and_a_restore_undoes_a_step():
@@ -66,14 +87,15 @@ def test_a_move_keeps_the_weights_and_a_restore_undoes_a_step():
     h, c = rng.normal(size=4), rng.normal(size=12)
     state = lag.snapshot()
     stepped = lag.step(h, 0.1 * h, rng.normal(size=12), c, 1.0)
-    assert lag.lag != 0.0 and not np.array_equal(stepped, W)
+    assert lag.estimate != 0.0 and not np.array_equal(stepped, W)
+    assert lag.explained >= MIN_EXPLAINED             # one step: all of it
     before = lag.base + lag.sensitivity * lag.lag
     lag.move(0.002)
     assert np.allclose(lag.base + lag.sensitivity * lag.lag, before)
     lag.restore(state)
-    assert lag.lag == 0.0 and np.array_equal(lag.base, W)
+    assert lag.estimate == 0.0 and np.array_equal(lag.base, W)
     lag.move(0.002)                                   # nothing estimated: none made up
-    assert lag.lag == 0.0
+    assert lag.estimate == 0.0
 
 
 def test_weights_moved_by_anything_else_start_the_filter_afresh():

@@ -14,12 +14,18 @@ a scalar filter estimates the lag from the base filter's innovations r against
 S = U^T h + c (c: the sample's pose velocity in the chain's target space).  The weights are
 then base + U lag.  A lag shows where the velocity at a configuration changes (the corners
 of a trajectory), whatever the deformation still to learn: the base filter absorbs that,
-and U says how much of it was the lag.
+and U says how much of it was the lag.  As from the residuals' level, the lag is used only
+once it explains `MIN_EXPLAINED` of the base filter's innovations: a chain that cannot
+express the stream (n2_only after an encoder shift in N1) would otherwise take part of its
+misfit for a lag (paper5 trig, 0 ms: 3.5 ms).  Unused, it is still estimated, and U keeps
+what the base filter absorbed meanwhile, so using it later loses nothing.
 """
 
 from typing import Optional
 
 import numpy as np
+
+from .residual_lag import MIN_EXPLAINED
 
 __all__ = ['LagBias']
 
@@ -36,18 +42,30 @@ class LagBias:
         # Information forgotten per sample: a lag that wanders is followed.
         self.forgetting = 1.0 - 1.0 / max(1.0, float(window))
         self.max_lag = float(max_lag)
-        self.lag = 0.0
-        self.information = self.prior_information
-        self.moving = 0
         self.base: Optional[np.ndarray] = None
         self.sensitivity: Optional[np.ndarray] = None
         self._weights: Optional[np.ndarray] = None
+        self.reset()
+
+    @property
+    def explained(self) -> float:
+        """Return the share of the base filter's innovations the lag explains (0: no data)."""
+        sr, ss, rr = self._sums
+        return sr ** 2 / (ss * rr) if ss > 0.0 and rr > 0.0 else 0.0
+
+    @property
+    def lag(self) -> float:
+        """Return the lag in use (s): the estimate once it explains the innovations, else 0."""
+        return self.estimate if self.explained >= MIN_EXPLAINED else 0.0
 
     def reset(self) -> None:
         """Forget the lag and the chain's filter state."""
-        self.lag = 0.0
+        self.estimate = 0.0
         self.information = self.prior_information
         self.moving = 0             # steps with a velocity: none, no lag estimated
+        # Forgetting sums of S . r, S . S and r . r: the share of the innovations r the
+        # lag explains.
+        self._sums = (0.0, 0.0, 0.0)
         self.rebase(None)
 
     def rebase(self, weights: Optional[np.ndarray]) -> None:
@@ -69,13 +87,13 @@ class LagBias:
 
     def snapshot(self) -> tuple:
         """Return the state a step changes (its arrays are replaced, never written)."""
-        return (self.lag, self.information, self.moving, self.base, self.sensitivity,
-                self._weights)
+        return (self.estimate, self.information, self.moving, self._sums, self.base,
+                self.sensitivity, self._weights)
 
     def restore(self, state: tuple) -> None:
         """Undo the steps since `snapshot` (a step that made the weights non-finite)."""
-        (self.lag, self.information, self.moving, self.base, self.sensitivity,
-         self._weights) = state
+        (self.estimate, self.information, self.moving, self._sums, self.base,
+         self.sensitivity, self._weights) = state
 
     def move(self, seconds: float) -> None:
         """
@@ -86,9 +104,9 @@ class LagBias:
         """
         if not self.moving:
             return
-        if self.base is not None:
+        if self.base is not None and self.lag:
             self.base = self.base - self.sensitivity * seconds
-        self.lag += seconds
+        self.estimate += seconds
 
     def step(self, h: np.ndarray, gain: np.ndarray, innovation: np.ndarray,
              velocity: np.ndarray, variance: float) -> np.ndarray:
@@ -105,8 +123,13 @@ class LagBias:
         self.information = (self.forgetting * self.information
                             + (1.0 - self.forgetting) * self.prior_information
                             + float(S @ S) / variance)
-        self.lag += float(S @ (innovation - S * self.lag)) / variance / self.information
-        self.lag = float(np.clip(self.lag, -self.max_lag, self.max_lag))
+        self.estimate += (float(S @ (innovation - S * self.estimate)) / variance
+                          / self.information)
+        self.estimate = float(np.clip(self.estimate, -self.max_lag, self.max_lag))
+        f = self.forgetting
+        sr, ss, rr = self._sums
+        self._sums = (f * sr + float(S @ innovation), f * ss + float(S @ S),
+                      f * rr + float(innovation @ innovation))
         self.base = self.base + np.outer(gain, innovation)
         self.sensitivity = self.sensitivity - np.outer(gain, S)
         self._weights = self.base + self.sensitivity * self.lag
