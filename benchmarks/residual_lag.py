@@ -3,14 +3,16 @@ When the online learner's residual lag estimate comes into use during an adaptat
 
 Usage: .venv/bin/python benchmarks/residual_lag.py [--robot ur5] [--learner trig]
        [--deformation tool:0.1] [--mode n2_only] [--stamp-error-ms 4] [--samples 4000]
-       [--every 250]
+       [--every 250] [--level]
 
 Runs `adapt_experiment` on a trajectory with 0.2 mm / 0.05 deg pose noise and the joint
 states `--stamp-error-ms` off, and prints every `--every` samples the lag in use, the share
-of the residuals' variance the estimate explains (core.residual_lag uses it from
-MIN_EXPLAINED on), the moving pairs in it and the pairs held for it; then the test-set
-curve.  While a deformation's error dominates the residuals, a lag explains little of
-them and none is used.  Seeded; nothing is asserted.
+of the residuals' variance the estimate explains (it is used from MIN_EXPLAINED on), the
+moving pairs in it and the pairs held for it; then the test-set curve.  The estimate is
+the one the mode uses: beside the chain's weights for one learning chain
+(core.lag_bias), from the residuals' level for concurrent learning (core.residual_lag:
+while a deformation's error dominates the residuals, a lag explains little of them and
+none is used; `--level` gives this one in every mode).  Seeded; nothing is asserted.
 """
 
 import argparse
@@ -39,8 +41,11 @@ class TracedLearner(OnlineLearner):
         result = super().learn(*args, **kwargs)
         self._seen += 1
         if self._seen % self.every == 0:
-            self.rows.append((self._seen, self.lag.lag * 1e3, self.lag.explained,
-                              self.lag.pairs, self.counters['held_for_lag']))
+            beside = self.lag_bias is not None and self.lag_bias.moving
+            explained, pairs = ((self.lag_bias.explained, self.lag_bias.moving) if beside
+                                else (self.lag.explained, self.lag.pairs))
+            self.rows.append((self._seen, self.residual_lag * 1e3, explained, pairs,
+                              self.counters['held_for_lag']))
         return result
 
 
@@ -54,6 +59,8 @@ def main(argv=None) -> int:
     parser.add_argument('--stamp-error-ms', type=float, default=4.0)
     parser.add_argument('--samples', type=int, default=4000)
     parser.add_argument('--every', type=int, default=250)
+    parser.add_argument('--level', action='store_true',
+                        help='the residual-level estimate in every mode (lag_bias off)')
     args = parser.parse_args(argv)
     TracedLearner.every = args.every
     fit_adapt.OnlineLearner = TracedLearner       # the experiment's learner, traced
@@ -63,7 +70,7 @@ def main(argv=None) -> int:
                                         eval_every=args.every, test_size=300,
                                         motion=Motion('trajectory',
                                                       stamp_error_ms=args.stamp_error_ms),
-                                        **NOISE)
+                                        online={'lag_bias': not args.level}, **NOISE)
     curve = dict(result['curve'])
     print(f'{args.robot} {args.learner}, {args.deformation}, {args.mode}, '
           f'{args.stamp_error_ms:+g} ms; a lag is used from an explained share of '
