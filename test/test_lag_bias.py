@@ -22,14 +22,18 @@ def _segments(count, rng, p=6, length=10):
         yield h.copy(), c
 
 
-def _filter(lag, steps, W_true, tau, noise=1e-4, seed=0):
-    """Run a Kalman filter of the weights with `lag` beside it; return its weights."""
+def _filter(lag, steps, measured, noise=1e-4, seed=0):
+    """
+    Run a Kalman filter of (p, 12) weights with `lag` beside it (None: none); return them.
+
+    `measured(k, h, c)` is the k-th sample's target without its noise.
+    """
     rng = np.random.default_rng(seed)
-    p = len(W_true)
+    p = len(steps[0][0])
     P = np.eye(p)
-    W = np.zeros_like(W_true)
-    for h, c in steps:
-        y = h @ W_true + tau * c + noise * rng.normal(size=12)
+    W = np.zeros((p, 12))
+    for k, (h, c) in enumerate(steps):
+        y = measured(k, h, c) + noise * rng.normal(size=12)
         Ph = P @ h
         variance = h @ Ph + noise ** 2
         gain = Ph / variance
@@ -49,14 +53,18 @@ def test_the_lag_is_told_from_the_map_where_the_velocity_changes():
     W_true = rng.normal(size=(6, 12))
     steps = list(_segments(3000, np.random.default_rng(2)))
     lag = LagBias(prior_std=0.05, window=500, max_lag=0.05)
-    W = _filter(lag, steps, W_true, tau=0.004)
-    plain = _filter(None, steps, W_true, tau=0.004)
+
+    def lagged(k, h, c):
+        return h @ W_true + 0.004 * c
+
+    W = _filter(lag, steps, lagged)
+    plain = _filter(None, steps, lagged)
     assert lag.lag == pytest.approx(0.004, abs=2e-4)
     error = np.abs(W - W_true).max()
     assert error < 0.2 * np.abs(plain - W_true).max()
     # No lag: none is made up.
     none = LagBias(prior_std=0.05, window=500, max_lag=0.05)
-    _filter(none, steps, W_true, tau=0.0)
+    _filter(none, steps, lambda k, h, c: h @ W_true)
     assert abs(none.lag) < 2e-4
 
 
@@ -67,15 +75,8 @@ def test_a_misfit_the_chain_cannot_express_is_not_taken_for_a_lag():
     W_true = rng.normal(size=(6, 12))
     hidden = rng.normal(size=12)
     lag = LagBias(prior_std=0.05, window=500, max_lag=0.05)
-    P = np.eye(6)
-    W = np.zeros_like(W_true)
-    for k, (h, c) in enumerate(_segments(3000, np.random.default_rng(6))):
-        y = h @ W_true + np.sin(0.05 * k) * hidden + 0.004 * c * (k % 7 == 0)
-        Ph = P @ h
-        variance = h @ Ph + 1e-8
-        gain = Ph / variance
-        W = lag.step(h, gain, y - h @ lag.weights(W), c, variance)
-        P = P - np.outer(gain, Ph) + 1e-6 * np.eye(6)
+    _filter(lag, list(_segments(3000, np.random.default_rng(6))),
+            lambda k, h, c: h @ W_true + np.sin(0.05 * k) * hidden + 0.004 * c * (k % 7 == 0))
     assert abs(lag.estimate) > 1e-4               # its misfit read as a lag...
     assert lag.explained < MIN_EXPLAINED and lag.lag == 0.0    # ...explains nothing: unused
 
