@@ -2,7 +2,7 @@
 
 from kdecomp_ros.core.arm import add_pose_noise, SimulatedArm
 from kdecomp_ros.core.factory import make_decomposition
-from kdecomp_ros.core.online import OnlineLearner
+from kdecomp_ros.core.online import OnlineLearner, revolute_span
 from kdecomp_ros.core.replay import ReplayMemory
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.training import fit_offline
@@ -135,6 +135,43 @@ def test_psom_carries_an_encoder_correction_smoothly_where_the_trajectory_was_no
     assert curved[0][1] > 50.0
     assert curved[-1][1] < 3.0
     assert curved[-1][1] < 0.3 * flat[-1][1]
+
+
+def test_the_revolute_span_holds_a_revolute_chains_corrections_not_any(paper5):
+    decomp = make_decomposition('psom', paper5.joint_names, paper5.lower, paper5.upper, '5')
+    chain = decomp.chains[1]
+    variances = np.full(len(chain.training_inputs()), 0.04)
+    span = revolute_span(chain, variances)
+    assert span.shape == (len(variances),) * 2
+    assert np.mean(np.diag(span)) == pytest.approx(0.04)
+    assert np.linalg.matrix_rank(span, tol=1e-9 * np.trace(span)) == 3 ** chain.n_inputs
+    # The node values of sums of products of (1, cos, sin) lie in it; random ones do not.
+    q = chain.training_inputs()
+    correction = 0.5 + np.cos(q[:, 0] - 0.3) * np.sin(q[:, -1]) - 0.2 * np.sin(q[:, 0])
+    basis, _, _ = np.linalg.svd(span)
+    basis = basis[:, :3 ** chain.n_inputs]
+
+    def off_span(values):
+        return np.linalg.norm(values - basis @ (basis.T @ values)) / np.linalg.norm(values)
+    assert off_span(correction) < 1e-9
+    assert off_span(np.random.default_rng(0).normal(size=len(q))) > 0.3
+    # 5 nodes over 2 pi (ur5) interpolate cos and sin 0.12 off: no revolute prior there.
+    ur5 = load_robot('ur5')
+    wide = make_decomposition('psom', ur5.joint_names, ur5.lower, ur5.upper, '5').chains[1]
+    assert revolute_span(wide, np.full(len(wide.training_inputs()), 0.04)) is None
+
+
+def test_psom_n2_only_spreads_what_a_trajectory_teaches_with_the_revolute_prior(paper5):
+    # Prior ~ I: the local basis corrects the map only near the segments seen so far
+    # (16.8 mm after 1,000 samples); with the revolute chains' corrections in the prior
+    # the correction reaches the rest of the map (1.5 mm; docs/LEARNERS.md, phase 8).
+    def final(**online):
+        return adapt_experiment(paper5, 'tool:0.1', 'n2_only', 1000, grid='5',
+                                eval_every=1000, motion=Motion('trajectory'), online=online,
+                                **NOISE)['curve']
+    spread, local = final(), final(revolute_prior=0.0)
+    assert spread[0][1] > 95.0
+    assert spread[-1][1] < 0.3 * local[-1][1]
 
 
 def test_psom_concurrent_does_no_harm_to_an_intact_robot_on_a_trajectory(paper5):

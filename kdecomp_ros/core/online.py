@@ -17,6 +17,15 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
 * Bounded covariance: after each step P <- (1 - a) P + a P0, with P0 = prior_std^2 / E|h|^2 I
   the covariance after a reset: P <= P0 always (no wind-up) and P >= a P0 (it never
   freezes); a is set so that a steady filter averages about `memory` samples.
+* Revolute prior: a PSOM chain's Lagrange basis is local, so with P0 ~ I a trajectory
+  corrects the map only near where the arm went, and the regions it missed keep the whole
+  deformation (paper8 PSOM, tool +0.1 m, n2_only, 10,000 trajectory samples: 35 mm; a
+  least-squares fit of the same samples: 26 mm).  The forward kinematics of revolute
+  joints is a sum of products of (1, cos q_i, sin q_i), and so is any change of it that a
+  tool, an encoder offset or another link length makes: P0 also holds `revolute_prior`
+  times the covariance of such corrections at the PSOM's nodes (revolute_span), their
+  global shape, so what a segment teaches spreads along the whole map (2.5 mm; the plain
+  prior beside it still learns what the span cannot hold, so i.i.d. samples lose nothing).
 * Several chains at once (concurrent): the problem is bilinear, a chain's covariance built
   while the other chains had other values goes stale, and Kalman steps (joint or per chain)
   diverged on trajectories in every variant tried.  Algorithm 3's normalised LMS (rates
@@ -99,12 +108,13 @@ from .decomposition import compose, Decomposition
 from .joint_refit import gauss_newton_steps, refit_chains_steps, run_steps
 from .lag_bias import LagBias
 from .learner import flatten_poses
+from .psom import lagrange_basis
 from .replay import ReplayMemory
 from .residual_lag import ResidualLag, Stamped
 from .se3 import invert
 from .training import chain_targets, default_rates, learning_chains
 
-__all__ = ['curvature_pull', 'OnlineLearner', 'REFITS']
+__all__ = ['curvature_pull', 'OnlineLearner', 'REFITS', 'revolute_span']
 
 # Where the concurrent refits run: in place (deterministic, holds the caller ~100 ms for
 # paper5 PSOM), a slice of a few ms per learned sample on a copy (deterministic too), or
@@ -133,6 +143,9 @@ _WEIGHT_WINDOW = 500
 _REVERT_FACTOR = 2.0
 # s over which the pose velocity of a sample with the joints' velocity is differenced.
 _VELOCITY_STEP = 1e-3
+# A joint whose nodes interpolate (cos, sin) worse than this on its range (relative to their
+# amplitude, 1) cannot hold a revolute correction between them: no revolute prior there.
+_SPAN_TOLERANCE = 0.01
 # What a shift replaces besides the weights, kept for the probation and restored with them.
 _SHIFT_STATE = ('covariance', '_residuals', 'replay_memory', '_trust', '_anchor',
                 '_since_anchor', '_since_shift', '_since_refit', '_weight_level')
@@ -155,6 +168,40 @@ def curvature_pull(chain, ridge: np.ndarray, smoothness: float) -> Optional[np.n
     if not trace > 0.0:
         return None
     return (smoothness * float(np.sum(ridge)) / trace) * R
+
+
+def revolute_span(chain, variances: np.ndarray) -> Optional[np.ndarray]:
+    """
+    Return the covariance (p, p) of a PSOM chain's weights for a revolute chain's corrections.
+
+    The weights are the map's values at the nodes; a correction c(q) = phi(q)^T a, phi the
+    tensor products of (1, cos q_i, sin q_i) over the chain's joints and a ~ N(0, I), has
+    node values Phi a and covariance Phi Phi^T, here scaled to the mean of `variances`
+    (the plain prior per weight) at a node.  a ~ N(0, I) in these raw features leaves
+    every phase of a joint's (cos, sin) pair equally likely, as a link's offset is.
+    (The trig learner's features, orthonormal on each joint's range, would make a narrow
+    range's curvature as likely as its mean: the spread falls; paper8 PSOM, tool, n2_only,
+    revolute_prior 10: 12.1 mm against 4.2.)  Prismatic joints are not of this form: the
+    plain prior still learns them, only without the spread.
+
+    None when the nodes of a joint interpolate its (cos, sin) worse than _SPAN_TOLERANCE
+    on its range: node values in the span then do not make a revolute correction between
+    the nodes, and spreading what a trajectory taught made such a model worse (ur5, joints
+    over 2 pi, 5 nodes: 0.12 of the amplitude off; tool, n2_only, 10,000 trajectory
+    samples: 848 mm against 588 without it).
+    """
+    for nodes, lower, upper in zip(chain.nodes, chain.lower, chain.upper):
+        x = np.linspace(lower, upper, 257)
+        L = lagrange_basis(nodes, x)
+        if max(np.max(np.abs(L @ f(nodes) - f(x))) for f in (np.cos, np.sin)) > _SPAN_TOLERANCE:
+            return None
+    q = chain.training_inputs()
+    Phi = np.ones((len(q), 1))
+    for x in q.T:
+        joint = np.stack([np.ones_like(x), np.cos(x), np.sin(x)], axis=1)
+        Phi = (Phi[:, :, None] * joint[:, None, :]).reshape(len(q), -1)
+    span = Phi @ Phi.T
+    return span * (float(np.mean(variances)) / float(np.mean(np.diag(span))))
 
 
 class OnlineLearner:
@@ -185,9 +232,11 @@ class OnlineLearner:
     residual lag of samples with a velocity or a stamp is estimated, 0: none,
     core.residual_lag), `max_lag` (s, the largest lag believed),
     `trusted_replay_rate` (factor on the replayed steps' rate once the anchor is fully
-    trusted; 1 right after a shift, geometric in the trust in between) and `lag_bias`
+    trusted; 1 right after a shift, geometric in the trust in between), `lag_bias`
     (one learning chain's Kalman filter estimates the lag beside its weights,
-    core.lag_bias, instead of from the residuals' level; needs lag_window).
+    core.lag_bias, instead of from the residuals' level; needs lag_window) and
+    `revolute_prior` (weight of a revolute chain's corrections in a PSOM chain's Kalman
+    prior, relative to its plain prior, 0: none; revolute_span).
     """
 
     def __init__(self, decomp: Decomposition, prior_std: float = 0.1,
@@ -200,7 +249,7 @@ class OnlineLearner:
                  refits: str = 'in_place', refit_smoothness: float = 20.0,
                  curved_ridge_power: float = 4.0 / 3.0, lag_window: float = 500.0,
                  max_lag: float = 0.05, trusted_replay_rate: float = 0.1,
-                 lag_bias: bool = True):
+                 lag_bias: bool = True, revolute_prior: float = 100.0):
         for name, value in (('prior_std', prior_std), ('noise_std', noise_std),
                             ('memory', memory)):
             if not (np.isfinite(value) and value > 0.0):
@@ -238,6 +287,10 @@ class OnlineLearner:
             raise ValueError(f'refit_smoothness must be a finite number >= 0, got '
                              f'{refit_smoothness}')
         self.refit_smoothness = float(refit_smoothness)
+        if not (np.isfinite(revolute_prior) and revolute_prior >= 0.0):
+            raise ValueError(f'revolute_prior must be a finite number >= 0, got '
+                             f'{revolute_prior}')
+        self.revolute_prior = float(revolute_prior)
         if not (np.isfinite(curved_ridge_power) and curved_ridge_power >= 1.0):
             raise ValueError(f'curved_ridge_power must be a finite number >= 1, got '
                              f'{curved_ridge_power}')
@@ -290,9 +343,10 @@ class OnlineLearner:
                            for c, p in zip(self.decomp.chains, prior)]
         bounds = np.cumsum([0] + [len(p) for p in prior])
         self._blocks = [slice(int(lo), int(hi)) for lo, hi in zip(bounds[:-1], bounds[1:])]
+        self._prior_covariance = self._kalman_prior(prior)
         # A fresh model is trusted to noise_std (its offline fit); a persistent shift (also
         # one present from the first sample) sets P to the prior for fast adaptation.
-        self.covariance = np.diag(self._prior) * (self.noise_std / self.prior_std) ** 2
+        self.covariance = self._prior_covariance * (self.noise_std / self.prior_std) ** 2
         self._residuals = deque(maxlen=_RESIDUAL_WINDOW)
         self._suspicious = 0
         # Samples since the last persistent shift: a fresh model may shift at once.
@@ -324,6 +378,26 @@ class OnlineLearner:
                          'refused_non_finite': 0, 'shifts': 0, 'shifts_reverted': 0,
                          'new_regions': 0, 'refits': 0, 'refits_skipped': 0,
                          'held_for_lag': 0, 'residual_lag_ms': 0.0}
+
+    def _kalman_prior(self, prior: List[np.ndarray]) -> np.ndarray:
+        """
+        Return the prior covariance P0 of the weights, given each chain's variances `prior`.
+
+        A PSOM chain small enough for a Kalman step also gets `revolute_prior` times the
+        covariance of the corrections a revolute chain can make (revolute_span), so that a
+        correction learned along a trajectory reaches the regions it has not visited.
+        """
+        P0 = np.diag(np.concatenate(prior))
+        for chain, variances, block in zip(self.decomp.chains, prior, self._blocks):
+            span = (revolute_span(chain, variances) if self.revolute_prior
+                    and chain.kind == 'psom' and len(variances) <= _KALMAN_MAX else None)
+            if span is not None:
+                P0[block, block] += self.revolute_prior * span
+        return P0
+
+    def prior_covariance(self, j: int) -> np.ndarray:
+        """Return chain j's prior covariance P0 (p, p), the one after a shift (a copy)."""
+        return self._prior_covariance[self._blocks[j], self._blocks[j]].copy()
 
     def _new_memory(self) -> ReplayMemory:
         return ReplayMemory(self.decomp.lower, self.decomp.upper, *self._replay_settings)
@@ -388,7 +462,7 @@ class OnlineLearner:
         self._anchor = None
         self._residuals = deque(maxlen=_RESIDUAL_WINDOW)
         self.replay_memory = self._new_memory()
-        self.covariance = np.diag(self._prior)
+        self.covariance = self._prior_covariance.copy()
 
     def _state(self) -> dict:
         """Return what a shift replaces: the model and the history it was learned with."""
@@ -597,8 +671,8 @@ class OnlineLearner:
                 W_new = self.lag_bias.step(h, rate * gain, flatten_poses(target) - h @ W,
                                            velocity, variance)
         P_new = P - np.outer(gain, Ph)
-        P_new = (1.0 - self.relaxation) * (P_new + P_new.T) / 2.0
-        P_new[np.diag_indices_from(P_new)] += self.relaxation * self._prior[block]
+        P_new = ((1.0 - self.relaxation) / 2.0) * (P_new + P_new.T)
+        P_new += self.relaxation * self._prior_covariance[block, block]
         if not (np.all(np.isfinite(W_new)) and np.all(np.isfinite(P_new))):
             if self.lag_bias is not None:
                 self.lag_bias.restore(saved)

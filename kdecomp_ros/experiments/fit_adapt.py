@@ -7,7 +7,7 @@ type's recipe (core.recipes.train_offline), the one the learner node runs too.
 """
 
 import time
-from typing import Callable, Optional, Sequence
+from typing import Callable, List, NamedTuple, Optional, Sequence
 
 import numpy as np
 
@@ -23,8 +23,8 @@ from ..core.robot import Robot
 from ..core.training import fit_offline
 from ..errors import user_file_error, UserInputError
 
-__all__ = ['adapt_experiment', 'evaluate', 'evaluation_set', 'fit_experiment', 'parse_deformation',
-           'write_model']
+__all__ = ['adapt_experiment', 'evaluate', 'evaluation_set', 'fit_experiment', 'online_setting',
+           'OnlineSetting', 'parse_deformation', 'write_model']
 
 
 def parse_deformation(text: str) -> Callable[[Robot], Robot]:
@@ -165,6 +165,44 @@ def _fit_dh(nominal: Robot, arm, grid, chains, split, spacing, q_test, T_test,
     return result
 
 
+class OnlineSetting(NamedTuple):
+    """What an online experiment learns from: the model after its offline phase and a stream."""
+
+    model: object               # the Decomposition, trained on the intact robot
+    split: List[int]            # joints per chain
+    offline_samples: int
+    stream: np.ndarray          # (samples, n) joint states paired with the poses
+    poses: np.ndarray           # (samples, 4, 4) noisy poses of the deformed robot
+    stamps: Optional[np.ndarray]
+    q_test: np.ndarray          # test set of the deformed robot
+    T_test: np.ndarray
+
+
+def online_setting(robot: Robot, deformation: str, samples: int, chains: int = 2,
+                   split: Optional[Sequence[int]] = None, grid='5',
+                   spacing: Optional[str] = None, test_size: int = 1000, seed: int = 0,
+                   learner: str = 'psom', forgetting: Optional[float] = None,
+                   motion: Optional[Motion] = None, noise_position_mm: float = 0.0,
+                   noise_orientation_deg: float = 0.0) -> OnlineSetting:
+    """
+    Section V-B's setting: offline model of the intact robot, a stream of the deformed one.
+
+    The stream follows `motion` (default i.i.d. random configurations) and its poses carry
+    the given noise; the offline phase stays noise-free.
+    """
+    motion = Motion() if motion is None else motion
+    deformed = parse_deformation(deformation)(robot)
+    q_test, T_test = evaluation_set(robot, deformed, test_size, seed)
+    options = {'forgetting': forgetting} if learner == 'trig' else {}
+    sizes, model = _user_decomposition(learner, robot, grid, chains, split, spacing, **options)
+    offline = train_offline(model, SimulatedArm(robot), recipe_rng(seed))
+    stream, observed = motion_stream(motion, robot, samples, np.random.default_rng(seed + 1))
+    poses = add_pose_noise(deformed.fk(observed), noise_position_mm / 1000.0,
+                           np.radians(noise_orientation_deg), np.random.default_rng(seed + 3))
+    return OnlineSetting(model, list(sizes), offline.samples, stream, poses,
+                         motion.stamps(samples), q_test, T_test)
+
+
 def adapt_experiment(robot: Robot, deformation: str, mode: str = 'concurrent',
                      samples: int = 1500, chains: int = 2,
                      split: Optional[Sequence[int]] = None, grid='5',
@@ -178,35 +216,29 @@ def adapt_experiment(robot: Robot, deformation: str, mode: str = 'concurrent',
     """
     Section V-B: offline model of the intact robot, deform it, learn online from it.
 
-    The online stream follows `motion` (default i.i.d. random configurations) and its poses
-    carry the given noise; the offline phase stays noise-free.  Learning is the learner
-    node's: core.online.OnlineLearner, with `online` its options.  The curve holds
+    The setting is online_setting's.  Learning is the learner node's:
+    core.online.OnlineLearner, with `online` its options.  The curve holds
     [samples_seen, mean_mm] on a test set of the deformed robot, from 0.
     """
     motion = Motion() if motion is None else motion
-    deformed = parse_deformation(deformation)(robot)
-    q_test, T_test = evaluation_set(robot, deformed, test_size, seed)
-    options = {'forgetting': forgetting} if learner == 'trig' else {}
-    sizes, model = _user_decomposition(learner, robot, grid, chains, split, spacing, **options)
-    offline = train_offline(model, SimulatedArm(robot), recipe_rng(seed))
-    stream, observed = motion_stream(motion, robot, samples, np.random.default_rng(seed + 1))
-    T_stream = add_pose_noise(deformed.fk(observed), noise_position_mm / 1000.0,
-                              np.radians(noise_orientation_deg),
-                              np.random.default_rng(seed + 3))
+    setting = online_setting(robot, deformation, samples, chains, split, grid, spacing,
+                             test_size, seed, learner, forgetting, motion, noise_position_mm,
+                             noise_orientation_deg)
+    model, q_test, T_test, stamps = setting.model, setting.q_test, setting.T_test, setting.stamps
     eval_every = eval_every or max(1, samples // 50)
     curve = [[0, evaluate(model, q_test, T_test)['mean_mm']]]
     learner_state = OnlineLearner(model, **(online or {}))
     start = time.perf_counter()
-    stamps = motion.stamps(samples)
-    for i, (q, T) in enumerate(zip(stream, T_stream), start=1):
+    for i, (q, T) in enumerate(zip(setting.stream, setting.poses), start=1):
         learner_state.learn(q, T, mode, rates, stamp=None if stamps is None else stamps[i - 1])
         if i % eval_every == 0 or i == samples:
             curve.append([i, evaluate(model, q_test, T_test)['mean_mm']])
     seconds = time.perf_counter() - start
     result = {
-        'robot': robot.name, 'learner': learner, 'chains': len(sizes), 'split': sizes,
-        'grid': [list(c.grid) for c in model.chains], 'deformation': deformation,
-        'mode': mode, 'offline_samples': offline.samples, 'samples': samples,
+        'robot': robot.name, 'learner': learner, 'chains': len(setting.split),
+        'split': setting.split, 'grid': [list(c.grid) for c in model.chains],
+        'deformation': deformation, 'mode': mode,
+        'offline_samples': setting.offline_samples, 'samples': samples,
         'test_size': test_size, 'motion': motion.to_dict(),
     }
     result.update(evaluate(model, q_test, T_test))
