@@ -2,7 +2,7 @@
 What the samples of a trajectory allow one learning chain, against i.i.d. samples.
 
 Usage: .venv/bin/python benchmarks/trajectory_bound.py [--samples 10000]
-       [--robots paper5 ur5 puma560 paper8] [--learners trig psom]
+       [--robots paper5 ur5 puma560 paper8] [--learners trig [psom]]
        [--deformation tool:0.1] [--mode n2_only]
 
 For each robot and learner, the setting of `kdecomp adapt` (offline model of the intact
@@ -11,10 +11,14 @@ built for both motions, and the one learning chain is fitted to all the samples 
 the posterior mean under the online learner's own prior (core.online, P0 after a shift:
 the plain prior, and a PSOM chain's revolute prior) and noise (noise_std), every sample
 weighted alike, as the pose noise is.  That is what a Kalman filter without forgetting and
-without the moving-sample weights ends at, and the best the samples and that prior give:
-the model is linear in the chain's weights and the noise is Gaussian.  The row gives the
-test-set mean (mm) of both fits and their ratio, the issue's "within 2x the i.i.d.
-figure" asks of the online learner on a trajectory.  Seeded; nothing is asserted.
+without the moving-sample weights ends at.  For the trig learner, whose model of a
+revolute chain is exact and whose prior is weak against thousands of samples, it is the
+least-squares fit, and no unbiased estimator does better on these samples (Gauss-Markov):
+the ratio is what a trajectory costs whatever learns from it, against the issue's "within
+2x the i.i.d. figure".  A PSOM fit on a trajectory depends on its regularisation (the
+online learner's moving-sample weights add some), so its rows are no such bound.  The
+row gives the test-set mean (mm) of both fits and their ratio.  Seeded; nothing is
+asserted.
 """
 
 import argparse
@@ -56,7 +60,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--samples', type=int, default=10000)
     parser.add_argument('--robots', nargs='+', default=['paper5', 'ur5', 'puma560', 'paper8'])
-    parser.add_argument('--learners', nargs='+', choices=sorted(GRID), default=['trig', 'psom'])
+    parser.add_argument('--learners', nargs='+', choices=sorted(GRID), default=['trig'])
     parser.add_argument('--deformation', default='tool:0.1')
     parser.add_argument('--mode', choices=('n2_only', 'n1_only'), default='n2_only')
     args = parser.parse_args(argv)

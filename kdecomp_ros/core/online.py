@@ -24,8 +24,11 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
   joints is a sum of products of (1, cos q_i, sin q_i), and so is any change of it that a
   tool, an encoder offset or another link length makes: P0 also holds `revolute_prior`
   times the covariance of such corrections at the PSOM's nodes (revolute_span), their
-  global shape, so what a segment teaches spreads along the whole map (2.5 mm; the plain
+  global shape, so what a segment teaches spreads along the whole map (7.8 mm; the plain
   prior beside it still learns what the span cannot hold, so i.i.d. samples lose nothing).
+  More spread helps there (revolute_prior 100: 2.5 mm) but spreads a chain's misfit as
+  far when it cannot express the deformation (paper5, n1_only after the tool: 1090 mm
+  against 423 without it), so the span may hold what the trig learner's prior may.
 * Several chains at once (concurrent): the problem is bilinear, a chain's covariance built
   while the other chains had other values goes stale, and Kalman steps (joint or per chain)
   diverged on trajectories in every variant tried.  Algorithm 3's normalised LMS (rates
@@ -188,7 +191,7 @@ def revolute_span(chain, variances: np.ndarray) -> Optional[np.ndarray]:
     on its range: node values in the span then do not make a revolute correction between
     the nodes, and spreading what a trajectory taught made such a model worse (ur5, joints
     over 2 pi, 5 nodes: 0.12 of the amplitude off; tool, n2_only, 10,000 trajectory
-    samples: 848 mm against 588 without it).
+    samples, revolute_prior 100: 848 mm against 588 without it).
     """
     for nodes, lower, upper in zip(chain.nodes, chain.lower, chain.upper):
         x = np.linspace(lower, upper, 257)
@@ -249,7 +252,7 @@ class OnlineLearner:
                  refits: str = 'in_place', refit_smoothness: float = 20.0,
                  curved_ridge_power: float = 4.0 / 3.0, lag_window: float = 500.0,
                  max_lag: float = 0.05, trusted_replay_rate: float = 0.1,
-                 lag_bias: bool = True, revolute_prior: float = 100.0):
+                 lag_bias: bool = True, revolute_prior: float = 1.0):
         for name, value in (('prior_std', prior_std), ('noise_std', noise_std),
                             ('memory', memory)):
             if not (np.isfinite(value) and value > 0.0):
