@@ -1,9 +1,10 @@
 """A lag estimated beside one chain's Kalman filter (core.lag_bias; issue 11)."""
 
 from kdecomp_ros.core.lag_bias import LagBias
+from kdecomp_ros.core.online import OnlineLearner
 from kdecomp_ros.core.residual_lag import MIN_EXPLAINED
 from kdecomp_ros.core.robot import load_robot
-from kdecomp_ros.experiments.fit_adapt import adapt_experiment
+from kdecomp_ros.experiments.fit_adapt import adapt_experiment, online_setting
 from kdecomp_ros.experiments.motion import Motion
 import numpy as np
 import pytest
@@ -132,3 +133,24 @@ def test_a_lag_is_estimated_while_the_tool_is_learned():
     beside, level = run(), run(lag_bias=False)
     assert beside['residual_lag_ms'] == pytest.approx(4.0, abs=0.5)
     assert beside['mean_mm'] < 0.5 * level['mean_mm']
+
+
+def test_the_lag_beside_the_weights_is_reported_only_while_it_is_in_use():
+    # After a switch to concurrent learning the pairs wait for the residual-level estimate
+    # (the weights keep the lag beside them meanwhile), then the chain's weights move
+    # without it: the status gives the estimate the concurrent steps use.
+    setting = online_setting(load_robot('ur5'), 'tool:0.1', 1900, grid='3', learner='trig',
+                             test_size=10, motion=Motion('trajectory', stamp_error_ms=4.0),
+                             **NOISE)
+    online = OnlineLearner(setting.model)
+    samples = list(zip(setting.stream, setting.poses, setting.stamps))
+    for q, T, stamp in samples[:1500]:
+        online.learn(q, T, 'n2_only', stamp=stamp)
+    assert online.residual_lag * 1e3 == pytest.approx(4.0, abs=0.5)
+    assert online.lag.lag == 0.0
+    for q, T, stamp in samples[1500:]:
+        online.learn(q, T, 'concurrent', stamp=stamp)
+    assert online.counters['updates'] > 1500 + 100
+    assert online.residual_lag == online.lag.lag
+    assert online.lag.lag * 1e3 == pytest.approx(4.0, abs=1.0)
+    assert online.counters['residual_lag_ms'] == pytest.approx(online.lag.lag * 1e3)

@@ -74,6 +74,10 @@ class LagBias:
         self.sensitivity = None if weights is None else np.zeros_like(weights)
         self._weights = self.base
 
+    def holds(self, current: np.ndarray) -> bool:
+        """Whether the chain's weights `current` are the ones the last step set."""
+        return self._weights is not None and np.array_equal(current, self._weights)
+
     def weights(self, current: np.ndarray) -> np.ndarray:
         """
         Return the base weights for a step, rebased when `current` is not what it set.
@@ -81,7 +85,7 @@ class LagBias:
         Anything else that moved the chain (a shift's revert, a concurrent step, a load)
         starts the base filter afresh from those weights.
         """
-        if self._weights is None or not np.array_equal(current, self._weights):
+        if not self.holds(current):
             self.rebase(current)
         return self.base
 

@@ -360,6 +360,8 @@ class OnlineLearner:
             self.lag.reset()
         if self.lag_bias is not None:
             self.lag_bias.reset()
+        # The chain whose Kalman filter last estimated the lag beside its weights.
+        self._biased_chain: Optional[int] = None
         self._constants: Dict[int, np.ndarray] = {}
         self._since_refit = 0
         self._generation += 1
@@ -631,7 +633,12 @@ class OnlineLearner:
         """Return the lag (s) of the joint states behind the poses in use, None: not estimated."""
         if self.lag is None:
             return None
-        return self.lag.lag + (self.lag_bias.lag if self.lag_bias is not None else 0.0)
+        # The lag beside a chain's weights is in use while they are the ones it set: a
+        # concurrent step (after a switch of mode) or a load moves them without it.
+        j = self._biased_chain
+        beside = (j is not None and self.lag_bias is not None
+                  and self.lag_bias.holds(self._weights(j)))
+        return self.lag.lag + (self.lag_bias.lag if beside else 0.0)
 
     def retime(self, seconds: float) -> None:
         """Move the residual lag left with the pairing, whose time offset grew by `seconds`."""
@@ -683,6 +690,7 @@ class OnlineLearner:
         self._set_weights(j, W_new)
         self.covariance[block, block] = P_new
         if self.lag_bias is not None:
+            self._biased_chain = j
             self.counters['residual_lag_ms'] = self.residual_lag * 1e3
         return True
 
