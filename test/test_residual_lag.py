@@ -24,7 +24,7 @@ def _run(lag, paired, observed, stamps):
         held = lag.push(Stamped(q, A @ observed[k], stamp, A @ q))
         if held is None:
             continue
-        sample, q_at_pose, pose_velocity = held
+        sample, q_at_pose, pose_velocity, _ = held
         if pose_velocity is not None:
             lag.update(sample.T - A @ q_at_pose, pose_velocity)
         corrected.append(q_at_pose)
@@ -60,15 +60,15 @@ def test_samples_without_a_neighbour_in_time_are_released_as_given():
     q = rng.uniform(-2, 2, size=(4, 5))
     assert lag.push(Stamped(q[0], None, 0.0, A @ q[0])) is None
     # i.i.d. configurations 10 ms apart: no neighbour (steps above max_step).
-    sample, q_at_pose, pose_velocity = lag.push(Stamped(q[1], None, 0.01, A @ q[1]))
+    sample, q_at_pose, pose_velocity, _ = lag.push(Stamped(q[1], None, 0.01, A @ q[1]))
     assert np.array_equal(sample.q, q[0]) and np.array_equal(q_at_pose, q[0])
     assert pose_velocity is None
     # A gap of 1 s (an occlusion): none either.
     near = q[1] + 0.01
-    _, q_at_pose, pose_velocity = lag.push(Stamped(near, None, 1.01, A @ near))
+    _, q_at_pose, pose_velocity, _ = lag.push(Stamped(near, None, 1.01, A @ near))
     assert np.array_equal(q_at_pose, q[1]) and pose_velocity is None
     # Stamps going back: none.
-    _, _, pose_velocity = lag.push(Stamped(near + 0.01, None, 1.0, A @ near))
+    _, _, pose_velocity, _ = lag.push(Stamped(near + 0.01, None, 1.0, A @ near))
     assert pose_velocity is None
 
 

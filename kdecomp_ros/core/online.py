@@ -80,10 +80,17 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
   the second half of them about as well as the samples before the shift (median residual
   within `_REVERT_FACTOR`), the stream agrees with it again and it is restored with its
   history (`shifts_reverted`).
-* Moving samples: a timing error of `stamp_periods` sample periods makes a pose error of
-  about that times the model's step since the last sample, so the Kalman noise grows with
-  it (capped at 100x): samples at rest weigh more than fast ones.  The concurrent path
-  weighs its replayed steps and refit rows by the same precision.
+* Moving samples: a timing error of tau sample periods makes a pose error of about tau
+  times the model's step since the last sample, so the Kalman noise grows with it (capped
+  at 100x).  tau^2 is estimated from the residuals (core.moving_noise), at most
+  `stamp_periods`^2: a fixed tau of 1 weighed the samples at rest up to 100x above the
+  moving ones even when the stamps were right (paper8 trig, tool +0.1 m, n2_only, 10,000
+  trajectory samples: 1.62 mm; estimated: 0.226, a least-squares fit of them 0.204).
+  Where the velocity changes (`turn`, from the stamps' neighbours on both sides), the lag
+  in use adds up to |turn| lag of pose error that undoing v lag leaves (same case, +4 ms:
+  0.997 -> 0.707 mm).  The concurrent path weighs its replayed steps and refit rows by the
+  precision of tau = `stamp_periods` (its memory keeps a cell's weightier sample, the one
+  taken at rest, which weighed alike it lost).
 * Residual lag: given the joints' velocity at each sample, or the samples' stamps, the lag
   of the joint states behind the poses that the pairing left is estimated and undone
   (core.residual_lag): 4 ms at 1 rad/s are mm that no map averages out (paper5 trig,
@@ -111,6 +118,7 @@ from .decomposition import compose, Decomposition
 from .joint_refit import gauss_newton_steps, refit_chains_steps, run_steps
 from .lag_bias import LagBias
 from .learner import flatten_poses
+from .moving_noise import MovingNoise
 from .psom import lagrange_basis
 from .replay import ReplayMemory
 from .residual_lag import ResidualLag, Stamped
@@ -218,7 +226,8 @@ class OnlineLearner:
     (suspicious samples in a row that make a persistent shift), `gauge` (fix C in
     concurrent mode), `replay` (memory samples learned per concurrent sample),
     `replay_bins` (memory cells per joint), `replay_age` (samples a memory entry lives),
-    `stamp_periods` (timing error, in sample periods, that moving samples are weighted for),
+    `stamp_periods` (the largest timing error, in sample periods, that moving samples are
+    weighted for: core.moving_noise estimates it up to this),
     `refit_every` (concurrent samples between joint refits over the memory, 0: none),
     `refit_ridge` (pull of a refit towards the anchor, in units of E|h|^2),
     `refit_samples` (memory samples a refit uses at most: bounds its cost),
@@ -279,6 +288,7 @@ class OnlineLearner:
         if not (np.isfinite(stamp_periods) and stamp_periods >= 0.0):
             raise ValueError(f'stamp_periods must be >= 0, got {stamp_periods}')
         self.stamp_periods = float(stamp_periods)
+        self.moving_noise = MovingNoise(self.stamp_periods ** 2, memory)
         self._replay_settings = (int(replay_bins), int(replay_age))
         if int(refit_every) < 0:
             raise ValueError(f'refit_every must be >= 0, got {refit_every}')
@@ -356,6 +366,7 @@ class OnlineLearner:
         self._since_shift = self._anchor_every
         self._fresh = True
         self._last = None
+        self.moving_noise.reset()
         if self.lag is not None:
             self.lag.reset()
         if self.lag_bias is not None:
@@ -553,11 +564,11 @@ class OnlineLearner:
                              self.residual_lag)
         if held is None:
             return None
-        sample, q_at_pose, pose_velocity = held
+        sample, q_at_pose, pose_velocity, turn = held
         # Nothing else guards these pairs' timing: moving ones wait for the lag estimate.
         return self._learn(q_at_pose, sample.T, mode, rates,
                            [o[0] for o in decomp.chain_outputs(q_at_pose[None])],
-                           pose_velocity, wait_for_lag=True)
+                           pose_velocity, wait_for_lag=True, turn=turn)
 
     def _learn_moving(self, q: np.ndarray, T: np.ndarray, mode: str,
                       rates: Optional[Sequence[float]], velocity: np.ndarray) -> Optional[bool]:
@@ -573,7 +584,8 @@ class OnlineLearner:
     def _learn(self, q: np.ndarray, T: np.ndarray, mode: str,
                rates: Optional[Sequence[float]], outputs: List[np.ndarray],
                pose_velocity: Optional[np.ndarray] = None,
-               wait_for_lag: bool = False) -> Optional[bool]:
+               wait_for_lag: bool = False,
+               turn: Optional[np.ndarray] = None) -> Optional[bool]:
         """
         Learn a valid sample at q (the joint state at the pose's time, lag undone).
 
@@ -588,11 +600,12 @@ class OnlineLearner:
         kalman = len(chains) == 1 and len(self._prior[self._blocks[chains[0]]]) <= _KALMAN_MAX
         biased = kalman and self.lag_bias is not None
         predicted = flatten_poses(compose(outputs))
-        # How far the model moved since the last sample: a timing error of `stamp_periods`
-        # sample periods makes a pose error of about that times this step, so a moving
-        # sample is a noisier measurement than one taken at rest.  Both poses come from the
-        # current model: across a refit the previous prediction is of another model.
-        step = 0.0 if self._last is None else float(np.sum((predicted - self._last) ** 2))
+        # How far the model moved since the last sample: a timing error of tau sample
+        # periods makes a pose error of about tau times this step, so a moving sample is a
+        # noisier measurement than one taken at rest.  Both poses come from the current
+        # model: across a refit the previous prediction is of another model.
+        moved = self._last is not None
+        step = float(np.sum((predicted - self._last) ** 2)) if moved else 0.0
         self._last = predicted
         error = flatten_poses(T) - predicted
         residual = float(np.linalg.norm(error))
@@ -611,8 +624,18 @@ class OnlineLearner:
             self._update_lag(error, pose_velocity)
         # Capped at 100x the noise variance: i.i.d. samples (a jump per sample) must not
         # weigh less than a fast trajectory sample does.
-        noise = self.noise_std ** 2 * (1.0 + min(
-            self.stamp_periods ** 2 * step / 12.0 / self.noise_std ** 2, _STEP_NOISE_MAX))
+        # The concurrent path keeps the largest timing error: its memory keeps the weightier
+        # sample of a cell, so with the moving ones weighed alike the poses taken at rest
+        # were replaced (paper5 trig, intact, +-4 ms undone: 0.063 / 0.056 -> 0.088 /
+        # 0.113 mm with the estimate).
+        spread = (self.moving_noise.slope if kalman else self.stamp_periods ** 2) * step / 12.0
+        if kalman and turn is not None and self.residual_lag:
+            # Where the velocity changes, the lag in use moves the pose by up to
+            # |turn| lag more than the correction for it says.
+            spread += float(turn @ turn) * self.residual_lag ** 2 / 12.0
+        noise = self.noise_std ** 2 * (1.0 + min(spread / self.noise_std ** 2, _STEP_NOISE_MAX))
+        if moved:
+            self.moving_noise.update(step, residual ** 2)
         if kalman:
             learned = self._kalman(q, T, outputs, chains[0], 1.0 if rates is None
                                    else rates[chains[0]], noise,

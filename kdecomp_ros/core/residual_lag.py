@@ -89,28 +89,41 @@ class ResidualLag:
         self._held: Optional[Stamped] = None
 
     def push(self, sample: Stamped, side: Optional[float] = None
-             ) -> Optional[Tuple[Stamped, np.ndarray, Optional[np.ndarray]]]:
+             ) -> Optional[Tuple[Stamped, np.ndarray, Optional[np.ndarray],
+                                 Optional[np.ndarray]]]:
         """
         Hold `sample`; return the sample held before it, now that its neighbours are known.
 
         Returns (sample, q at its pose's time, pose velocity v there or None when it has no
-        neighbour on the lag's side), or None when nothing was held.  `side` is the lag
-        whose sign picks the neighbour when another estimate than this one's is in use
-        (core.lag_bias); q is corrected by this one's.
+        neighbour on the lag's side, the change of v across the sample or None when a
+        neighbour is missing), or None when nothing was held.  `side` is the lag whose
+        sign picks the neighbour when another estimate than this one's is in use
+        (core.lag_bias); q is corrected by this one's.  Where v changes (a joint arriving,
+        a new target) a lag L moves the pose by up to |change| L more than v L says.
         """
         ready, before = self._held, self._before
         self._before, self._held = ready, sample
         if ready is None:
             return None
+        velocities = [self._velocity(a, b) for a, b in ((before, ready), (ready, sample))]
         lag = self.lag if side is None else side
-        earlier, later = (ready, sample) if lag >= 0.0 else (before, ready)
+        velocity = velocities[1] if lag >= 0.0 else velocities[0]
+        if velocity is None:
+            return ready, ready.q, None, None
+        q_rate, pose_velocity = velocity
+        turn = (None if None in velocities
+                else velocities[1][1] - velocities[0][1])
+        return ready, ready.q + self.lag * q_rate, pose_velocity, turn
+
+    def _velocity(self, earlier: Optional[Stamped], later: Stamped
+                  ) -> Optional[Tuple[np.ndarray, np.ndarray]]:
+        """Return (joint rate, pose velocity) between two samples, None if not a motion."""
         if earlier is None:
-            return ready, ready.q, None
+            return None
         dt = later.stamp - earlier.stamp
         if not (0.0 < dt <= self.max_gap) or np.max(np.abs(later.q - earlier.q)) > self.max_step:
-            return ready, ready.q, None
-        q_rate = (later.q - earlier.q) / dt
-        return ready, ready.q + self.lag * q_rate, (later.predicted - earlier.predicted) / dt
+            return None
+        return (later.q - earlier.q) / dt, (later.predicted - earlier.predicted) / dt
 
     def at_pose(self, q: np.ndarray, velocity: np.ndarray) -> Optional[np.ndarray]:
         """
