@@ -1,7 +1,7 @@
 """PSOM: interpolation, analytic derivative, NLMS online learning."""
 
 from kdecomp_ros.core.grid import grid_nodes
-from kdecomp_ros.core.psom import lagrange_basis, PSOM
+from kdecomp_ros.core.psom import coarse_chains, lagrange_basis, PSOM, REVOLUTE_TOLERANCE
 from kdecomp_ros.core.robot import load_robot
 import numpy as np
 import pytest
@@ -148,3 +148,13 @@ def test_roughness_is_the_mean_squared_curvature_along_each_joint():
     bilinear = 2.0 * x[:, 0] - x[:, 1] + x[:, 0] * x[:, 1]
     assert abs(bilinear @ R @ bilinear) < 1e-9
     np.testing.assert_allclose(R, R.T, atol=1e-12)
+
+
+def test_the_revolute_misfit_tells_nodes_too_few_for_the_range():
+    # 5 nodes hold cos/sin to 2e-4 over pi / 2, not over 2 pi (0.12 off).
+    narrow = PSOM([-np.pi / 4] * 2, [np.pi / 4] * 2, [5, 5])
+    wide = PSOM([-np.pi, -np.pi / 4], [np.pi, np.pi / 4], [5, 5])
+    assert narrow.revolute_misfit() < 1e-3
+    assert wide.revolute_misfit() == pytest.approx(0.12, abs=0.01)
+    assert coarse_chains([narrow, wide]) == [(1, wide.revolute_misfit())]
+    assert PSOM([-np.pi] * 2, [np.pi] * 2, [9, 9]).revolute_misfit() < REVOLUTE_TOLERANCE

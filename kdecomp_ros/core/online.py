@@ -119,7 +119,7 @@ from .joint_refit import gauss_newton_steps, refit_chains_steps, run_steps
 from .lag_bias import LagBias
 from .learner import flatten_poses
 from .moving_noise import MovingNoise
-from .psom import lagrange_basis
+from .psom import REVOLUTE_TOLERANCE
 from .replay import ReplayMemory
 from .residual_lag import ResidualLag, Stamped
 from .se3 import invert
@@ -154,9 +154,6 @@ _WEIGHT_WINDOW = 500
 _REVERT_FACTOR = 2.0
 # s over which the pose velocity of a sample with the joints' velocity is differenced.
 _VELOCITY_STEP = 1e-3
-# A joint whose nodes interpolate (cos, sin) worse than this on its range (relative to their
-# amplitude, 1) cannot hold a revolute correction between them: no revolute prior there.
-_SPAN_TOLERANCE = 0.01
 # What a shift replaces besides the weights, kept for the probation and restored with them.
 _SHIFT_STATE = ('covariance', '_residuals', 'replay_memory', '_trust', '_anchor',
                 '_since_anchor', '_since_shift', '_since_refit', '_weight_level')
@@ -195,17 +192,14 @@ def revolute_span(chain, variances: np.ndarray) -> Optional[np.ndarray]:
     revolute_prior 10: 12.1 mm against 4.2.)  Prismatic joints are not of this form: the
     plain prior still learns them, only without the spread.
 
-    None when the nodes of a joint interpolate its (cos, sin) worse than _SPAN_TOLERANCE
+    None when the nodes of a joint interpolate its (cos, sin) worse than REVOLUTE_TOLERANCE
     on its range: node values in the span then do not make a revolute correction between
     the nodes, and spreading what a trajectory taught made such a model worse (ur5, joints
     over 2 pi, 5 nodes: 0.12 of the amplitude off; tool, n2_only, 10,000 trajectory
     samples, revolute_prior 100: 848 mm against 588 without it).
     """
-    for nodes, lower, upper in zip(chain.nodes, chain.lower, chain.upper):
-        x = np.linspace(lower, upper, 257)
-        L = lagrange_basis(nodes, x)
-        if max(np.max(np.abs(L @ f(nodes) - f(x))) for f in (np.cos, np.sin)) > _SPAN_TOLERANCE:
-            return None
+    if chain.revolute_misfit() > REVOLUTE_TOLERANCE:
+        return None
     q = chain.training_inputs()
     Phi = np.ones((len(q), 1))
     for x in q.T:

@@ -17,10 +17,14 @@ from numpy.polynomial import polynomial as poly
 from .grid import axis_nodes, grid_points
 from .learner import flatten_poses, unflatten_poses
 
-__all__ = ['PSOM', 'lagrange_basis', 'lagrange_basis_derivative']
+__all__ = ['coarse_chains', 'PSOM', 'REVOLUTE_TOLERANCE', 'lagrange_basis',
+           'lagrange_basis_derivative']
 
 # Elements allowed in one intermediate array during batch evaluation (8 bytes each).
 _BATCH_ELEMENTS = 1 << 23
+# Nodes that interpolate a revolute joint's (cos, sin) worse than this (of 1) on its range
+# cannot hold a revolute chain's map, nor a change of it, between them.
+REVOLUTE_TOLERANCE = 0.01
 
 
 @functools.lru_cache(maxsize=None)
@@ -152,6 +156,19 @@ def _tensor_rows(bases: list, n: int = 0) -> np.ndarray:
     for b in bases[1:]:
         out = (out[:, :, None] * b[:, None, :]).reshape(len(out), -1)
     return out
+
+
+def coarse_chains(chains) -> list:
+    """
+    Return (index, misfit) of the PSOM chains whose nodes cannot hold a revolute joint.
+
+    Those whose revolute_misfit is above REVOLUTE_TOLERANCE (5 nodes over ur5's 2 pi: 0.12):
+    their model is off by about that share of each link's reach between the nodes, and
+    online learning on a trajectory runs off with it (docs/LEARNERS.md, phase 8).
+    """
+    misfits = [(j, chain.revolute_misfit()) for j, chain in enumerate(chains)
+               if isinstance(chain, PSOM)]
+    return [(j, misfit) for j, misfit in misfits if misfit > REVOLUTE_TOLERANCE]
 
 
 class PSOM:
@@ -299,6 +316,22 @@ class PSOM:
         for j in range(self.n_inputs):
             out[:, j, :3, :] = self._contract(self._bases(q, j)).reshape(-1, 3, 4)
         return out
+
+    def revolute_misfit(self) -> float:
+        """
+        Return how far off its nodes interpolate a revolute joint's cos and sin (of 1).
+
+        The largest error over each joint's range, sampled at 257 points.  The chain's map
+        is off by about this share of each link's reach wherever its nodes cannot follow:
+        5 nodes hold cos/sin to 2e-4 over pi / 2 (paper5), to 0.12 over 2 pi (ur5).
+        """
+        misfit = 0.0
+        for nodes, lower, upper in zip(self.nodes, self.lower, self.upper):
+            x = np.linspace(lower, upper, 257)
+            L = lagrange_basis(nodes, x)
+            for f in (np.cos, np.sin):
+                misfit = max(misfit, float(np.max(np.abs(L @ f(nodes) - f(x)))))
+        return misfit
 
     def roughness(self) -> np.ndarray:
         """

@@ -32,6 +32,7 @@ from ..calibration.description import CalibrationChain
 from ..calibration.offline_phase import ArmTimeout
 from ..calibration.session import CalibrationSession
 from ..calibration.validation import check_pose, InvalidMessage, JointMap, Rejections
+from ..core.psom import coarse_chains
 from ..ros import qos
 from ..ros.awaited_service import AwaitedService
 from ..ros.commands import command_publisher
@@ -104,6 +105,11 @@ class Learner(Node):
         decomp = self.session.decomp
         log.info(f'{decomp.kind} decomposition, chains of {decomp.sizes} joints, phase '
                  f'{self.session.phase}, mode {p["mode"]}')
+        for j, misfit in coarse_chains(decomp.chains):
+            log.warning(f'chain {j + 1}: its PSOM nodes interpolate cos and sin of a '
+                        f'revolute joint up to {misfit:.2g} off (of 1) on the joint ranges, so '
+                        f'the model is off by about that share of the reach of each link: use '
+                        f'more nodes per joint, narrower ranges or the trig learner')
 
     def _locked(self, callback):
         """Return `callback` run holding the session lock."""
