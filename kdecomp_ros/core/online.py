@@ -112,6 +112,7 @@ from collections import deque
 from typing import Dict, List, Optional, Sequence
 
 import numpy as np
+from scipy.linalg import block_diag
 
 from .background_refit import ProcessRefit, RefitJob, SlicedRefit
 from .decomposition import compose, Decomposition
@@ -119,7 +120,6 @@ from .joint_refit import gauss_newton_steps, refit_chains_steps, run_steps
 from .lag_bias import LagBias
 from .learner import flatten_poses
 from .moving_noise import MovingNoise
-from .psom import REVOLUTE_TOLERANCE
 from .replay import ReplayMemory
 from .residual_lag import ResidualLag, Stamped
 from .se3 import invert
@@ -182,30 +182,20 @@ def revolute_span(chain, variances: np.ndarray) -> Optional[np.ndarray]:
     """
     Return the covariance (p, p) of a PSOM chain's weights for a revolute chain's corrections.
 
-    The weights are the map's values at the nodes; a correction c(q) = phi(q)^T a, phi the
-    tensor products of (1, cos q_i, sin q_i) over the chain's joints and a ~ N(0, I), has
-    node values Phi a and covariance Phi Phi^T, here scaled to the mean of `variances`
-    (the plain prior per weight) at a node.  a ~ N(0, I) in these raw features leaves
-    every phase of a joint's (cos, sin) pair equally likely, as a link's offset is.
-    (The trig learner's features, orthonormal on each joint's range, would make a narrow
-    range's curvature as likely as its mean: the spread falls; paper8 PSOM, tool, n2_only,
-    revolute_prior 10: 12.1 mm against 4.2.)  Prismatic joints are not of this form: the
-    plain prior still learns them, only without the spread.
-
-    None when the nodes of a joint interpolate its (cos, sin) worse than REVOLUTE_TOLERANCE
-    on its range: node values in the span then do not make a revolute correction between
-    the nodes, and spreading what a trajectory taught made such a model worse (ur5, joints
-    over 2 pi, 5 nodes: 0.12 of the amplitude off; tool, n2_only, 10,000 trajectory
-    samples, revolute_prior 100: 848 mm against 588 without it).
+    The chain's PSOM.revolute_span, Phi Phi^T, scaled to the mean of `variances` (the plain
+    prior per weight) at a node; None where the PSOM has none.  a ~ N(0, I) in the raw
+    (1, cos, sin) features leaves every phase of a joint's (cos, sin) pair equally likely,
+    as a link's offset is.  (The trig learner's features, orthonormal on each joint's
+    range, would make a narrow range's curvature as likely as its mean: the spread falls;
+    paper8 PSOM, tool, n2_only, revolute_prior 10: 12.1 mm against 4.2.)  Prismatic joints
+    are not of this form: the plain prior still learns them, only without the spread.
+    Spreading what a trajectory taught where the nodes cannot hold a revolute joint made
+    the model worse (ur5, joints over 2 pi, 5 nodes: 0.12 of the amplitude off; tool,
+    n2_only, 10,000 trajectory samples, revolute_prior 100: 848 mm against 588 without).
     """
-    if chain.revolute_misfit() > REVOLUTE_TOLERANCE:
+    span = chain.revolute_span()
+    if span is None:
         return None
-    q = chain.training_inputs()
-    Phi = np.ones((len(q), 1))
-    for x in q.T:
-        joint = np.stack([np.ones_like(x), np.cos(x), np.sin(x)], axis=1)
-        Phi = (Phi[:, :, None] * joint[:, None, :]).reshape(len(q), -1)
-    span = Phi @ Phi.T
     return span * (float(np.mean(variances)) / float(np.mean(np.diag(span))))
 
 
@@ -350,10 +340,10 @@ class OnlineLearner:
                            for c, p in zip(self.decomp.chains, prior)]
         bounds = np.cumsum([0] + [len(p) for p in prior])
         self._blocks = [slice(int(lo), int(hi)) for lo, hi in zip(bounds[:-1], bounds[1:])]
-        self._prior_covariance = self._kalman_prior(prior)
+        self._full_priors = self._revolute_priors(prior)
         # A fresh model is trusted to noise_std (its offline fit); a persistent shift (also
         # one present from the first sample) sets P to the prior for fast adaptation.
-        self.covariance = self._prior_covariance * (self.noise_std / self.prior_std) ** 2
+        self.covariance = self._prior_matrix() * (self.noise_std / self.prior_std) ** 2
         self._residuals = deque(maxlen=_RESIDUAL_WINDOW)
         self._suspicious = 0
         # Samples since the last persistent shift: a fresh model may shift at once.
@@ -389,25 +379,33 @@ class OnlineLearner:
                          'new_regions': 0, 'refits': 0, 'refits_skipped': 0,
                          'held_for_lag': 0, 'residual_lag_ms': 0.0}
 
-    def _kalman_prior(self, prior: List[np.ndarray]) -> np.ndarray:
+    def _revolute_priors(self, prior: List[np.ndarray]) -> Dict[int, np.ndarray]:
         """
-        Return the prior covariance P0 of the weights, given each chain's variances `prior`.
+        Return the chains' P0 blocks that are not diagonal, given their variances `prior`.
 
         A PSOM chain small enough for a Kalman step also gets `revolute_prior` times the
         covariance of the corrections a revolute chain can make (revolute_span), so that a
-        correction learned along a trajectory reaches the regions it has not visited.
+        correction learned along a trajectory reaches the regions it has not visited.  The
+        other chains' P0 is their variances alone, kept as such (a 5^5 PSOM's full block
+        would be 78 MB more).
         """
-        P0 = np.diag(np.concatenate(prior))
-        for chain, variances, block in zip(self.decomp.chains, prior, self._blocks):
+        full = {}
+        for j, (chain, variances) in enumerate(zip(self.decomp.chains, prior)):
             span = (revolute_span(chain, variances) if self.revolute_prior
                     and chain.kind == 'psom' and len(variances) <= _KALMAN_MAX else None)
             if span is not None:
-                P0[block, block] += self.revolute_prior * span
-        return P0
+                full[j] = np.diag(variances) + self.revolute_prior * span
+        return full
 
     def prior_covariance(self, j: int) -> np.ndarray:
         """Return chain j's prior covariance P0 (p, p), the one after a shift (a copy)."""
-        return self._prior_covariance[self._blocks[j], self._blocks[j]].copy()
+        if j in self._full_priors:
+            return self._full_priors[j].copy()
+        return np.diag(self._prior[self._blocks[j]])
+
+    def _prior_matrix(self) -> np.ndarray:
+        """Return P0 of all the weights: the chains' blocks on the diagonal."""
+        return block_diag(*(self.prior_covariance(j) for j in range(len(self._blocks))))
 
     def _new_memory(self) -> ReplayMemory:
         return ReplayMemory(self.decomp.lower, self.decomp.upper, *self._replay_settings)
@@ -472,7 +470,7 @@ class OnlineLearner:
         self._anchor = None
         self._residuals = deque(maxlen=_RESIDUAL_WINDOW)
         self.replay_memory = self._new_memory()
-        self.covariance = self._prior_covariance.copy()
+        self.covariance = self._prior_matrix()
 
     def _state(self) -> dict:
         """Return what a shift replaces: the model and the history it was learned with."""
@@ -699,7 +697,10 @@ class OnlineLearner:
                                            velocity, variance)
         P_new = P - np.outer(gain, Ph)
         P_new = ((1.0 - self.relaxation) / 2.0) * (P_new + P_new.T)
-        P_new += self.relaxation * self._prior_covariance[block, block]
+        if j in self._full_priors:
+            P_new += self.relaxation * self._full_priors[j]
+        else:
+            P_new[np.diag_indices_from(P_new)] += self.relaxation * self._prior[block]
         if not (np.all(np.isfinite(W_new)) and np.all(np.isfinite(P_new))):
             if self.lag_bias is not None:
                 self.lag_bias.restore(saved)

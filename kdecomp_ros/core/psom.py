@@ -9,7 +9,7 @@ the output at the presented input equal the presented sample.
 """
 
 import functools
-from typing import Sequence
+from typing import Optional, Sequence
 
 import numpy as np
 from numpy.polynomial import polynomial as poly
@@ -332,6 +332,21 @@ class PSOM:
             for f in (np.cos, np.sin):
                 misfit = max(misfit, float(np.max(np.abs(L @ f(nodes) - f(x)))))
         return misfit
+
+    def revolute_span(self) -> Optional[np.ndarray]:
+        """
+        Return Phi Phi^T (size, size), Phi the (1, cos q_i, sin q_i) tensor features at the nodes.
+
+        The covariance of the node values of a correction phi(q)^T a with a ~ N(0, I): what
+        a revolute chain's map, or a tool, an encoder offset or another link, can change
+        (core.online's revolute prior).  None when revolute_misfit is above
+        REVOLUTE_TOLERANCE: such node values are no revolute correction between the nodes.
+        """
+        if self.revolute_misfit() > REVOLUTE_TOLERANCE:
+            return None
+        Phi = _tensor_rows([np.stack([np.ones_like(x), np.cos(x), np.sin(x)], axis=1)
+                            for x in self.training_inputs().T])
+        return Phi @ Phi.T
 
     def roughness(self) -> np.ndarray:
         """
