@@ -64,6 +64,7 @@ class GraphClient:
                                       QoSProfile(depth=100,
                                                  reliability=ReliabilityPolicy.RELIABLE))
         self._command = None
+        self._clients: Dict[Tuple[type, str], object] = {}
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
@@ -92,23 +93,37 @@ class GraphClient:
 
     # -- services and parameters ---------------------------------------------------------
 
+    def _client(self, srv_type, name: str, service_timeout: float):
+        """Return this node's client of a service, made once: see `call` for why."""
+        client = self._clients.get((srv_type, name))
+        if client is None:
+            client = self._clients[(srv_type, name)] = self.node.create_client(srv_type, name)
+        if not client.wait_for_service(timeout_sec=service_timeout):
+            raise TimeoutError(f'service {name} did not appear within {service_timeout} s')
+        return client
+
     def call(self, srv_type, name: str, request=None, timeout: float = 10.0,
-             service_timeout: float = 20.0):
-        """Call a service; TimeoutError when it does not appear or answer in time."""
-        client = self.node.create_client(srv_type, name)
-        try:
-            if not client.wait_for_service(timeout_sec=service_timeout):
-                raise TimeoutError(f'service {name} did not appear within {service_timeout} s')
-            future = client.call_async(request if request is not None else srv_type.Request())
-            return _wait_future(future, timeout, f'service {name}')
-        finally:
-            self.node.destroy_client(client)
+             service_timeout: float = 20.0, attempts: int = 1):
+        """
+        Call a service; TimeoutError when it does not appear or answer in time.
+
+        A client that has just appeared can lose its first answer: the server drops a
+        response whose reader it has not discovered yet (ros2/rmw_fastrtps#842, more often
+        on a loaded machine).  Clients are therefore kept, so discovery happens once, and
+        an idempotent call (parameters) may be sent again, `attempts` times in all.
+        """
+        client = self._client(srv_type, name, service_timeout)
+        request = request if request is not None else srv_type.Request()
+        for attempt in range(1, attempts + 1):
+            try:
+                return _wait_future(client.call_async(request), timeout, f'service {name}')
+            except TimeoutError:
+                if attempt == attempts:
+                    raise
 
     def call_async(self, srv_type, name: str, request=None, service_timeout: float = 20.0):
         """Start a service call; returns the future (wait with `wait_future`)."""
-        client = self.node.create_client(srv_type, name)
-        if not client.wait_for_service(timeout_sec=service_timeout):
-            raise TimeoutError(f'service {name} did not appear within {service_timeout} s')
+        client = self._client(srv_type, name, service_timeout)
         return client.call_async(request if request is not None else srv_type.Request())
 
     @staticmethod
@@ -128,12 +143,12 @@ class GraphClient:
         request = SetParameters.Request(parameters=[
             Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
         return self.call(SetParameters, f'{node_name}/set_parameters', request,
-                         timeout).results
+                         timeout, attempts=2).results
 
     def get_parameters(self, node_name: str, names: Sequence[str], timeout: float = 10.0):
         """Return the values of remote parameters, as Python values."""
         response = self.call(GetParameters, f'{node_name}/get_parameters',
-                             GetParameters.Request(names=list(names)), timeout)
+                             GetParameters.Request(names=list(names)), timeout, attempts=2)
         return [parameter_value_to_python(v) for v in response.values]
 
     # -- diagnostics and the graph -------------------------------------------------------
