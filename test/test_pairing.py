@@ -155,9 +155,9 @@ def test_a_second_source_on_joint_states_is_refused_and_never_interpolated():
     assert alone.second_source == 0
 
 
-def stray_states(start_ns, hz, seconds):
+def stray_states(start_ns, hz, seconds, q=STRAY):
     """Return a stray publisher's states at one fixed configuration, stamped on arrival."""
-    return [(start_ns + round(k * S / hz), 0, start_ns + round(k * S / hz), STRAY)
+    return [(start_ns + round(k * S / hz), 0, start_ns + round(k * S / hz), q)
             for k in range(int(seconds * hz))]
 
 
@@ -198,15 +198,17 @@ def test_a_stalled_driver_does_not_hand_the_stream_to_a_stray_source(stall_ms):
 
 def test_a_stray_state_first_after_a_gap_is_never_paired():
     # The driver drops out for 0.5 s; a stray publisher (10 Hz, like joint_state_publisher)
-    # starts inside the gap, so its states begin the stream's new segment.  Poses there
-    # wait, the driver's denser states take over, and the stray is never paired.
+    # starts inside the gap, so its states begin the stream's new segments (each its own:
+    # 100 ms apart is a stall of a 500 Hz stream).  No pose is interpolated up to a
+    # segment's first state, the driver's states go on as a segment of their own, and the
+    # stray is never paired.
     events = [e for e in streams(500, 120, 3.0, delay_ns=8 * MS)
               if not (e[1] == 0 and T0 + S < e[2] < T0 + 1500 * MS)]
     events += stray_states(T0 + 1251 * MS, 10, 1.7)
     events.sort(key=lambda e: (e[0], e[1]))
     pairing = TimePairing(PairingConfig(max_joint_state_gap=0.2, resync_states=5))
     pairs = run(pairing, events)
-    assert pairing.resyncs == 1
+    assert pairing.dropped['joint_state_gap'] > 0
     assert any(p.stamp > T0 + 1500 * MS for p in pairs)
     assert_paired_with_the_robot(pairs)
 
@@ -219,6 +221,21 @@ def test_a_stray_that_begins_a_segment_in_a_stall_gives_way_to_the_catch_up():
     pairing, pairs = run_stalled(500, stray_from_ms=2251)
     assert pairing.resyncs == 1
     assert len(pairs) > 0.95 * 120 * 4.0
+    assert_paired_with_the_robot(pairs)
+
+
+def test_a_stray_within_reach_does_not_continue_a_stalled_stream():
+    # The driver's process pauses for 120 ms (nothing stamped in it) while its tracker and
+    # a 100 Hz stray publish on.  The stray's configuration is 0.5 rad from the robot's:
+    # within the speed bound over 120 ms (10 rad/s), far beyond it over one 2 ms period.
+    stall = T0 + 2 * S
+    events = [e for e in streams(500, 120, 3.0, delay_ns=8 * MS)
+              if not (e[1] == 0 and stall < e[2] < stall + 120 * MS)]
+    events += stray_states(T0 + 501 * MS, 100, 2.4, q=true_q(stall) + 0.5)
+    events.sort(key=lambda e: (e[0], e[1]))
+    pairing = TimePairing(PairingConfig(max_joint_state_gap=0.2, max_joint_speed=10.0))
+    pairs = run(pairing, events)
+    assert len(pairs) > 0.9 * 120 * 3.0
     assert_paired_with_the_robot(pairs)
 
 

@@ -28,9 +28,12 @@ current segment began (within `buffer`), the two swap (a restarted driver whose 
 moved, or the first state was the stray one).  Density, not a run of refusals, decides:
 a driver that stalls for a few periods under load while a stray keeps publishing must not
 hand the stream over.  After a gap longer than `max_joint_state_gap` no speed can be
-implied, so a state continuing the rival is still refused; any other starts a new
-segment, and poses inside it wait until it holds `resync_states` states, so the first
-states after a gap cannot be a stray that poses were already paired with.  A state
+implied, nor after a stall of the stream (more than `STALL_PERIODS` of its median period,
+and `MIN_STALL` s): over a long interval any configuration within reach passes the speed
+bound, so a stray state just after a stalled driver's last one would pass for its next.
+A state continuing the rival is still refused; any other starts a new segment, and poses
+up to and inside it wait until it holds `resync_states` states, so the first states after
+a gap cannot be a stray that poses were already paired with.  A state
 stamped inside that gap which continues the stream before it (a stalled driver catching
 up; one publisher's messages arrive in order) shows the new segment was another source's:
 its states become the rival and the stream goes on from before the gap.
@@ -43,6 +46,7 @@ counting dropped poses.
 from bisect import bisect_left
 from collections import Counter, deque
 from dataclasses import dataclass
+from statistics import median
 from typing import Deque, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
@@ -56,6 +60,11 @@ _STREAM_NAMES = ('joint_states', 'pose')
 # Poses in a row whose stamps are further than the buffer from the joints' before the skew
 # counts as a clock mismatch (one such pose may be a stray).
 _MISMATCH_POSES = 5
+# A stream interval longer than this many median periods (and MIN_STALL s) is a stall.
+STALL_PERIODS = 10
+MIN_STALL = 0.02
+# Stream intervals the median period is taken over.
+_PERIOD_INTERVALS = 16
 
 
 @dataclass(frozen=True)
@@ -115,6 +124,7 @@ class TimePairing:
         self.config = config
         self.time_offset_ns = _ns(config.time_offset)
         self._gap_ns = _ns(config.max_joint_state_gap)
+        self._min_stall_ns = min(_ns(MIN_STALL), self._gap_ns)
         self._timeout_ns = _ns(config.pair_timeout)
         self._buffer_ns = _ns(config.buffer)
         self._future_ns = _ns(config.max_future)
@@ -133,6 +143,8 @@ class TimePairing:
         self._segment: Optional[int] = None   # first stamp since the stream's last gap
         self._young: Optional[int] = None     # the same, while poses there must wait
         self._earlier: Optional[int] = None   # the first stamp of the segment before it
+        # First stamps of the segments in the buffer: no pose is interpolated up to one.
+        self._starts: List[int] = []
         self._last: List[Optional[int]] = [None, None]
         self._epoch = [0, 0]
         self._mismatched = 0
@@ -193,15 +205,26 @@ class TimePairing:
         self._rival_q.clear()
         self._interleaved.clear()
         self._segment = self._young = self._earlier = None
+        self._starts.clear()
 
-    def _speeds(self, stamp_a: int, q_a: np.ndarray, stamp_b: int, q_b: np.ndarray):
+    def _stall_ns(self) -> int:
+        """Return the longest interval that continues the stream (a stall beyond it)."""
+        recent = self._stamps[-_PERIOD_INTERVALS - 1:]
+        if len(recent) <= _PERIOD_INTERVALS:
+            return self._gap_ns
+        period = median(b - a for a, b in zip(recent, recent[1:]))
+        return min(self._gap_ns, max(self._min_stall_ns, STALL_PERIODS * period))
+
+    def _speeds(self, stamp_a: int, q_a: np.ndarray, stamp_b: int, q_b: np.ndarray,
+                limit_ns: int):
         """Return the joint speeds implied between two states, None when too far apart."""
-        if stamp_b - stamp_a > self._gap_ns:
+        if stamp_b - stamp_a > limit_ns:
             return None
         return np.abs(q_b - q_a) / ((stamp_b - stamp_a) / 1e9)
 
-    def _agrees(self, stamp_a: int, q_a: np.ndarray, stamp_b: int, q_b: np.ndarray) -> bool:
-        speed = self._speeds(stamp_a, q_a, stamp_b, q_b)
+    def _agrees(self, stamp_a: int, q_a: np.ndarray, stamp_b: int, q_b: np.ndarray,
+                limit_ns: int) -> bool:
+        speed = self._speeds(stamp_a, q_a, stamp_b, q_b, limit_ns)
         return speed is not None and not np.any(speed > self._speed)
 
     def _count_since(self, stamps: List[int], since: int) -> int:
@@ -211,14 +234,16 @@ class TimePairing:
         """Refuse a state of a second source; swap the sources when that one is denser."""
         if not self._stamps:
             return
-        speed = self._speeds(self._stamps[-1], self._q[-1], stamp, q)
+        speed = self._speeds(self._stamps[-1], self._q[-1], stamp, q, self._stall_ns())
         if speed is not None and not np.any(speed > self._speed):
             return
-        rival = bool(self._rival_stamps) and self._agrees(self._rival_stamps[-1],
-                                                          self._rival_q[-1], stamp, q)
+        # The rival's own rate is unknown: only a gap ends its continuity.
+        rival = bool(self._rival_stamps) and self._agrees(
+            self._rival_stamps[-1], self._rival_q[-1], stamp, q, self._gap_ns)
         if speed is None and not rival:
             self._earlier = self._segment
             self._segment = self._young = stamp     # after a gap: a new segment
+            self._starts.append(stamp)
             return
         if not rival:
             self._rival_stamps.clear()
@@ -246,7 +271,7 @@ class TimePairing:
             return
         if speed is None:
             self._refuse('joint_speed', f'joint state at {stamp} ns continues a second '
-                         'source of joint states after a gap in the stream')
+                         'source of joint states after a gap or stall in the stream')
         self._refuse('joint_speed', f'joint state at {stamp} ns implies joint speeds '
                      f'{np.round(speed, 3).tolist()} rad/s against the previous one, '
                      f'above {self._speed.tolist()}')
@@ -263,12 +288,14 @@ class TimePairing:
             return
         i = bisect_left(self._stamps, self._segment)
         if i == 0 or not (self._stamps[i - 1] < stamp < self._segment
-                          and self._agrees(self._stamps[i - 1], self._q[i - 1], stamp, q)):
+                          and self._agrees(self._stamps[i - 1], self._q[i - 1], stamp, q,
+                                           self._stall_ns())):
             return
         self._rival_stamps, self._rival_q = self._stamps[i:], self._q[i:]
         del self._stamps[i:]
         del self._q[i:]
         self._last[JOINTS] = self._stamps[-1]
+        del self._starts[bisect_left(self._starts, self._segment):]
         self._segment, self._young, self._earlier = self._earlier, None, None
         self.resyncs += 1
 
@@ -297,6 +324,7 @@ class TimePairing:
         if keep_from > 0:
             del self._stamps[:keep_from]
             del self._q[:keep_from]
+            del self._starts[:bisect_left(self._starts, self._stamps[0])]
         return self._release(now_ns)
 
     # -- poses ----------------------------------------------------------------------------
@@ -355,11 +383,12 @@ class TimePairing:
             return None
         if t < self._stamps[0]:
             return 'before_joint_states'
-        if self._young is not None and t >= self._young:
+        i = bisect_left(self._stamps, t)
+        # A pose up to a young segment's first state would be interpolated toward it.
+        if self._young is not None and self._stamps[i] >= self._young:
             if self._count_since(self._stamps, self._young) < self.config.resync_states:
                 return None            # too young to tell from a second source's states
             self._young = None
-        i = bisect_left(self._stamps, t)
         if self._stamps[i] == t:
             q = self._q[i]
             # The velocity over the interval before it (after it for the first state).
@@ -367,14 +396,19 @@ class TimePairing:
             b = min(a + 1, len(self._stamps) - 1)
         else:
             a, b = i - 1, i
-            if self._stamps[b] - self._stamps[a] > self._gap_ns:
+            if self._stamps[b] - self._stamps[a] > self._gap_ns or self._starts_segment(b):
                 return 'joint_state_gap'
             w = (t - self._stamps[a]) / (self._stamps[b] - self._stamps[a])
             q = (1.0 - w) * self._q[a] + w * self._q[b]
         span = self._stamps[b] - self._stamps[a]
-        velocity = (np.zeros_like(q) if a == b or span > self._gap_ns
+        velocity = (np.zeros_like(q) if a == b or span > self._gap_ns or self._starts_segment(b)
                     else (self._q[b] - self._q[a]) / (span * 1e-9))
         return Pair(pose.stamp, t, q, pose.T, velocity)
+
+    def _starts_segment(self, i: int) -> bool:
+        """Tell whether state i is the first of a segment (nothing before it continues to it)."""
+        k = bisect_left(self._starts, self._stamps[i])
+        return k < len(self._starts) and self._starts[k] == self._stamps[i]
 
     def _release(self, now_ns: int) -> List[Pair]:
         pairs = []
