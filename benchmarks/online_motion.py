@@ -4,6 +4,7 @@ Online learning on trajectory data never diverges: the long runs of issue 11.
 Usage: .venv/bin/python benchmarks/online_motion.py [--samples 100000] [--robots paper5 ...]
        [--learners psom trig] [--stamps 4 -4] [--deformations none tool:0.1 encoder:5]
        [--modes concurrent n2_only n1_only] [--motion trajectory|random]
+       [--deformation-layer on|off]
 
 For each robot, learner, deformation (intact, tool +0.1 m, encoders +5 deg), mode
 (concurrent, n2_only, n1_only) and stamp error, runs `adapt_experiment` on a trajectory
@@ -31,12 +32,12 @@ NOISE = {'noise_position_mm': 0.2, 'noise_orientation_deg': 0.05}
 
 
 def run_one(robot, learner: str, deformation: str, mode: str, samples: int,
-            motion: Motion) -> dict:
-    """One long run; returns the row's numbers."""
+            motion: Motion, layer: bool = True) -> dict:
+    """One long run (`layer`: with the deformation layer); returns the row's numbers."""
     start = time.perf_counter()
     result = adapt_experiment(robot, deformation, mode, samples, grid=GRID[learner],
                               learner=learner, eval_every=1000, test_size=500,
-                              motion=motion, **NOISE)
+                              motion=motion, online={'deformation_layer': layer}, **NOISE)
     errors = [e for _, e in result['curve']]
     first = errors[0]
     bound = max(2.0 * first, first + 0.5)
@@ -56,6 +57,9 @@ def main(argv=None) -> int:
     parser.add_argument('--deformations', nargs='+', default=list(DEFORMATIONS))
     parser.add_argument('--modes', nargs='+', default=list(MODES), choices=MODES)
     parser.add_argument('--motion', default='trajectory', choices=MOTIONS)
+    parser.add_argument('--deformation-layer', choices=('on', 'off'), default='on',
+                        help='n2_only / n1_only: core.deformation_layer (the default) or '
+                             'the weights alone')
     args = parser.parse_args(argv)
     try:
         motions = [Motion(args.motion, stamp_error_ms=stamp) for stamp in args.stamps]
@@ -72,7 +76,8 @@ def main(argv=None) -> int:
             for deformation in args.deformations:
                 for mode in args.modes:
                     for motion in motions:
-                        r = run_one(robot, learner, deformation, mode, args.samples, motion)
+                        r = run_one(robot, learner, deformation, mode, args.samples, motion,
+                                    args.deformation_layer == 'on')
                         failures += not r['ok']
                         print(f'| {name} | {learner} | {deformation} | {mode} | '
                               f'{motion.stamp_error_ms:+g} | '

@@ -22,7 +22,7 @@ __all__ = [
     'KEY_SAMPLES_LEARNED', 'KEY_SAMPLES_REJECTED', 'KEY_SHIFTS', 'KEY_SHIFTS_REVERTED',
     'KEY_STALE_POSES',
     'KEY_TIME_OFFSET_ESTIMATED', 'KEY_TIME_OFFSET_LAST_MS', 'KEY_TIME_OFFSET_MS',
-    'KEY_UPDATES_REFUSED', 'LEARNER_NODE', 'LEARNER_PREDICTED_POSE',
+    'KEY_UNEXPLAINED_SHIFTS', 'KEY_UPDATES_REFUSED', 'LEARNER_NODE', 'LEARNER_PREDICTED_POSE',
     'LEARNER_SAMPLE_PREDICTION', 'LEARNER_STATUS',
     'LEVEL_NAMES', 'METRIC_KEYS', 'N_TEST', 'ONLINE_STATUS', 'PHASES', 'PHASE_IDLE',
     'PHASE_OFFLINE', 'PHASE_ONLINE', 'PREDICTED_POSE', 'RECORDER_NODE', 'ROBOT_DESCRIPTION',
@@ -90,6 +90,7 @@ KEY_POSES_SKIPPED = 'poses_skipped'          # pairs shed: the learner was behin
 KEY_UPDATES_REFUSED = 'updates_refused'   # pairs the online guards did not learn from
 KEY_SHIFTS = 'shifts'                        # persistent shifts the online guards accepted
 KEY_SHIFTS_REVERTED = 'shifts_reverted'      # of those, undone: the stream contradicted them
+KEY_UNEXPLAINED_SHIFTS = 'unexplained_shifts'  # of those, beyond the deformation layer
 KEY_REFITS = 'refits'                        # concurrent refits of the replay memory started
 KEY_REFITS_SKIPPED = 'refits_skipped'        # not started: a worker's refit still running
 KEY_RESIDUAL_LAG_MS = 'residual_lag_ms'      # joint states behind the poses, left after pairing

@@ -125,12 +125,14 @@ def test_bad_settings_are_refused(bad):
 def test_a_lag_is_estimated_while_the_tool_is_learned():
     # ur5 trig, tool +0.1 m, n2_only, joint states 4 ms late: from the residuals' level no
     # lag shows while the tool's error dominates, and the filter learns the lagged pairs.
+    # (The weights' filter alone: the deformation layer estimates a lag of its own.)
     def run(**online):
         return adapt_experiment(load_robot('ur5'), 'tool:0.1', 'n2_only', 3000, grid='3',
                                 learner='trig', eval_every=3000, test_size=300,
                                 online=online, **NOISE,
                                 motion=Motion('trajectory', stamp_error_ms=4.0))
-    beside, level = run(), run(lag_bias=False)
+    beside, level = (run(deformation_layer=False, **online)
+                     for online in ({}, {'lag_bias': False}))
     assert beside['residual_lag_ms'] == pytest.approx(4.0, abs=0.5)
     assert beside['mean_mm'] < 0.5 * level['mean_mm']
 

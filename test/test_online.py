@@ -24,8 +24,11 @@ def _curve(result):
 def tool_runs(paper5):
     runs = {}
     for chains, mode in ((2, 'concurrent'), (2, 'n2_only'), (2, 'n1_only'), (1, 'concurrent')):
+        # The paper's learning: a deformation layer (core.deformation_layer) takes the
+        # tool in one sample for every model, single network included.
         runs[chains, mode] = adapt_experiment(paper5, 'tool:0.4', mode, 1500, chains=chains,
-                                              eval_every=250, seed=0)
+                                              eval_every=250, seed=0,
+                                              online={'deformation_layer': False})
     return runs
 
 
@@ -62,10 +65,11 @@ def test_decomposition_adapts_faster_than_single_network_after_tool(tool_runs):
 
 def test_encoder_shift_decomposition_beats_single_network(paper5):
     # Fig. 9: after +10 deg on every encoder.
+    paper = {'deformation_layer': False}
     single = adapt_experiment(paper5, 'encoder:10', 'concurrent', 1500, chains=1,
-                              eval_every=1500)
+                              eval_every=1500, online=paper)
     double = adapt_experiment(paper5, 'encoder:10', 'concurrent', 1500, chains=2,
-                              eval_every=1500)
+                              eval_every=1500, online=paper)
     assert _curve(double)[0] > 50.0
     assert double['mean_mm'] < single['mean_mm'] / 3
 

@@ -168,8 +168,9 @@ def test_psom_n2_only_spreads_what_a_trajectory_teaches_with_the_revolute_prior(
     # Prior ~ I: the local basis corrects the map only near the segments seen so far
     # (10.9 mm after 1,000 samples); with the revolute chains' corrections in the prior
     # the correction reaches the rest of the map (3.0 mm; docs/LEARNERS.md, phase 8).
-    spread, local = (_psom_curve(paper5, 'tool:0.1', 'n2_only', 1000, **online)
-                     for online in ({}, {'revolute_prior': 0.0}))
+    # (The weights alone: the deformation layer would take the tool at once.)
+    spread, local = (_psom_curve(paper5, 'tool:0.1', 'n2_only', 1000, deformation_layer=False,
+                                 **online) for online in ({}, {'revolute_prior': 0.0}))
     assert spread[0][1] > 95.0
     assert spread[-1][1] < 0.5 * local[-1][1]
 

@@ -194,7 +194,8 @@ def test_until_the_offset_is_estimated_moving_pairs_wait_and_are_counted(model_f
 def test_a_lag_the_pairing_left_is_estimated_by_the_learner(model_file, mode):
     """A tracker stamping on arrival, 4 ms late, with the offset 0 and not estimated."""
     # concurrent: from the residuals' level (core.residual_lag); n2_only: beside the
-    # chain's weights (core.lag_bias), from the joints' velocity the pairing gives.
+    # deformation layer's numbers (core.deformation_layer), from the joints' velocity the
+    # pairing gives.
     session = trained(model_file, mode=mode)
     feeder = Feeder(session, np.eye(4))             # the intact robot
     _, q = motion_stream(Motion('trajectory', sample_hz=500.0), ROBOT, 3000,
@@ -208,8 +209,8 @@ def test_a_lag_the_pairing_left_is_estimated_by_the_learner(model_file, mode):
     # The joint states paired are 4 ms later than the poses' capture: a lag of -4 ms.
     assert values[contract.KEY_RESIDUAL_LAG_MS] == pytest.approx(-4.0, abs=0.2)
     assert values[contract.KEY_HELD_FOR_LAG] == 0      # live, the timing gate's job
-    beside = session.online.lag_bias
-    assert (beside.moving > 0 and session.online.lag.lag == 0.0) == (mode == 'n2_only')
+    online = session.online
+    assert (online.layer_lag != 0.0 and online.lag.lag == 0.0) == (mode == 'n2_only')
     # Every pair learned, but the few the stale-tracker guard held (the arm at rest).
     assert session.learned == session.pairing.pairs - values[contract.KEY_STALE_POSES] > 550
 

@@ -52,6 +52,11 @@ def add_arguments(parser) -> None:
     parser.add_argument('--refits', choices=('in_place', 'sliced'), default='in_place',
                         help='concurrent refits: whole, in place, or a slice per sample on '
                              'a copy (the learner node default)')
+    parser.add_argument('--deformation-layer', choices=('on', 'off'), default='on',
+                        help='n2_only / n1_only: estimate rigid transforms at the chain ends '
+                             'and joint offsets beside the weights (core.deformation_layer, '
+                             'the learner node default); off: the weights alone, as in the '
+                             'paper')
     parser.add_argument('--eval-every', type=positive_int,
                         help='test-set evaluation interval in samples (default samples/50)')
     add_experiment_options(parser)
@@ -68,7 +73,8 @@ def run(args) -> int:
         chains=args.chains, split=split, grid=args.grid, eval_every=args.eval_every,
         test_size=args.test_size, seed=args.seed, learner=args.learner, motion=motion,
         noise_position_mm=args.noise_position_mm,
-        noise_orientation_deg=args.noise_orientation_deg, online={'refits': args.refits})
+        noise_orientation_deg=args.noise_orientation_deg,
+        online={'refits': args.refits, 'deformation_layer': args.deformation_layer == 'on'})
     print_result(result, args.json, TABLE_KEYS)
     if not args.json:
         print('curve (samples, mean_mm): ' + ', '.join(f'{s}:{e:.3g}' for s, e in result['curve']))

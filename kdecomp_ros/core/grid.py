@@ -11,7 +11,7 @@ from typing import List, Sequence
 
 import numpy as np
 
-__all__ = ['SPACINGS', 'axis_nodes', 'grid_nodes', 'grid_points']
+__all__ = ['SPACINGS', 'apply_per_axis', 'axis_nodes', 'grid_nodes', 'grid_points']
 
 SPACINGS = ('chebyshev', 'equidistant')
 
@@ -50,3 +50,19 @@ def grid_points(nodes: Sequence[np.ndarray]) -> np.ndarray:
     """Return every node of the tensor grid, (prod(len(nodes)), k), joint 0 slowest (C order)."""
     mesh = np.meshgrid(*nodes, indexing='ij')
     return np.stack([m.ravel() for m in mesh], axis=-1)
+
+
+def apply_per_axis(weights: np.ndarray, shape: Sequence[int],
+                   matrices: Sequence[np.ndarray]) -> np.ndarray:
+    """
+    Return tensor-product weights (prod(shape), m) with matrix i applied along axis i.
+
+    A tensor-product basis whose per-axis factor maps as b_i(x') = b_i(x) @ M_i has, at x',
+    the weights of M_0 (x) ... (x) M_k times those at x: one small product per axis
+    instead of a (prod(shape))^2 matrix.
+    """
+    m = weights.shape[-1]
+    W = weights.reshape(*shape, m)
+    for axis, M in enumerate(matrices):
+        W = np.moveaxis(np.tensordot(M, W, axes=([1], [axis])), 0, axis)
+    return W.reshape(-1, m)

@@ -89,6 +89,18 @@ class LagBias:
             self.rebase(current)
         return self.base
 
+    def transform(self, baked) -> None:
+        """
+        Re-express the filter for weights mapped by `baked` (affine): a layer increment.
+
+        The base and the weights map as the chain's do; the sensitivity, a change of the
+        weights per s of lag, by the linear part alone.
+        """
+        base = baked(self.base)
+        self.sensitivity = baked(self.base + self.sensitivity) - base
+        self.base = base
+        self._weights = baked(self._weights)
+
     def snapshot(self) -> tuple:
         """Return the state a step changes (its arrays are replaced, never written)."""
         return (self.estimate, self.information, self.moving, self._sums, self.base,

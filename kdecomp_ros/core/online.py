@@ -29,6 +29,24 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
   More spread helps there (revolute_prior 100: 2.5 mm) but spreads a chain's misfit as
   far when it cannot express the deformation (paper5, n1_only after the tool: 1090 mm
   against 423 without it), so the span may hold what the trig learner's prior may.
+* Deformation layer (one learning chain): a small Kalman filter of the rigid transforms at
+  the learning chain's ends, its joints' offsets and the samples' lag
+  (core.deformation_layer) takes each sample first, every increment baked into the
+  weights at once.  A tool, an encoder offset or a moved base is a handful of numbers
+  that, learned along one segment, is right everywhere.  The weights learn only after a
+  shift that the layer leaves unexplained (the residuals still above the outlier limit
+  2 x `shift_run` samples after it, `unexplained_shifts`): learning them on a trajectory
+  fits its noise into the map (ur5 trig, intact, n2_only, +4 ms, 10,000 trajectory
+  samples: 0.0054 mm with the layer alone).  Tool +0.1 m, n2_only, trig, 10,000
+  trajectory samples: paper5 0.0087 -> 0.0060 mm, ur5 0.049 -> 0.0045, puma560 0.038 ->
+  0.0075, paper8 0.226 -> 0.0133; joint states 4 ms late, ur5 0.084 -> 0.0047
+  (docs/LEARNERS.md, phase 9).  A shift drops the trust in the model for concurrent
+  steps after it, as when the weights open: a deformation the layer held near where the
+  arm was, but cannot hold (an encoder shift in N1 under n2_only for 100 samples, then
+  concurrent learning), otherwise stalled at 38 mm (2.9 mm so, 3.3 without the layer).
+  Several chains at once keep the weights alone: with the layer, paper5 PSOM on the
+  intact robot rose to 1.37x its offline error (0.134 -> 0.184 mm after 1,000 samples),
+  while encoders +5 deg fell from 0.69 to 0.015 mm (trig).
 * Several chains at once (concurrent): the problem is bilinear, a chain's covariance built
   while the other chains had other values goes stale, and Kalman steps (joint or per chain)
   diverged on trajectories in every variant tried.  Algorithm 3's normalised LMS (rates
@@ -109,13 +127,14 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
 """
 
 from collections import deque
-from typing import Dict, List, Optional, Sequence
+from typing import Callable, Dict, List, Optional, Sequence
 
 import numpy as np
 from scipy.linalg import block_diag
 
 from .background_refit import ProcessRefit, RefitJob, SlicedRefit
 from .decomposition import compose, Decomposition
+from .deformation_layer import Bake, DeformationLayer
 from .joint_refit import gauss_newton_steps, refit_chains_steps, run_steps
 from .lag_bias import LagBias
 from .learner import flatten_poses
@@ -155,8 +174,9 @@ _REVERT_FACTOR = 2.0
 # s over which the pose velocity of a sample with the joints' velocity is differenced.
 _VELOCITY_STEP = 1e-3
 # What a shift replaces besides the weights, kept for the probation and restored with them.
-_SHIFT_STATE = ('covariance', '_residuals', 'replay_memory', '_trust', '_anchor',
-                '_since_anchor', '_since_shift', '_since_refit', '_weight_level')
+_SHIFT_STATE = ('covariance', 'layer_covariance', '_residuals', 'replay_memory', '_trust',
+                '_anchor', '_since_anchor', '_since_shift', '_since_refit', '_weight_level',
+                '_weights_open_in', '_weights_learn')
 
 
 def curvature_pull(chain, ridge: np.ndarray, smoothness: float) -> Optional[np.ndarray]:
@@ -232,7 +252,9 @@ class OnlineLearner:
     (one learning chain's Kalman filter estimates the lag beside its weights,
     core.lag_bias, instead of from the residuals' level; needs lag_window) and
     `revolute_prior` (weight of a revolute chain's corrections in a PSOM chain's Kalman
-    prior, relative to its plain prior, 0: none; revolute_span).
+    prior, relative to its plain prior, 0: none; revolute_span) and `deformation_layer`
+    (one learning chain also learns rigid transforms at its ends and its joints' offsets,
+    core.deformation_layer; off: the weights alone, as in the paper).
     """
 
     def __init__(self, decomp: Decomposition, prior_std: float = 0.1,
@@ -245,7 +267,8 @@ class OnlineLearner:
                  refits: str = 'in_place', refit_smoothness: float = 20.0,
                  curved_ridge_power: float = 4.0 / 3.0, lag_window: float = 500.0,
                  max_lag: float = 0.05, trusted_replay_rate: float = 0.1,
-                 lag_bias: bool = True, revolute_prior: float = 1.0):
+                 lag_bias: bool = True, revolute_prior: float = 1.0,
+                 deformation_layer: bool = True):
         for name, value in (('prior_std', prior_std), ('noise_std', noise_std),
                             ('memory', memory)):
             if not (np.isfinite(value) and value > 0.0):
@@ -288,6 +311,7 @@ class OnlineLearner:
             raise ValueError(f'revolute_prior must be a finite number >= 0, got '
                              f'{revolute_prior}')
         self.revolute_prior = float(revolute_prior)
+        self.deformation_layer = bool(deformation_layer)
         if not (np.isfinite(curved_ridge_power) and curved_ridge_power >= 1.0):
             raise ValueError(f'curved_ridge_power must be a finite number >= 1, got '
                              f'{curved_ridge_power}')
@@ -312,6 +336,7 @@ class OnlineLearner:
             raise ValueError(f'lag_window must be a finite number >= 0, got {lag_window}')
         self.lag = (ResidualLag(lag_window, max_lag, tolerance=self.noise_std) if lag_window
                     else None)
+        self._max_lag = float(max_lag)
         self.lag_bias = LagBias(max_lag, lag_window, max_lag) if lag_window and lag_bias else None
         # Bumped by every reset and shift: a deferred refit of an older model is dropped.
         self._generation = 0
@@ -341,6 +366,19 @@ class OnlineLearner:
         bounds = np.cumsum([0] + [len(p) for p in prior])
         self._blocks = [slice(int(lo), int(hi)) for lo, hi in zip(bounds[:-1], bounds[1:])]
         self._full_priors = self._revolute_priors(prior)
+        self.layer = (DeformationLayer(self.decomp, self.prior_std, self._max_lag)
+                      if self.deformation_layer else None)
+        self.layer_lag = 0.0              # s: the samples' lag as the layer estimates it
+        # Trusted like the weights; a shift opens it.
+        self.layer_covariance = (np.diag(self.layer.prior) * (self.noise_std / self.prior_std)
+                                 ** 2 if self.layer else None)
+        # Learned samples after a shift until the weights are opened too, unless the layer
+        # has explained it by then (None: nothing pending).
+        self._weights_open_in: Optional[int] = None
+        # With the layer, one learning chain's weights learn only once a shift opened them.
+        self._weights_learn = self.layer is None
+        self._layered = False             # whether the last sample was learned with it
+        self._shift_limit = self.outlier_floor
         # A fresh model is trusted to noise_std (its offline fit); a persistent shift (also
         # one present from the first sample) sets P to the prior for fast adaptation.
         self.covariance = self._prior_matrix() * (self.noise_std / self.prior_std) ** 2
@@ -377,7 +415,7 @@ class OnlineLearner:
         self.counters = {'updates': 0, 'updates_refused': 0, 'refused_outlier': 0,
                          'refused_non_finite': 0, 'shifts': 0, 'shifts_reverted': 0,
                          'new_regions': 0, 'refits': 0, 'refits_skipped': 0,
-                         'held_for_lag': 0, 'residual_lag_ms': 0.0}
+                         'held_for_lag': 0, 'residual_lag_ms': 0.0, 'unexplained_shifts': 0}
 
     def _revolute_priors(self, prior: List[np.ndarray]) -> Dict[int, np.ndarray]:
         """
@@ -422,9 +460,12 @@ class OnlineLearner:
         self.counters[reason] += 1
         return False
 
-    def _screen(self, residual: float) -> bool:
+    def _screen(self, residual: float, layered: bool) -> bool:
         """
         Return True when the sample may be learned; resets P on a persistent shift.
+
+        `layered`: the sample is learned with the deformation layer, which a shift opens
+        first (the weights only when it does not explain the shift).
 
         For `_anchor_every` samples after a shift, a run of suspicious samples is not a new
         shift but adaptation still to do: on a trajectory the arm keeps entering regions
@@ -448,14 +489,14 @@ class OnlineLearner:
             if self._suspicious < self.shift_run:
                 return False
             if self._since_shift >= self._anchor_every:
-                self._shift()
+                self._shift(layered)
             elif self._suspicious == self.shift_run:
                 self.counters['new_regions'] += 1
         self._fresh = False
         self._residuals.append(residual)
         return True
 
-    def _shift(self) -> None:
+    def _shift(self, layered: bool) -> None:
         """Start over after a persistent shift: the history no longer describes the robot."""
         self.counters['shifts'] += 1
         if self.probation and len(self._residuals) >= _RESIDUAL_MIN:
@@ -464,13 +505,45 @@ class OnlineLearner:
         self._since_shift = 0
         self._generation += 1
         self._suspicious = 0
+        self._anchor = None
+        # What the residuals were before: the layer has explained the shift when they are
+        # back under the outlier limit they set.
+        self._shift_limit = (max(self.outlier_floor,
+                                 self.outlier_factor * float(np.median(self._residuals)))
+                             if len(self._residuals) >= _RESIDUAL_MIN else self.outlier_floor)
+        self._residuals = deque(maxlen=_RESIDUAL_WINDOW)
+        self.replay_memory = self._new_memory()
+        if not layered:
+            self._open_weights()
+        else:
+            self.layer_covariance = np.diag(self.layer.prior)
+            self._weights_open_in = 2 * self.shift_run
+            self._weights_learn = False
+            # Concurrent steps after it (a switch of mode) must not trust the model of
+            # before the shift: the pull of their refits towards it is weak as after any.
+            self._trust = self.shift_ridge
+
+    def _open_weights(self) -> None:
+        """Let the weights adapt at full speed: P0 for a Kalman chain, a weak refit pull."""
+        self._weights_open_in = None
+        self._weights_learn = True
         # The pre-shift model is a poor anchor: concurrent refits pull weakly towards it,
         # and the trust grows again as the adapted model becomes the anchor.
         self._trust = self.shift_ridge
         self._anchor = None
-        self._residuals = deque(maxlen=_RESIDUAL_WINDOW)
-        self.replay_memory = self._new_memory()
         self.covariance = self._prior_matrix()
+
+    def _check_explained(self) -> None:
+        """Open the weights when the layer has not explained a shift within its samples."""
+        if self._weights_open_in is None:
+            return
+        self._weights_open_in -= 1
+        if self._weights_open_in > 0:
+            return
+        if np.median(list(self._residuals)[-self.shift_run:]) > self._shift_limit:
+            self.counters['unexplained_shifts'] += 1
+            self._open_weights()
+        self._weights_open_in = None
 
     def _state(self) -> dict:
         """Return what a shift replaces: the model and the history it was learned with."""
@@ -591,6 +664,10 @@ class OnlineLearner:
         # weights (core.lag_bias) instead of from the residuals' level.
         kalman = len(chains) == 1 and len(self._prior[self._blocks[chains[0]]]) <= _KALMAN_MAX
         biased = kalman and self.lag_bias is not None
+        # The layer estimates the lag beside its numbers, as the lag beside a chain's
+        # weights does: the residuals' level is not asked.
+        layered = kalman and self.layer is not None
+        beside = biased or layered
         predicted = flatten_poses(compose(outputs))
         # How far the model moved since the last sample: a timing error of tau sample
         # periods makes a pose error of about tau times this step, so a moving sample is a
@@ -601,18 +678,19 @@ class OnlineLearner:
         self._last = predicted
         error = flatten_poses(T) - predicted
         residual = float(np.linalg.norm(error))
-        if (wait_for_lag and not biased and pose_velocity is not None and not self.lag.settled
+        if (wait_for_lag and not beside and pose_velocity is not None and not self.lag.settled
                 and self.lag.moving(pose_velocity)):
             self._update_lag(error, pose_velocity)
             self.counters['held_for_lag'] += 1
             return None
         if self._before_shift is not None and self._on_probation(q, T):
             return self.learn(q, T, mode, rates)      # with the restored model
-        if not self._screen(residual):
+        if not self._screen(residual, layered):
             return self._refuse('refused_outlier')
+        self._check_explained()
         # Not from a shift's probation: its samples carry the deformation not yet learned
         # as much as the lag.
-        if pose_velocity is not None and self._before_shift is None and not biased:
+        if pose_velocity is not None and self._before_shift is None and not beside:
             self._update_lag(error, pose_velocity)
         # Capped at 100x the noise variance: i.i.d. samples (a jump per sample) must not
         # weigh less than a fast trajectory sample does.
@@ -628,7 +706,11 @@ class OnlineLearner:
         noise = self.noise_std ** 2 * (1.0 + min(spread / self.noise_std ** 2, _STEP_NOISE_MAX))
         if moved:
             self.moving_noise.update(step, residual ** 2)
-        if kalman:
+        self._layered = layered
+        if layered:
+            learned = self._learn_layered(q, T, outputs, chains[0], rates, noise, pose_velocity,
+                                          biased)
+        elif kalman:
             learned = self._kalman(q, T, outputs, chains[0], 1.0 if rates is None
                                    else rates[chains[0]], noise,
                                    pose_velocity if biased else None)
@@ -638,6 +720,104 @@ class OnlineLearner:
             return self._refuse('refused_non_finite')
         self.counters['updates'] += 1
         return True
+
+    def _learn_layered(self, q: np.ndarray, T: np.ndarray, outputs: List[np.ndarray], j: int,
+                       rates: Optional[Sequence[float]], noise: float,
+                       pose_velocity: Optional[np.ndarray], biased: bool) -> bool:
+        """
+        Learn with the deformation layer, then with chain j's weights while they are open.
+
+        The weights learn only after a shift the layer left unexplained: learning them on
+        a trajectory fits its noise into the map (ur5 trig, intact, n2_only, 10,000
+        samples: 2e-8 -> 0.041 mm), while the layer alone, after the tool, ends at 0.0045
+        mm at 0 ms and 0.0048 mm with the joint states 4 ms late.  Their target is the pose
+        the layer's lag puts at the joint state's time, so that the weights' lag
+        (core.lag_bias) is what the layer's leaves.
+        """
+        rate = 1.0 if rates is None else rates[j]
+        undo = self._learn_deformation(q, T, outputs, [j], rate, noise, pose_velocity)
+        if undo is None:
+            return False
+        if not self._weights_learn:
+            return True
+        if pose_velocity is not None:
+            T = T.copy()
+            T[:3] -= (pose_velocity * self.layer_lag).reshape(3, 4)
+        learned = self._kalman(q, T, [o[0] for o in self.decomp.chain_outputs(q[None])], j,
+                               rate, noise, pose_velocity if biased else None)
+        if not learned:
+            undo()
+        return learned
+
+    def _learn_deformation(self, q: np.ndarray, T: np.ndarray, outputs: List[np.ndarray],
+                           chains: List[int], rate: float, noise: float,
+                           pose_velocity: Optional[np.ndarray]) -> Optional[Callable[[], None]]:
+        """
+        Take the layer's Kalman step (core.deformation_layer); return its undo (None: none).
+
+        `rate` scales the increment, as it does the weights' correction.
+
+        The layer learns first: what a rigid transform or a joint offset explains is learned
+        everywhere at once, and the weights learn what is left.  With the sample's pose
+        velocity the lag of its joint state is a parameter too (DeformationLayer.lag): its
+        pose error v lag, nearly constant along a segment, would otherwise be taken for a
+        twist that is wrong everywhere else.
+        """
+        index = self.layer.parameters(chains)
+        J = self.layer.jacobian(self.decomp, q, outputs, index)
+        error = flatten_poses(T) - flatten_poses(compose(outputs))
+        if pose_velocity is not None:
+            index = np.append(index, self.layer.lag)
+            J = np.column_stack([J, pose_velocity])
+            error = error - pose_velocity * self.layer_lag
+        block = np.ix_(index, index)
+        P = self.layer_covariance[block]
+        PJ = P @ J.T
+        gain = np.linalg.solve(J @ PJ + noise * np.eye(12), PJ.T).T
+        # A step that overflows is refused below (the finiteness check is the guard).
+        with np.errstate(over='ignore', invalid='ignore'):
+            dx = rate * (gain @ error)
+        P_new = P - gain @ PJ.T
+        P_new = (1.0 - self.relaxation) / 2.0 * (P_new + P_new.T)
+        P_new[np.diag_indices_from(P_new)] += self.relaxation * self.layer.prior[index]
+        if not (np.all(np.isfinite(dx)) and np.all(np.isfinite(P_new))):
+            return None
+        saved = (self.layer_covariance.copy(), self.layer_lag,
+                 [self._weights(j).copy() for j in chains],
+                 None if self._anchor is None else list(self._anchor),
+                 None if self.lag_bias is None else self.lag_bias.snapshot())
+
+        def undo() -> None:
+            self.layer_covariance, self.layer_lag, weights, self._anchor, lag = saved
+            for j, W in zip(chains, weights):
+                self._set_weights(j, W)
+            if lag is not None:
+                self.lag_bias.restore(lag)
+
+        self.layer_covariance[block] = P_new
+        if pose_velocity is not None:
+            self.layer_lag = float(np.clip(self.layer_lag + dx[-1], -self.layer.max_lag,
+                                           self.layer.max_lag))
+            index, dx = index[:-1], dx[:-1]
+            self.counters['residual_lag_ms'] = self.residual_lag * 1e3
+        for bake in self.layer.bakes(dx, index, chains):
+            self._bake(bake)
+        return undo
+
+    def _bake(self, bake: Bake) -> None:
+        """Apply a layer increment to its chain's weights, the anchor and the lag's filter."""
+        j = bake.chain
+
+        def baked(weights: np.ndarray) -> np.ndarray:
+            if bake.offset is not None:
+                return self.decomp.chains[j].shifted_weights(bake.offset, weights)
+            return self._transformed(j, weights, bake.left, bake.right)
+
+        if self.lag_bias is not None and self.lag_bias.holds(self._weights(j)):
+            self.lag_bias.transform(baked)
+        self._set_weights(j, baked(self._weights(j)))
+        if self._anchor is not None:
+            self._anchor[j] = baked(self._anchor[j])
 
     def _update_lag(self, error: np.ndarray, pose_velocity: np.ndarray) -> None:
         self.lag.update(error, pose_velocity)
@@ -653,7 +833,8 @@ class OnlineLearner:
         j = self._biased_chain
         beside = (j is not None and self.lag_bias is not None
                   and self.lag_bias.holds(self._weights(j)))
-        return self.lag.lag + (self.lag_bias.lag if beside else 0.0)
+        return (self.lag.lag + (self.lag_bias.lag if beside else 0.0)
+                + (self.layer_lag if self._layered else 0.0))
 
     def retime(self, seconds: float) -> None:
         """Move the residual lag left with the pairing, whose time offset grew by `seconds`."""
@@ -661,6 +842,8 @@ class OnlineLearner:
             self.lag.move(float(seconds))
             if self.lag_bias is not None:
                 self.lag_bias.move(float(seconds))
+            if self.layer is not None:
+                self.layer_lag += float(seconds)
             self.counters['residual_lag_ms'] = self.residual_lag * 1e3
 
     def _kalman(self, q: np.ndarray, T: np.ndarray, outputs: List[np.ndarray], j: int,

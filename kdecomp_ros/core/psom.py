@@ -14,7 +14,7 @@ from typing import Optional, Sequence
 import numpy as np
 from numpy.polynomial import polynomial as poly
 
-from .grid import axis_nodes, grid_points
+from .grid import apply_per_axis, axis_nodes, grid_points
 from .learner import flatten_poses, unflatten_poses
 
 __all__ = ['coarse_chains', 'PSOM', 'REVOLUTE_TOLERANCE', 'lagrange_basis',
@@ -316,6 +316,21 @@ class PSOM:
         for j in range(self.n_inputs):
             out[:, j, :3, :] = self._contract(self._bases(q, j)).reshape(-1, 3, 4)
         return out
+
+    def shifted_weights(self, delta: np.ndarray,
+                        weights: Optional[np.ndarray] = None) -> np.ndarray:
+        """
+        Return the weights (size, 12) of the map q -> N(q + delta): an encoder offset.
+
+        `weights` (size, 12): those of another map of this chain's basis (default its own).
+
+        Exact: a polynomial of degree g - 1 per joint shifted is one of the same degree, so
+        its values at the nodes (the weights) are those of this map at the shifted nodes.
+        """
+        matrices = [lagrange_basis(nodes, nodes + d, inv)
+                    for nodes, d, inv in zip(self.nodes, delta, self._inv_diff)]
+        weights = self.weights if weights is None else weights
+        return apply_per_axis(weights.reshape(self._size, 12), self.grid, matrices)
 
     def revolute_misfit(self) -> float:
         """

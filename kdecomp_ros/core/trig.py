@@ -69,7 +69,7 @@ import numpy as np
 from scipy.linalg import cho_factor, cho_solve, LinAlgError
 
 from .decomposition import compose, Decomposition
-from .grid import axis_nodes, grid_points
+from .grid import apply_per_axis, axis_nodes, grid_points
 from .learner import flatten_poses, unflatten_poses
 from .se3 import gram_schmidt, invert
 
@@ -276,6 +276,26 @@ class TrigLearner:
         for j in range(self.n_inputs):
             out[:, j, :3, :] = (self._features(q, j) @ self.weights).reshape(-1, 3, 4)
         return out
+
+    def shifted_weights(self, delta: np.ndarray,
+                        weights: Optional[np.ndarray] = None) -> np.ndarray:
+        """
+        Return the weights (3^k, 12) of the map q -> N(q + delta): an encoder offset.
+
+        `weights` (3^k, 12): those of another map of this chain's basis (default its own).
+
+        Exact: (1, cos(u + d), sin(u + d)) = (1, cos u, sin u) R(d), so each joint's
+        orthonormalised features map by A^-T R(d) A^T.
+        """
+        matrices = []
+        for A, d in zip(self.transforms, delta):
+            c, s = np.cos(d), np.sin(d)
+            R = np.array([[1.0, 0.0, 0.0], [0.0, c, s], [0.0, -s, c]])
+            # Features b = raw A^T; b(u + d) = raw(u) R A^T = b(u) A^-T R A^T; the weights
+            # then map by the transpose's action: W' = (A^-T R A^T) W along the axis.
+            matrices.append(np.linalg.solve(A.T, R @ A.T))
+        return apply_per_axis(self.weights if weights is None else weights,
+                              (3,) * self.n_inputs, matrices)
 
     # -- online -----------------------------------------------------------------------------
     def learn(self, q: np.ndarray, T: np.ndarray, rate: float) -> None:

@@ -5,9 +5,12 @@ Every run is `experiments.fit_adapt.adapt_experiment`: offline models of the int
 (grid 5: single 5^5 = 3125 nodes, decomposition 3+2 joints, 5^3 + 5^2 = 150 nodes), the
 deformation, then online learning (core.online.OnlineLearner: replayed Algorithm 3 with
 rates 0.5/0.5 for concurrent, a Kalman step for the one learning chain of n2_only / n1_only)
-on the paper's stream of i.i.d. random configurations.  Beside the paper's curves, the
-'_trajectory' runs learn from a robot moving along a trajectory (experiments.motion: a new
-random target every 1.5 s at 1 rad/s per joint, sampled at 117 Hz).
+on the paper's stream of i.i.d. random configurations.  The learner's deformation layer
+(core.deformation_layer) is off: it learns a tool or an encoder offset from a few samples
+for every model, the single network too, which would hide what the figures compare.
+Beside the paper's curves, the '_trajectory' runs learn from a robot moving along a
+trajectory (experiments.motion: a new random target every 1.5 s at 1 rad/s per joint,
+sampled at 117 Hz).
 """
 
 from typing import Dict, List, Optional
@@ -96,7 +99,8 @@ def online_runs(deformation: str, chains: int, mode: str, n_seeds: int, config: 
             result = adapt_experiment(robot, deformation, mode=mode, samples=config['samples'],
                                       chains=chains, grid='5', eval_every=config['eval_every'],
                                       test_size=config['test_size'], seed=seed,
-                                      motion=Motion(motion))
+                                      motion=Motion(motion),
+                                      online={'deformation_layer': False})
         result['wall_seconds'] = watch.seconds
         runs.append(result)
         if progress:

@@ -1,0 +1,129 @@
+"""
+The few numbers a robot's kinematics drifts by, estimated beside the learned chains.
+
+A tool taken into the hand, an encoder re-zeroed, the robot's base (or the tracker's world
+frame) moved, a link shifted where two chains meet: each changes the whole map by a handful
+of numbers, a rigid transform at a chain end or an offset at a joint.  The chains' weights
+can express every one of them, but a correction of the weights learned from a trajectory
+reaches only where the arm went: on ur5 (trig, tool +0.1 m, n2_only, 10,000 trajectory
+samples) even the least-squares fit of the whole stream is 2.96x its i.i.d. figure
+(benchmarks/trajectory_bound.py).  A transform or an offset learned from the same samples
+is right everywhere.
+
+The parameters: at each of the d + 1 *places* of a decomposition (0: before chain 0, the
+base; k: between chains k - 1 and k; d: after the last, the tool) a twist (rotation,
+translation: 6 numbers), and an offset per joint.  Only those a learning chain can take are
+estimated: the places next to a learning chain and the joints of learning chains.  An
+error-state Kalman filter: the composed pose residual e = T - N_1 ... N_d is linear in a
+small change dx of them, e = J dx + noise, J from the chain outputs at q (Pre G Post for a
+twist at a place, the model's Jacobian for a joint); dx = K e, P <- P - K J P, then
+P <- (1 - a) P + a P0 (bounded as the weights' covariance is).  Each increment is *baked*
+into a learning chain's weights at once and exactly (`Bake`): a twist as X @ N_j or
+N_j @ X, an offset as N_j(q + delta) (the chains' shifted_weights), so the model stays
+N_1 ... N_d for everything else (predictions, IK, model files) and x is 0 again.
+"""
+
+from dataclasses import dataclass
+from typing import List, Optional, Sequence
+
+import numpy as np
+from scipy.linalg import expm
+
+from .decomposition import compose, Decomposition
+from .learner import flatten_poses
+
+__all__ = ['Bake', 'DeformationLayer', 'TWIST']
+
+TWIST = 6                   # numbers of a rigid transform's change (rotation, translation)
+
+
+def _generators() -> np.ndarray:
+    """Return the 6 se(3) generators (6, 4, 4): rotations about x, y, z, then translations."""
+    G = np.zeros((TWIST, 4, 4))
+    for axis in range(3):
+        b, c = (axis + 1) % 3, (axis + 2) % 3
+        G[axis, c, b], G[axis, b, c] = 1.0, -1.0
+        G[3 + axis, axis, 3] = 1.0
+    return G
+
+
+_G = _generators()
+
+
+@dataclass(frozen=True)
+class Bake:
+    """What one increment does to learning chain `chain`: X @ N, N @ X or N(q + offset)."""
+
+    chain: int
+    left: Optional[np.ndarray] = None       # (4, 4)
+    right: Optional[np.ndarray] = None      # (4, 4)
+    offset: Optional[np.ndarray] = None     # (k,), one per joint of the chain
+
+
+class DeformationLayer:
+    """The layout of the parameters of a decomposition, their Jacobian and their bakes."""
+
+    def __init__(self, decomp: Decomposition, prior_std: float, max_lag: float):
+        self.d = decomp.d
+        self.slices = list(decomp.slices)
+        self.n_joints = decomp.n_joints
+        # The last parameter, `lag`, is the samples' lag (s) where their pose velocity is
+        # known: a nuisance the twists must not take for a deformation (never baked).
+        self.lag = TWIST * (self.d + 1) + self.n_joints
+        self.size = self.lag + 1
+        self.max_lag = float(max_lag)
+        # rad for rotations and offsets, m for translations: prior_std for all.
+        self.prior = np.full(self.size, float(prior_std) ** 2)
+        self.prior[self.lag] = self.max_lag ** 2
+
+    def _place_chain(self, place: int, chains: Sequence[int]) -> Optional[int]:
+        """Return the learning chain a twist at `place` is baked into (None: no neighbour)."""
+        if place - 1 in chains:
+            return place - 1                 # N_{place-1} @ X
+        if place in chains:
+            return place                     # X @ N_place
+        return None
+
+    def parameters(self, chains: Sequence[int]) -> np.ndarray:
+        """Return the indices of the parameters the learning chains can take."""
+        index: List[int] = []
+        for place in range(self.d + 1):
+            if self._place_chain(place, chains) is not None:
+                index.extend(range(TWIST * place, TWIST * (place + 1)))
+        for j in sorted(chains):
+            s = self.slices[j]
+            index.extend(TWIST * (self.d + 1) + i for i in range(s.start, s.stop))
+        return np.array(index, dtype=int)
+
+    def jacobian(self, decomp: Decomposition, q: np.ndarray, outputs: List[np.ndarray],
+                 index: np.ndarray) -> np.ndarray:
+        """Return J (12, len(index)): the composed pose's change per unit of each parameter."""
+        eye = np.eye(4)
+        columns = []
+        joints = index[index >= TWIST * (self.d + 1)] - TWIST * (self.d + 1)
+        for place in sorted({int(i) // TWIST for i in index if i < TWIST * (self.d + 1)}):
+            pre = compose(outputs[:place]) if place else eye
+            post = compose(outputs[place:]) if place < self.d else eye
+            columns.extend(flatten_poses(pre @ G @ post) for G in _G)
+        if len(joints):
+            D = decomp.jacobian(q[None])[0]
+            columns.extend(flatten_poses(D[i]) for i in joints)
+        return np.array(columns).T
+
+    def bakes(self, dx: np.ndarray, index: np.ndarray, chains: Sequence[int]) -> List[Bake]:
+        """Return the bakes of an increment dx (len(index),) of the parameters `index`."""
+        out = []
+        offsets = np.zeros(self.n_joints)
+        for value, i in zip(dx, index):
+            if i >= TWIST * (self.d + 1):
+                offsets[i - TWIST * (self.d + 1)] = value
+        for place in range(self.d + 1):
+            j = self._place_chain(place, chains)
+            if j is None:
+                continue
+            k = int(np.searchsorted(index, TWIST * place))
+            X = expm(np.tensordot(dx[k:k + TWIST], _G, axes=1))
+            out.append(Bake(j, right=X) if j == place - 1 else Bake(j, left=X))
+        for j in sorted(chains):
+            out.append(Bake(j, offset=offsets[self.slices[j]]))
+        return out

@@ -1,0 +1,123 @@
+"""The deformation layer: rigid transforms at chain ends and joint offsets beside the weights."""
+
+from kdecomp_ros.core.arm import SimulatedArm
+from kdecomp_ros.core.deformation_layer import DeformationLayer, TWIST
+from kdecomp_ros.core.factory import make_decomposition
+from kdecomp_ros.core.grid import apply_per_axis
+from kdecomp_ros.core.online import OnlineLearner
+from kdecomp_ros.core.robot import load_robot
+from kdecomp_ros.core.training import fit_offline
+from kdecomp_ros.experiments.motion import Motion, motion_stream
+import numpy as np
+import pytest
+
+ROBOT = load_robot('paper5')
+GRID = {'psom': '5', 'trig': '3'}
+
+
+def _trained(learner):
+    decomp = make_decomposition(learner, ROBOT.joint_names, ROBOT.lower, ROBOT.upper,
+                                GRID[learner])
+    fit_offline(decomp, SimulatedArm(ROBOT))
+    return decomp
+
+
+def _test_error_mm(decomp, robot, count=300):
+    q = ROBOT.random_configurations(count, np.random.default_rng(11))
+    return 1e3 * np.linalg.norm(decomp.predict(q)[:, :3, 3] - robot.fk(q)[:, :3, 3],
+                                axis=1).mean()
+
+
+def test_per_axis_matrices_are_the_kronecker_product():
+    rng = np.random.default_rng(0)
+    shape, matrices = (2, 3, 4), [rng.normal(size=(m, m)) for m in (2, 3, 4)]
+    W = rng.normal(size=(24, 5))
+    kron = np.kron(np.kron(matrices[0], matrices[1]), matrices[2])
+    np.testing.assert_allclose(apply_per_axis(W, shape, matrices), kron @ W, atol=1e-12)
+
+
+@pytest.mark.parametrize('learner', ['psom', 'trig'])
+def test_shifted_weights_are_the_map_at_shifted_joints_exactly(learner):
+    decomp = _trained(learner)
+    rng = np.random.default_rng(1)
+    for chain, s in zip(decomp.chains, decomp.slices):
+        q = rng.uniform(ROBOT.lower[s], ROBOT.upper[s], (50, chain.n_inputs))
+        delta = rng.normal(0.0, 0.2, chain.n_inputs)
+        expected = chain.predict(q + delta)
+        chain.weights = chain.shifted_weights(delta).reshape(chain.weights.shape)
+        np.testing.assert_allclose(chain.predict(q), expected, atol=1e-12)
+
+
+def test_the_jacobian_is_the_change_of_the_composed_pose():
+    decomp = _trained('trig')
+    layer = DeformationLayer(decomp, 0.1, 0.05)
+    index = layer.parameters([1])                      # n2_only: places 1 and 2, joints 3-4
+    assert list(index) == [*range(TWIST, 3 * TWIST), 3 * TWIST + 3, 3 * TWIST + 4]
+    q = ROBOT.random_configurations(1, np.random.default_rng(2))[0]
+    outputs = [o[0] for o in decomp.chain_outputs(q[None])]
+    J = layer.jacobian(decomp, q, outputs, index)
+    online = OnlineLearner(decomp, deformation_layer=True)
+    before = decomp.predict(q[None])[0]
+    eps = 1e-6
+    for k, i in enumerate(index):
+        dx = np.zeros(len(index))
+        dx[k] = eps
+        saved = decomp.chains[1].weights.copy()
+        for bake in layer.bakes(dx, index, [1]):
+            online._bake(bake)
+        change = (decomp.predict(q[None])[0] - before)[:3].ravel() / eps
+        decomp.chains[1].weights = saved
+        np.testing.assert_allclose(change, J[:, k], atol=1e-5)
+
+
+@pytest.mark.parametrize('learner', ['psom', 'trig'])
+@pytest.mark.parametrize('deformation', ['tool', 'encoder'])
+def test_n2_only_learns_a_tool_or_offset_everywhere_from_a_trajectory(learner, deformation):
+    # 1000 samples of a trajectory (9 s of motion): the layer's handful of numbers is
+    # right everywhere, where the weights alone correct only where the arm went.  The
+    # model is then as good as it was offline on the intact robot.
+    robot = (ROBOT.with_tool([0.1, 0.0, 0.0]) if deformation == 'tool'
+             else ROBOT.with_encoder_offset(np.radians([0, 0, 0, 5.0, -3.0])))
+    q, _ = motion_stream(Motion('trajectory'), ROBOT, 1000, np.random.default_rng(3))
+    offline = _test_error_mm(_trained(learner), ROBOT)
+    errors = {}
+    for layer in (True, False):
+        decomp = _trained(learner)
+        online = OnlineLearner(decomp, deformation_layer=layer)
+        for qi, Ti in zip(q, robot.fk(q)):
+            online.learn(qi, Ti, 'n2_only')
+        errors[layer] = _test_error_mm(decomp, robot)
+    print(learner, deformation, offline, errors)
+    assert errors[True] < offline + 0.05
+    assert errors[True] < errors[False] / 10.0
+
+
+def test_a_shift_the_layer_cannot_explain_opens_the_weights():
+    # Encoder offsets in N1 are beyond what n2_only's layer (N2's ends and joints) holds:
+    # after 2 x shift_run samples the weights learn too, as without the layer.
+    robot = ROBOT.with_encoder_offset(np.radians([4.0, -3.0, 2.0, 0.0, 0.0]))
+    q = ROBOT.random_configurations(400, np.random.default_rng(4))
+    decomp = _trained('trig')
+    online = OnlineLearner(decomp, deformation_layer=True)
+    before = [c.weights.copy() for c in decomp.chains]
+    for qi, Ti in zip(q, robot.fk(q)):
+        online.learn(qi, Ti, 'n2_only')
+    assert online.counters['shifts'] == 1 and online.counters['unexplained_shifts'] == 1
+    assert np.array_equal(before[0], decomp.chains[0].weights)
+    assert _test_error_mm(decomp, robot) < 0.5 * _test_error_mm(_trained('trig'), robot)
+
+
+def test_an_intact_robot_is_left_alone():
+    # Noisy samples of the robot as it was: no shift, so only the layer learns, and its few
+    # numbers average the noise instead of fitting it into the map.
+    rng = np.random.default_rng(5)
+    q, _ = motion_stream(Motion('trajectory'), ROBOT, 3000, rng)
+    T = ROBOT.fk(q)
+    T[:, :3, 3] += rng.normal(0.0, 2e-4, (len(q), 3))
+    decomp = _trained('trig')
+    start = _test_error_mm(decomp, ROBOT)
+    online = OnlineLearner(decomp, deformation_layer=True)
+    for qi, Ti in zip(q, T):
+        online.learn(qi, Ti, 'n2_only')
+    assert online.counters['shifts'] == 0
+    assert _test_error_mm(decomp, ROBOT) < start + 0.02
