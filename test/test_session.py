@@ -215,6 +215,25 @@ def test_a_lag_the_pairing_left_is_estimated_by_the_learner(model_file, mode):
     assert session.learned == session.pairing.pairs - values[contract.KEY_STALE_POSES] > 550
 
 
+@pytest.mark.parametrize('layer', [True, False])
+def test_the_deformation_layer_parameter_reaches_the_learner(model_file, layer):
+    """n2_only after a 1 cm tool: learned either way, by the layer or by the weights."""
+    session = trained(model_file, mode='n2_only', deformation_layer=layer)
+    assert (session.online.layer is not None) == layer
+    feeder = Feeder(session, TOOL)
+    q = ROBOT.random_configurations(60, np.random.default_rng(12))
+    T = ROBOT.fk(q) @ TOOL
+
+    def error_mm():
+        return 1e3 * np.abs(session.decomp.predict(q)[:, :3, 3] - T[:, :3, 3]).max()
+
+    before = error_mm()
+    for qi in q:
+        feeder.pair(qi)
+    assert session.learned == len(q)
+    assert error_mm() < 0.5 * before
+
+
 def test_no_tracker_lag_holds_nothing_back(model_file):
     """max_tracker_lag 0: the user says the tracker's stamps are its capture times."""
     session = trained(model_file, estimate_time_offset=True, max_tracker_lag=0.0)

@@ -60,6 +60,7 @@ class SessionConfig:
     learn_buffer: int = 50                   # pairs waiting to be learned, at most
     max_learn_rate_hz: float = 120.0         # pairs learned per s at most (0: all)
     refits: str = 'sliced'                   # where concurrent refits run (core.online)
+    deformation_layer: bool = True           # core.deformation_layer for one learning chain
     learning: str = 'in_node'                # or process (calibration.session.LEARNING)
     settle_tolerance: float = 1e-4
     settle_time: float = 0.3

@@ -150,8 +150,10 @@ class CalibrationSession:
         if not self._learns_online():
             return None
         if learning == 'process':
-            return LearningProcess(self.decomp, backlog=self.config.learn_buffer)
-        return OnlineLearner(self.decomp, refits=self.config.refits)
+            return LearningProcess(self.decomp, backlog=self.config.learn_buffer,
+                                   deformation_layer=self.config.deformation_layer)
+        return OnlineLearner(self.decomp, refits=self.config.refits,
+                             deformation_layer=self.config.deformation_layer)
 
     def _sync(self) -> None:
         """Take what the learning process learned since: its newest weights, its counts."""
