@@ -67,9 +67,10 @@ class DeformationLayer:
         self.d = decomp.d
         self.slices = list(decomp.slices)
         self.n_joints = decomp.n_joints
+        self.first_offset = TWIST * (self.d + 1)      # the joints' offsets follow the twists
         # The last parameter, `lag`, is the samples' lag (s) where their pose velocity is
         # known: a nuisance the twists must not take for a deformation (never baked).
-        self.lag = TWIST * (self.d + 1) + self.n_joints
+        self.lag = self.first_offset + self.n_joints
         self.size = self.lag + 1
         self.max_lag = float(max_lag)
         # rad for rotations and offsets, m for translations: prior_std for all.
@@ -92,7 +93,7 @@ class DeformationLayer:
                 index.extend(range(TWIST * place, TWIST * (place + 1)))
         for j in sorted(chains):
             s = self.slices[j]
-            index.extend(TWIST * (self.d + 1) + i for i in range(s.start, s.stop))
+            index.extend(self.first_offset + i for i in range(s.start, s.stop))
         return np.array(index, dtype=int)
 
     def jacobian(self, decomp: Decomposition, q: np.ndarray, outputs: List[np.ndarray],
@@ -100,8 +101,8 @@ class DeformationLayer:
         """Return J (12, len(index)): the composed pose's change per unit of each parameter."""
         eye = np.eye(4)
         columns = []
-        joints = index[index >= TWIST * (self.d + 1)] - TWIST * (self.d + 1)
-        for place in sorted({int(i) // TWIST for i in index if i < TWIST * (self.d + 1)}):
+        joints = index[index >= self.first_offset] - self.first_offset
+        for place in sorted({int(i) // TWIST for i in index if i < self.first_offset}):
             pre = compose(outputs[:place]) if place else eye
             post = compose(outputs[place:]) if place < self.d else eye
             columns.extend(flatten_poses(pre @ G @ post) for G in _G)
@@ -115,8 +116,8 @@ class DeformationLayer:
         out = []
         offsets = np.zeros(self.n_joints)
         for value, i in zip(dx, index):
-            if i >= TWIST * (self.d + 1):
-                offsets[i - TWIST * (self.d + 1)] = value
+            if i >= self.first_offset:
+                offsets[i - self.first_offset] = value
         for place in range(self.d + 1):
             j = self._place_chain(place, chains)
             if j is None:

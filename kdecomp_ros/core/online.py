@@ -475,13 +475,9 @@ class OnlineLearner:
         a run is learned from its `shift_run`-th sample on, as long as it lasts.
         """
         self._since_shift += 1
-        if len(self._residuals) >= _RESIDUAL_MIN:
-            limit = max(self.outlier_floor,
-                        self.outlier_factor * float(np.median(self._residuals)))
-        else:
-            # No recent distribution yet: right after a reset only the floor can tell a
-            # deformation from the model's own error; right after a shift, learn.
-            limit = self.outlier_floor if self._fresh else np.inf
+        # No recent distribution yet: right after a reset only the floor can tell a
+        # deformation from the model's own error; right after a shift, learn.
+        limit = self._outlier_limit(self.outlier_floor if self._fresh else np.inf)
         if residual <= limit:
             self._suspicious = 0
         else:
@@ -496,6 +492,12 @@ class OnlineLearner:
         self._residuals.append(residual)
         return True
 
+    def _outlier_limit(self, default: float) -> float:
+        """Return the residual above which a sample is suspicious; `default` without history."""
+        if len(self._residuals) < _RESIDUAL_MIN:
+            return default
+        return max(self.outlier_floor, self.outlier_factor * float(np.median(self._residuals)))
+
     def _shift(self, layered: bool) -> None:
         """Start over after a persistent shift: the history no longer describes the robot."""
         self.counters['shifts'] += 1
@@ -505,12 +507,15 @@ class OnlineLearner:
         self._since_shift = 0
         self._generation += 1
         self._suspicious = 0
+        # The pre-shift model is a poor anchor: concurrent refits pull weakly towards it,
+        # and the trust grows again as the adapted model becomes the anchor.  So also after
+        # a shift the layer takes: concurrent steps after it (a switch of mode) would
+        # otherwise hold on to what the layer fitted near where the arm was.
+        self._trust = self.shift_ridge
         self._anchor = None
         # What the residuals were before: the layer has explained the shift when they are
         # back under the outlier limit they set.
-        self._shift_limit = (max(self.outlier_floor,
-                                 self.outlier_factor * float(np.median(self._residuals)))
-                             if len(self._residuals) >= _RESIDUAL_MIN else self.outlier_floor)
+        self._shift_limit = self._outlier_limit(self.outlier_floor)
         self._residuals = deque(maxlen=_RESIDUAL_WINDOW)
         self.replay_memory = self._new_memory()
         if not layered:
@@ -519,18 +524,11 @@ class OnlineLearner:
             self.layer_covariance = np.diag(self.layer.prior)
             self._weights_open_in = 2 * self.shift_run
             self._weights_learn = False
-            # Concurrent steps after it (a switch of mode) must not trust the model of
-            # before the shift: the pull of their refits towards it is weak as after any.
-            self._trust = self.shift_ridge
 
     def _open_weights(self) -> None:
-        """Let the weights adapt at full speed: P0 for a Kalman chain, a weak refit pull."""
+        """Let the weights adapt at full speed (P0 for a Kalman chain), after a shift."""
         self._weights_open_in = None
         self._weights_learn = True
-        # The pre-shift model is a poor anchor: concurrent refits pull weakly towards it,
-        # and the trust grows again as the adapted model becomes the anchor.
-        self._trust = self.shift_ridge
-        self._anchor = None
         self.covariance = self._prior_matrix()
 
     def _check_explained(self) -> None:
@@ -743,8 +741,9 @@ class OnlineLearner:
         if pose_velocity is not None:
             T = T.copy()
             T[:3] -= (pose_velocity * self.layer_lag).reshape(3, 4)
-        learned = self._kalman(q, T, [o[0] for o in self.decomp.chain_outputs(q[None])], j,
-                               rate, noise, pose_velocity if biased else None)
+        # Chain j's target is made of the other chains' outputs, which the bake left alone.
+        learned = self._kalman(q, T, outputs, j, rate, noise,
+                               pose_velocity if biased else None)
         if not learned:
             undo()
         return learned
