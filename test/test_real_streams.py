@@ -54,9 +54,13 @@ def mean_mm(status) -> float:
 
 
 def test_error(client, since: float) -> float:
-    """Return the mean error of the first fresh, complete test-set status after `since`."""
+    """Return the mean error of the second fresh, complete test-set status after `since`."""
+    # The round in flight at `since` (a model swap, a stray started) may still carry the old
+    # model's answer: the next round is asked after it.
+    client.wait_for_status(contract.TEST_SET_STATUS, lambda s: s.level != s.STALE,
+                           timeout=30, since=since)
     status = client.wait_for_status(contract.TEST_SET_STATUS, lambda s: s.level != s.STALE,
-                                    timeout=30, since=since)
+                                    timeout=30)
     return mean_mm(status)
 
 
