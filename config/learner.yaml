@@ -16,9 +16,9 @@ learner:
     # Online rate per chain; empty: the core defaults (1/d each when concurrent, 1 for the learning
     # chain otherwise) (settable at run time).
     learning_rate: []
-    # n2_only / n1_only: learn the rigid transforms at the learning chain's ends, its joints'
-    # offsets and the pairs' lag first, the chain's weights only after a shift those leave
-    # unexplained (core/deformation_layer.py); false: the weights alone.
+    # Learn the rigid transforms at the learning chains' ends, their joints' offsets and the
+    # pairs' lag first, the chains' weights only after a shift those leave unexplained
+    # (core/deformation_layer.py), in every mode; false: the weights alone.
     deformation_layer: true
     # Reference configuration of Algorithms 1-2, rad, one per joint; empty: the middle of every
     # joint range.

@@ -14,7 +14,7 @@ __all__ = [
     'CONDITION_TRACKER_SILENT',
     'DIAGNOSTICS', 'END_EFFECTOR_POSE', 'ERROR_KEYS', 'EVALUATOR_NODE', 'FK_ANSWER',
     'FK_QUERY', 'IK_GOAL', 'IK_SOLUTION', 'JOINT_COMMAND', 'JOINT_STATES', 'JOINT_TRAJECTORY',
-    'KEY_CHAINS', 'KEY_CLOCK_JUMPS', 'KEY_HELD_FOR_LAG', 'KEY_HELD_FOR_TIME_OFFSET',
+    'KEY_CHAINS', 'KEY_CLOCK_JUMPS', 'KEY_DRIFTS', 'KEY_HELD_FOR_LAG', 'KEY_HELD_FOR_TIME_OFFSET',
     'KEY_LEARNER_TYPE', 'KEY_MODE',
     'KEY_PAIRS', 'KEY_PAIRS_THINNED', 'KEY_PHASE',
     'KEY_POSES_DROPPED', 'KEY_POSES_SKIPPED', 'KEY_PREDICTIONS', 'KEY_PREDICTIONS_SKIPPED',
@@ -91,6 +91,7 @@ KEY_UPDATES_REFUSED = 'updates_refused'   # pairs the online guards did not lear
 KEY_SHIFTS = 'shifts'                        # persistent shifts the online guards accepted
 KEY_SHIFTS_REVERTED = 'shifts_reverted'      # of those, undone: the stream contradicted them
 KEY_UNEXPLAINED_SHIFTS = 'unexplained_shifts'  # of those, beyond the deformation layer
+KEY_DRIFTS = 'drifts'                        # deformations under the shift limit, by the layer
 KEY_REFITS = 'refits'                        # concurrent refits of the replay memory started
 KEY_REFITS_SKIPPED = 'refits_skipped'        # not started: a worker's refit still running
 KEY_RESIDUAL_LAG_MS = 'residual_lag_ms'      # joint states behind the poses, left after pairing

@@ -141,7 +141,9 @@ def test_a_sliced_refit_longer_than_the_refit_period_is_finished_not_skipped():
     # while the last is still in flight.
     q, _ = motion_stream(Motion('trajectory'), ROBOT, 300, np.random.default_rng(9))
     T = SHIFTED.fk(q)
-    online = OnlineLearner(_trained(), refits='sliced', refit_every=5)
+    # The weights alone: the deformation layer would take the shift without a refit.
+    online = OnlineLearner(_trained(), refits='sliced', refit_every=5,
+                           deformation_layer=False)
     for k in range(len(q)):
         online.learn(q[k], T[k], 'concurrent')
     counters = online.counters

@@ -107,9 +107,10 @@ def test_a_shift_the_layer_cannot_explain_opens_the_weights():
     assert _test_error_mm(decomp, robot) < 0.5 * _test_error_mm(_trained('trig'), robot)
 
 
-def test_an_intact_robot_is_left_alone():
-    # Noisy samples of the robot as it was: no shift, so only the layer learns, and its few
-    # numbers average the noise instead of fitting it into the map.
+@pytest.mark.parametrize('mode', ['n2_only', 'concurrent'])
+def test_an_intact_robot_is_left_alone(mode):
+    # Noisy samples of the robot as it was: no shift and no drift, so only the trusted
+    # layer learns, and its few numbers average the noise instead of fitting it into the map.
     rng = np.random.default_rng(5)
     q, _ = motion_stream(Motion('trajectory'), ROBOT, 3000, rng)
     T = ROBOT.fk(q)
@@ -117,7 +118,46 @@ def test_an_intact_robot_is_left_alone():
     decomp = _trained('trig')
     start = _test_error_mm(decomp, ROBOT)
     online = OnlineLearner(decomp, deformation_layer=True)
+    before = [c.weights.copy() for c in decomp.chains]
     for qi, Ti in zip(q, T):
-        online.learn(qi, Ti, 'n2_only')
-    assert online.counters['shifts'] == 0
+        online.learn(qi, Ti, mode)
+    assert online.counters['shifts'] == 0 and online.counters['drifts'] == 0
+    assert online.counters['refits'] == 0          # the concurrent weights stay closed too
     assert _test_error_mm(decomp, ROBOT) < start + 0.02
+    assert not np.array_equal(before[1], decomp.chains[1].weights)     # the layer learned
+
+
+def test_concurrent_learns_an_encoder_shift_with_the_layer_alone():
+    # Every joint's encoder is a layer offset of a learning chain: the shift is explained,
+    # the weights stay closed (no refit), and 1000 samples of a trajectory make the model
+    # about as good as it was offline, where the weights alone are still mm off.
+    robot = ROBOT.with_encoder_offset(np.radians([3.0, -2.0, 4.0, 5.0, -3.0]))
+    q, _ = motion_stream(Motion('trajectory'), ROBOT, 1000, np.random.default_rng(6))
+    errors, counters = {}, {}
+    for layer in (True, False):
+        decomp = _trained('trig')
+        online = OnlineLearner(decomp, deformation_layer=layer)
+        for qi, Ti in zip(q, robot.fk(q)):
+            online.learn(qi, Ti, 'concurrent')
+        errors[layer], counters[layer] = _test_error_mm(decomp, robot), online.counters
+    print(errors)
+    assert counters[True]['shifts'] == 1 and counters[True]['unexplained_shifts'] == 0
+    assert counters[True]['refits'] == 0 and counters[False]['refits'] > 0
+    assert errors[True] < 0.05
+    assert errors[True] < errors[False] / 10.0
+
+
+def test_a_drift_under_the_shift_limit_opens_the_trusted_layer():
+    # A 5 mm tool is no shift (the outlier limit is 20 mm on a fresh model); concurrent
+    # learning's trusted layer sees innovations above the noise, so it is opened to their
+    # level and learns the tool in a few hundred samples.
+    robot = ROBOT.with_tool([0.005, 0.0, 0.0])
+    q, _ = motion_stream(Motion('trajectory'), ROBOT, 1000, np.random.default_rng(7))
+    decomp = _trained('trig')
+    start = _test_error_mm(decomp, robot)
+    online = OnlineLearner(decomp, deformation_layer=True)
+    for qi, Ti in zip(q, robot.fk(q)):
+        online.learn(qi, Ti, 'concurrent')
+    assert online.counters['shifts'] == 0 and online.counters['drifts'] == 1
+    assert start > 4.0
+    assert _test_error_mm(decomp, robot) < 0.2

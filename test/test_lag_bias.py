@@ -144,7 +144,8 @@ def test_the_lag_beside_the_weights_is_reported_only_while_it_is_in_use():
     setting = online_setting(load_robot('ur5'), 'tool:0.1', 1900, grid='3', learner='trig',
                              test_size=10, motion=Motion('trajectory', stamp_error_ms=4.0),
                              **NOISE)
-    online = OnlineLearner(setting.model)
+    # The weights alone: with the deformation layer both modes estimate the lag beside it.
+    online = OnlineLearner(setting.model, deformation_layer=False)
     samples = list(zip(setting.stream, setting.poses, setting.stamps))
     for q, T, stamp in samples[:1500]:
         online.learn(q, T, 'n2_only', stamp=stamp)

@@ -97,15 +97,20 @@ def test_trig_concurrent_never_diverges_with_stamp_error(paper5):
 
 @pytest.mark.parametrize('stamp_ms', [4.0, -4.0])
 def test_a_residual_lag_is_estimated_and_undone(paper5, stamp_ms):
-    # 4 ms at 1 rad/s is mm of pose error no map averages out (core.residual_lag).
+    # 4 ms at 1 rad/s is mm of pose error no map averages out: estimated from the
+    # residuals' level for the weights (core.residual_lag), beside its numbers by the
+    # deformation layer, whose estimate converges more slowly along the trajectory.
     def run(**online):
         return adapt_experiment(paper5, 'none', 'concurrent', 3000, grid='3', learner='trig',
                                 eval_every=3000, online=online,
                                 motion=Motion('trajectory', stamp_error_ms=stamp_ms), **NOISE)
-    undone, kept = run(), run(lag_window=0)
-    assert undone['residual_lag_ms'] == pytest.approx(stamp_ms, abs=0.3)
+    weights, kept = run(deformation_layer=False), run(lag_window=0, deformation_layer=False)
+    assert weights['residual_lag_ms'] == pytest.approx(stamp_ms, abs=0.3)
     assert kept['residual_lag_ms'] is None
-    assert undone['mean_mm'] < 0.5 * kept['mean_mm']
+    assert weights['mean_mm'] < 0.5 * kept['mean_mm']
+    layered, kept = run(), run(lag_window=0)
+    assert layered['residual_lag_ms'] == pytest.approx(stamp_ms, abs=0.5)
+    assert layered['mean_mm'] < 0.5 * kept['mean_mm']
 
 
 @pytest.fixture(scope='module')
@@ -133,7 +138,9 @@ def test_psom_carries_an_encoder_correction_smoothly_where_the_trajectory_was_no
     # A PSOM chain's basis is local: pulled only towards the old model, the regions a
     # trajectory misses keep the old error (13.2 mm here); pulled by its curvature too,
     # the correction learned where the arm went reaches them (1.7 mm; docs/LEARNERS.md).
-    curved, flat = (_psom_curve(paper5, 'encoder:5', 'concurrent', 5000, **online)
+    # (The weights alone: the deformation layer would take the encoders.)
+    curved, flat = (_psom_curve(paper5, 'encoder:5', 'concurrent', 5000,
+                                deformation_layer=False, **online)
                     for online in ({}, {'refit_smoothness': 0.0}))
     assert curved[0][1] > 50.0
     assert curved[-1][1] < 3.0
@@ -256,7 +263,9 @@ def test_persistent_shift_is_accepted_after_a_short_run(paper5):
 def test_regions_not_yet_adapted_after_a_shift_are_learned_not_new_shifts(paper5):
     """On a trajectory after an encoder shift, entering an unvisited region is adaptation."""
     decomp = _trained(paper5)
-    online = OnlineLearner(decomp)                      # anchor period: 3000 samples
+    # The weights alone (anchor period: 3000 samples): the deformation layer would take
+    # the encoders everywhere at once.
+    online = OnlineLearner(decomp, deformation_layer=False)
     q, _ = motion_stream(Motion('trajectory'), paper5, 3600, np.random.default_rng(7))
     shifted = paper5.with_encoder_offset(np.radians(5.0))
     for qi, Ti in zip(q[:3000], shifted.fk(q[:3000])):
@@ -363,7 +372,8 @@ def test_concurrent_refits_the_memory_jointly_every_few_samples(paper5):
 
     def error_after(refit_every):
         decomp = _trained(paper5, 'trig')
-        online = OnlineLearner(decomp, replay=0, refit_every=refit_every)
+        online = OnlineLearner(decomp, replay=0, refit_every=refit_every,
+                               deformation_layer=False)
         for qi, Ti in zip(q, T):
             online.learn(qi, Ti, 'concurrent')
         return np.linalg.norm(decomp.predict(q)[:, :3, 3] - T[:, :3, 3], axis=1).mean()

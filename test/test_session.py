@@ -193,9 +193,8 @@ def test_until_the_offset_is_estimated_moving_pairs_wait_and_are_counted(model_f
 @pytest.mark.parametrize('mode', ['concurrent', 'n2_only'])
 def test_a_lag_the_pairing_left_is_estimated_by_the_learner(model_file, mode):
     """A tracker stamping on arrival, 4 ms late, with the offset 0 and not estimated."""
-    # concurrent: from the residuals' level (core.residual_lag); n2_only: beside the
-    # deformation layer's numbers (core.deformation_layer), from the joints' velocity the
-    # pairing gives.
+    # Beside the deformation layer's numbers (core.deformation_layer), from the joints'
+    # velocity the pairing gives, not from the residuals' level (core.residual_lag).
     session = trained(model_file, mode=mode)
     feeder = Feeder(session, np.eye(4))             # the intact robot
     _, q = motion_stream(Motion('trajectory', sample_hz=500.0), ROBOT, 3000,
@@ -210,7 +209,7 @@ def test_a_lag_the_pairing_left_is_estimated_by_the_learner(model_file, mode):
     assert values[contract.KEY_RESIDUAL_LAG_MS] == pytest.approx(-4.0, abs=0.2)
     assert values[contract.KEY_HELD_FOR_LAG] == 0      # live, the timing gate's job
     online = session.online
-    assert (online.layer_lag != 0.0 and online.lag.lag == 0.0) == (mode == 'n2_only')
+    assert online.layer_lag != 0.0 and online.lag.lag == 0.0
     # Every pair learned, but the few the stale-tracker guard held (the arm at rest).
     assert session.learned == session.pairing.pairs - values[contract.KEY_STALE_POSES] > 550
 
@@ -255,7 +254,9 @@ def test_a_pose_is_learned_at_the_joints_interpolated_at_its_capture(model_file)
     feeder.joint_state(q2, stamp=112 * MS)
     assert session.learned == 1
     q = q1 + (q2 - q1) * 0.5
-    OnlineLearner(reference).learn(q, ROBOT.fk(q[None])[0] @ TOOL, 'concurrent')
+    # With the joints' velocity the pairing interpolated with, as the session gives it.
+    OnlineLearner(reference).learn(q, ROBOT.fk(q[None])[0] @ TOOL, 'concurrent',
+                                   velocity=(q2 - q1) / 0.012)
     np.testing.assert_allclose(session.fk(q[None]), reference.predict(q[None]), atol=1e-12)
 
 

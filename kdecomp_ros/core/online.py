@@ -29,25 +29,28 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
   More spread helps there (revolute_prior 100: 2.5 mm) but spreads a chain's misfit as
   far when it cannot express the deformation (paper5, n1_only after the tool: 1090 mm
   against 423 without it), so the span may hold what the trig learner's prior may.
-* Deformation layer (one learning chain): a small Kalman filter of the rigid transforms at
-  the learning chain's ends, its joints' offsets and the samples' lag
-  (core.deformation_layer) takes each sample first, every increment baked into the
-  weights at once.  A tool, an encoder offset or a moved base is a handful of numbers
-  that, learned along one segment, is right everywhere.  The weights learn only after a
-  shift that the layer leaves unexplained (the residuals still above the outlier limit
-  2 x `shift_run` samples after it, `unexplained_shifts`): learning them on a trajectory
-  fits its noise into the map (ur5 trig, intact, n2_only, +4 ms, 10,000 trajectory
-  samples: 0.0054 mm with the layer alone).  Tool +0.1 m, n2_only, trig, 10,000
-  trajectory samples: paper5 0.0087 -> 0.0060 mm, ur5 0.049 -> 0.0045, puma560 0.038 ->
-  0.0075, paper8 0.226 -> 0.0133; joint states 4 ms late, ur5 0.084 -> 0.0047
-  (docs/LEARNERS.md, phase 9).  A shift drops the trust in the model for concurrent
-  steps after it, as when the weights open: a deformation the layer held near where the
-  arm was, but cannot hold (an encoder shift in N1 under n2_only for 100 samples, then
+* Deformation layer: a small Kalman filter of the rigid transforms at the learning
+  chains' ends, their joints' offsets and the samples' lag (core.deformation_layer) takes
+  each sample first, every increment baked into the weights at once.  A tool, an encoder
+  offset or a moved base is a handful of numbers that, learned along one segment, is
+  right everywhere.  The weights learn only after a shift that the layer leaves
+  unexplained (the residuals still above the outlier limit 2 x `shift_run` samples after
+  it, `unexplained_shifts`): learning them on a trajectory fits its noise into the map
+  (ur5 trig, intact, n2_only, +4 ms, 10,000 trajectory samples: 0.0054 mm with the layer
+  alone).  Tool +0.1 m, n2_only, trig, 10,000 trajectory samples: paper5 0.0087 -> 0.0060
+  mm, ur5 0.049 -> 0.0045, puma560 0.038 -> 0.0075, paper8 0.226 -> 0.0133; joint states
+  4 ms late, ur5 0.084 -> 0.0047 (docs/LEARNERS.md, phase 9).  Concurrent learning too
+  (phase 10): encoders +5 deg, paper5, trig 0.69 -> 0.015 mm.  There a fresh model's
+  layer, with every place and joint, is trusted ten times tighter than the weights, so
+  that it does not fit the offline fit's interpolation error along the first segments
+  (paper5 PSOM, intact: 1.37x the offline error after 1,000 samples trusted to
+  noise_std); a drift, residuals persistently above the noise the filter assumes but
+  under the shift limit, opens it to their level (`drifts`).  A shift drops the trust in the model for concurrent steps
+  after it, as when the weights open: a deformation the layer held near where the arm
+  was, but cannot hold (an encoder shift in N1 under n2_only for 100 samples, then
   concurrent learning), otherwise stalled at 38 mm (2.9 mm so, 3.3 without the layer).
-  Several chains at once keep the weights alone: with the layer, paper5 PSOM on the
-  intact robot rose to 1.37x its offline error (0.134 -> 0.184 mm after 1,000 samples),
-  while encoders +5 deg fell from 0.69 to 0.015 mm (trig).
-* Several chains at once (concurrent): the problem is bilinear, a chain's covariance built
+* Several chains' weights at once (concurrent, once a shift opened them, or without the
+  layer): the problem is bilinear, a chain's covariance built
   while the other chains had other values goes stale, and Kalman steps (joint or per chain)
   diverged on trajectories in every variant tried.  Algorithm 3's normalised LMS (rates
   1/d) is stable on i.i.d. samples, so it is kept and fed i.i.d.-like samples: each sample
@@ -171,12 +174,21 @@ _WEIGHT_WINDOW = 500
 # cannot tell: after a run of wrong pairs, the adapted PSOM fits the trajectory's next
 # samples as well as the old model while it is off by metres elsewhere.
 _REVERT_FACTOR = 2.0
+
+# In concurrent learning a fresh model's deformation layer is trusted to noise_std / this
+# (OnlineLearner._trust_fresh_layer).
+_LAYER_TRUST = 10.0
+
+# A trusted layer is opened when the median normalised innovation e^T S^-1 e of its last
+# 2 x shift_run samples is above this: the mean of the 12 pose numbers' squared errors in
+# units of the noise the filter assumes, which residuals consistent with it stay under.
+_DRIFT_NIS = 12.0
 # s over which the pose velocity of a sample with the joints' velocity is differenced.
 _VELOCITY_STEP = 1e-3
 # What a shift replaces besides the weights, kept for the probation and restored with them.
 _SHIFT_STATE = ('covariance', 'layer_covariance', '_residuals', 'replay_memory', '_trust',
                 '_anchor', '_since_anchor', '_since_shift', '_since_refit', '_weight_level',
-                '_weights_open_in', '_weights_learn')
+                '_weights_open_in', '_weights_learn', '_layer_fresh', '_drift')
 
 
 def curvature_pull(chain, ridge: np.ndarray, smoothness: float) -> Optional[np.ndarray]:
@@ -253,7 +265,8 @@ class OnlineLearner:
     core.lag_bias, instead of from the residuals' level; needs lag_window) and
     `revolute_prior` (weight of a revolute chain's corrections in a PSOM chain's Kalman
     prior, relative to its plain prior, 0: none; revolute_span) and `deformation_layer`
-    (one learning chain also learns rigid transforms at its ends and its joints' offsets,
+    (the rigid transforms at the learning chains' ends and their joints' offsets are
+    learned first, the weights only after a shift those leave unexplained,
     core.deformation_layer; off: the weights alone, as in the paper).
     """
 
@@ -372,6 +385,11 @@ class OnlineLearner:
         # Trusted like the weights; a shift opens it.
         self.layer_covariance = (np.diag(self.layer.prior) * (self.noise_std / self.prior_std)
                                  ** 2 if self.layer else None)
+        # Until a shift or the first concurrent sample (_trust_fresh_layer).
+        self._layer_fresh = self.layer is not None
+        # The layer's normalised innovations and squared residuals while concurrent
+        # learning trusts it (None: not watched).
+        self._drift: Optional[deque] = None
         # Learned samples after a shift until the weights are opened too, unless the layer
         # has explained it by then (None: nothing pending).
         self._weights_open_in: Optional[int] = None
@@ -415,7 +433,8 @@ class OnlineLearner:
         self.counters = {'updates': 0, 'updates_refused': 0, 'refused_outlier': 0,
                          'refused_non_finite': 0, 'shifts': 0, 'shifts_reverted': 0,
                          'new_regions': 0, 'refits': 0, 'refits_skipped': 0,
-                         'held_for_lag': 0, 'residual_lag_ms': 0.0, 'unexplained_shifts': 0}
+                         'held_for_lag': 0, 'residual_lag_ms': 0.0, 'unexplained_shifts': 0,
+                         'drifts': 0}
 
     def _revolute_priors(self, prior: List[np.ndarray]) -> Dict[int, np.ndarray]:
         """
@@ -522,6 +541,8 @@ class OnlineLearner:
             self._open_weights()
         else:
             self.layer_covariance = np.diag(self.layer.prior)
+            self._layer_fresh = False
+            self._drift = None
             self._weights_open_in = 2 * self.shift_run
             self._weights_learn = False
 
@@ -664,7 +685,7 @@ class OnlineLearner:
         biased = kalman and self.lag_bias is not None
         # The layer estimates the lag beside its numbers, as the lag beside a chain's
         # weights does: the residuals' level is not asked.
-        layered = kalman and self.layer is not None
+        layered = self.layer is not None
         beside = biased or layered
         predicted = flatten_poses(compose(outputs))
         # How far the model moved since the last sample: a timing error of tau sample
@@ -706,8 +727,8 @@ class OnlineLearner:
             self.moving_noise.update(step, residual ** 2)
         self._layered = layered
         if layered:
-            learned = self._learn_layered(q, T, outputs, chains[0], rates, noise, pose_velocity,
-                                          biased)
+            learned = self._learn_layered(q, T, outputs, mode, kalman, rates, noise,
+                                          pose_velocity, biased)
         elif kalman:
             learned = self._kalman(q, T, outputs, chains[0], 1.0 if rates is None
                                    else rates[chains[0]], noise,
@@ -719,11 +740,14 @@ class OnlineLearner:
         self.counters['updates'] += 1
         return True
 
-    def _learn_layered(self, q: np.ndarray, T: np.ndarray, outputs: List[np.ndarray], j: int,
-                       rates: Optional[Sequence[float]], noise: float,
+    def _learn_layered(self, q: np.ndarray, T: np.ndarray, outputs: List[np.ndarray],
+                       mode: str, kalman: bool, rates: Optional[Sequence[float]], noise: float,
                        pose_velocity: Optional[np.ndarray], biased: bool) -> bool:
         """
-        Learn with the deformation layer, then with chain j's weights while they are open.
+        Learn with the deformation layer, then with the weights while they are open.
+
+        One learning chain's weights take a Kalman step (`kalman`), several chains' the
+        replayed steps and refits.
 
         The weights learn only after a shift the layer left unexplained: learning them on
         a trajectory fits its noise into the map (ur5 trig, intact, n2_only, 10,000
@@ -732,8 +756,12 @@ class OnlineLearner:
         the layer's lag puts at the joint state's time, so that the weights' lag
         (core.lag_bias) is what the layer's leaves.
         """
-        rate = 1.0 if rates is None else rates[j]
-        undo = self._learn_deformation(q, T, outputs, [j], rate, noise, pose_velocity)
+        chains = learning_chains(mode, self.decomp.d)
+        if self._layer_fresh and not kalman:
+            self._trust_fresh_layer()
+        # The layer takes all of the error; the rates share it out between the chains.
+        rate = 1.0 if rates is None else float(sum(rates[j] for j in chains))
+        undo = self._learn_deformation(q, T, outputs, chains, rate, noise, pose_velocity)
         if undo is None:
             return False
         if not self._weights_learn:
@@ -741,9 +769,13 @@ class OnlineLearner:
         if pose_velocity is not None:
             T = T.copy()
             T[:3] -= (pose_velocity * self.layer_lag).reshape(3, 4)
-        # Chain j's target is made of the other chains' outputs, which the bake left alone.
-        learned = self._kalman(q, T, outputs, j, rate, noise,
-                               pose_velocity if biased else None)
+        if kalman:
+            # Chain j's target is made of the other chains' outputs, which the bake left
+            # alone.
+            learned = self._kalman(q, T, outputs, chains[0], rate, noise,
+                                   pose_velocity if biased else None)
+        else:
+            learned = self._replayed(q, T, mode, rates, self.noise_std ** 2 / noise)
         if not learned:
             undo()
         return learned
@@ -770,6 +802,8 @@ class OnlineLearner:
             J = np.column_stack([J, pose_velocity])
             error = error - pose_velocity * self.layer_lag
         block = np.ix_(index, index)
+        if self._drift is not None:
+            self._check_drift(J, error, self.layer_covariance[block], noise)
         P = self.layer_covariance[block]
         PJ = P @ J.T
         gain = np.linalg.solve(J @ PJ + noise * np.eye(12), PJ.T).T
@@ -802,6 +836,44 @@ class OnlineLearner:
         for bake in self.layer.bakes(dx, index, chains):
             self._bake(bake)
         return undo
+
+    def _trust_fresh_layer(self) -> None:
+        """
+        Trust a fresh model's layer to noise_std / _LAYER_TRUST, and watch it for drifts.
+
+        Concurrent learning's layer has every place and every joint (paper5: 23 numbers, 14
+        in n2_only), and trusted like the weights it fitted the offline fit's interpolation
+        error along a trajectory's first segments (paper5 PSOM, intact, 1,000 samples: 1.37x
+        the offline error; 1.15x so).  The lag is a nuisance, not the model's: its full
+        prior.
+        """
+        lag = self.layer.lag
+        self.layer_covariance = self.layer_covariance / _LAYER_TRUST ** 2
+        self.layer_covariance[lag, lag] = self.layer.prior[lag]
+        self._layer_fresh = False
+        self._drift = deque(maxlen=2 * self.shift_run)
+
+    def _check_drift(self, J: np.ndarray, error: np.ndarray, P: np.ndarray,
+                     noise: float) -> None:
+        """
+        Open the trusted layer when its residuals are persistently above the noise.
+
+        A deformation under the shift limit (a few mm) is a drift, which the trusted layer
+        would learn over thousands of samples.  It is opened to the residuals' level, not
+        to the full prior as after a shift: a prior far wider than the deformation lets
+        the few segments seen fit the noise into the map (docs/LEARNERS.md, phase 10).
+        """
+        S = J @ P @ J.T + noise * np.eye(12)
+        self._drift.append((float(error @ np.linalg.solve(S, error)), float(error @ error)))
+        if (len(self._drift) < self._drift.maxlen
+                or np.median([nis for nis, _ in self._drift]) <= _DRIFT_NIS):
+            return
+        level = float(np.median([squared for _, squared in self._drift]))
+        lag = self.layer.lag
+        self.layer_covariance = np.diag(self.layer.prior) * min(1.0, level / self.prior_std ** 2)
+        self.layer_covariance[lag, lag] = self.layer.prior[lag]
+        self._drift = None
+        self.counters['drifts'] += 1
 
     def _bake(self, bake: Bake) -> None:
         """Apply a layer increment to its chain's weights, the anchor and the lag's filter."""
