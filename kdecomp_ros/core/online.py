@@ -45,10 +45,11 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
   that it does not fit the offline fit's interpolation error along the first segments
   (paper5 PSOM, intact: 1.37x the offline error after 1,000 samples trusted to
   noise_std); a drift, residuals persistently above the noise the filter assumes but
-  under the shift limit, opens it to their level (`drifts`).  A shift drops the trust in the model for concurrent steps
-  after it, as when the weights open: a deformation the layer held near where the arm
-  was, but cannot hold (an encoder shift in N1 under n2_only for 100 samples, then
-  concurrent learning), otherwise stalled at 38 mm (2.9 mm so, 3.3 without the layer).
+  under the shift limit, opens it to their level (`drifts`).  A shift drops the trust in
+  the model for concurrent steps after it, as when the weights open: a deformation the
+  layer held near where the arm was, but cannot hold (an encoder shift in N1 under n2_only
+  for 100 samples, then concurrent learning), otherwise stalled at 38 mm (2.9 mm so, 3.3
+  without the layer).
 * Several chains' weights at once (concurrent, once a shift opened them, or without the
   layer): the problem is bilinear, a chain's covariance built
   while the other chains had other values goes stale, and Kalman steps (joint or per chain)
