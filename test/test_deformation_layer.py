@@ -161,3 +161,18 @@ def test_a_drift_under_the_shift_limit_opens_the_trusted_layer():
     assert online.counters['shifts'] == 0 and online.counters['drifts'] == 1
     assert start > 4.0
     assert _test_error_mm(decomp, robot) < 0.2
+
+
+def test_concurrent_learning_after_n2_only_reopens_what_the_layer_was_sure_of():
+    # An encoder shift in N1 under n2_only: along 100 samples the layer fits it with N2's
+    # numbers, sure of the wrong values.  Concurrent learning then opens the layer (other
+    # chains) and again in each region the arm enters still off (held to the layer's
+    # covariance: 14.5 mm after 4,000 samples for PSOM, trig 0.18 mm after 2,000 so).
+    robot = ROBOT.with_encoder_offset(np.radians(10.0))
+    q, _ = motion_stream(Motion('trajectory'), ROBOT, 2000, np.random.default_rng(1))
+    decomp = _trained('trig')
+    online = OnlineLearner(decomp, deformation_layer=True)
+    for k, (qi, Ti) in enumerate(zip(q, robot.fk(q))):
+        online.learn(qi, Ti, 'n2_only' if k < 100 else 'concurrent')
+    assert online.counters['shifts'] == 1 and online.counters['new_regions'] >= 1
+    assert _test_error_mm(decomp, robot) < 1.0

@@ -43,12 +43,12 @@ def test_bag_opens_with_both_readers(demo):
         assert counts.get(topic, 0) > 0, topic
 
 
-def _stage(data, start: float, end: float):
-    """Peak and last test-set mean (mm) of the evaluations in [start, end)."""
-    inside = (data.test_set.t >= start) & (data.test_set.t < end)
+def _stage(series, start: float, end: float):
+    """Peak and last mean (mm) of a series' evaluations in [start, end)."""
+    inside = (series.t >= start) & (series.t < end)
     # A STALE row (the learner did not answer the evaluator in time) has no mean: it is
     # not an evaluation.
-    mean = data.test_set.values['mean_mm'][inside]
+    mean = series.values['mean_mm'][inside]
     mean = mean[np.isfinite(mean)]
     assert len(mean) >= 1, (start, end)
     return float(mean.max()), float(mean[-1])
@@ -62,9 +62,14 @@ def test_offline_phase_then_each_deformation_raised_and_adaptation_lowered_the_e
     online_at = next(t for t, text in data.events if text == 'phase online')
     tool_at = next(t for t, text in data.events if text.startswith('tool [0.4'))
     encoder_at = next(t for t, text in data.events if text.startswith('encoders +10'))
-    _, online_end = _stage(data, online_at, tool_at - 0.5)
-    tool_peak, tool_end = _stage(data, tool_at, encoder_at - 0.5)
-    encoder_peak, encoder_end = _stage(data, encoder_at, data.duration)
+    _, online_end = _stage(data.test_set, online_at, tool_at - 0.5)
+    _, tool_end = _stage(data.test_set, tool_at, encoder_at - 0.5)
+    _, encoder_end = _stage(data.test_set, encoder_at, data.duration)
+    # The raise is seen in the pairs' predictions made before learning them (the online
+    # error's window): the deformation layer takes a deformation within a fraction of a
+    # second, before the test set's next once-a-second round may come.
+    tool_peak, _ = _stage(data.online, tool_at, encoder_at - 0.5)
+    encoder_peak, _ = _stage(data.online, encoder_at, data.duration)
     assert online_end < 1.0
     # Each deformation raised the error, and adaptation lowered it again by at least 5x.
     assert tool_peak > 2 * online_end and tool_end * 5 <= tool_peak

@@ -45,7 +45,11 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
   that it does not fit the offline fit's interpolation error along the first segments
   (paper5 PSOM, intact: 1.37x the offline error after 1,000 samples trusted to
   noise_std); a drift, residuals persistently above the noise the filter assumes but
-  under the shift limit, opens it to their level (`drifts`).  A shift drops the trust in
+  under the shift limit, opens it to their level (`drifts`).  So do a switch of mode (the
+  layer fitted with other chains' numbers held) and, in concurrent learning, each new
+  region after a shift: the layer is then too sure of what it fitted (paper5, encoders +10
+  deg, 100 n2_only samples then concurrent, 4,000 in all: PSOM 14.5 -> 3.1 mm, trig 0.034;
+  benchmarks/mode_switch.py).  A shift drops the trust in
   the model for concurrent steps after it, as when the weights open: a deformation the
   layer held near where the arm was, but cannot hold (an encoder shift in N1 under n2_only
   for 100 samples, then concurrent learning), otherwise stalled at 38 mm (2.9 mm so, 3.3
@@ -388,6 +392,7 @@ class OnlineLearner:
                                  ** 2 if self.layer else None)
         # Until a shift or the first concurrent sample (_trust_fresh_layer).
         self._layer_fresh = self.layer is not None
+        self._layer_chains: Optional[List[int]] = None     # learned with at the last sample
         # The layer's normalised innovations and squared residuals while concurrent
         # learning trusts it (None: not watched).
         self._drift: Optional[deque] = None
@@ -480,12 +485,13 @@ class OnlineLearner:
         self.counters[reason] += 1
         return False
 
-    def _screen(self, residual: float, layered: bool) -> bool:
+    def _screen(self, residual: float, layered: bool, several: bool) -> bool:
         """
         Return True when the sample may be learned; resets P on a persistent shift.
 
         `layered`: the sample is learned with the deformation layer, which a shift opens
-        first (the weights only when it does not explain the shift).
+        first (the weights only when it does not explain the shift); `several`: by more
+        than one chain's Kalman step (concurrent learning).
 
         For `_anchor_every` samples after a shift, a run of suspicious samples is not a new
         shift but adaptation still to do: on a trajectory the arm keeps entering regions
@@ -508,6 +514,10 @@ class OnlineLearner:
                 self._shift(layered)
             elif self._suspicious == self.shift_run:
                 self.counters['new_regions'] += 1
+                if layered and several:
+                    # The layer fitted the regions seen since the shift and is too sure of
+                    # them (as after a switch of mode: _learn_layered).
+                    self._open_layer(residual ** 2)
         self._fresh = False
         self._residuals.append(residual)
         return True
@@ -705,7 +715,7 @@ class OnlineLearner:
             return None
         if self._before_shift is not None and self._on_probation(q, T):
             return self.learn(q, T, mode, rates)      # with the restored model
-        if not self._screen(residual, layered):
+        if not self._screen(residual, layered, not kalman):
             return self._refuse('refused_outlier')
         self._check_explained()
         # Not from a shift's probation: its samples carry the deformation not yet learned
@@ -760,6 +770,14 @@ class OnlineLearner:
         chains = learning_chains(mode, self.decomp.d)
         if self._layer_fresh and not kalman:
             self._trust_fresh_layer()
+        elif self._layer_chains not in (None, chains):
+            # Other chains than the layer learned with (a switch of mode): what it fitted
+            # with their numbers held is not to be trusted.  paper5, encoders +10 deg, 100
+            # n2_only trajectory samples, then 3,900 concurrent: PSOM 14.5 mm held, 3.1
+            # opened here and in each new region after the shift, trig 0.034 (the weights
+            # alone: 5.1 and 12.1).
+            self._open_layer(self._recent_level())
+        self._layer_chains = chains
         # The layer takes all of the error; the rates share it out between the chains.
         rate = 1.0 if rates is None else float(sum(rates[j] for j in chains))
         undo = self._learn_deformation(q, T, outputs, chains, rate, noise, pose_velocity)
@@ -869,12 +887,19 @@ class OnlineLearner:
         if (len(self._drift) < self._drift.maxlen
                 or np.median([nis for nis, _ in self._drift]) <= _DRIFT_NIS):
             return
-        level = float(np.median([squared for _, squared in self._drift]))
+        self._open_layer(float(np.median([squared for _, squared in self._drift])))
+        self._drift = None
+        self.counters['drifts'] += 1
+
+    def _recent_level(self) -> float:
+        """Return the median squared residual of the last shift_run learned samples."""
+        return float(np.median(np.square(list(self._residuals)[-self.shift_run:])))
+
+    def _open_layer(self, level: float) -> None:
+        """Open the layer to a deformation of squared residual `level`, the lag to its prior."""
         lag = self.layer.lag
         self.layer_covariance = np.diag(self.layer.prior) * min(1.0, level / self.prior_std ** 2)
         self.layer_covariance[lag, lag] = self.layer.prior[lag]
-        self._drift = None
-        self.counters['drifts'] += 1
 
     def _bake(self, bake: Bake) -> None:
         """Apply a layer increment to its chain's weights, the anchor and the lag's filter."""
