@@ -490,8 +490,8 @@ class OnlineLearner:
         Return True when the sample may be learned; resets P on a persistent shift.
 
         `layered`: the sample is learned with the deformation layer, which a shift opens
-        first (the weights only when it does not explain the shift); `several`: by more
-        than one chain's Kalman step (concurrent learning).
+        first (the weights only when it does not explain the shift); `several`: not by one
+        chain's Kalman step (concurrent learning).
 
         For `_anchor_every` samples after a shift, a run of suspicious samples is not a new
         shift but adaptation still to do: on a trajectory the arm keeps entering regions
