@@ -551,7 +551,7 @@ class OnlineLearner:
         if not layered:
             self._open_weights()
         else:
-            self.layer_covariance = np.diag(self.layer.prior)
+            self._open_layer()
             self._layer_fresh = False
             self._drift = None
             self._weights_open_in = 2 * self.shift_run
@@ -895,8 +895,12 @@ class OnlineLearner:
         """Return the median squared residual of the last shift_run learned samples."""
         return float(np.median(np.square(list(self._residuals)[-self.shift_run:])))
 
-    def _open_layer(self, level: float) -> None:
-        """Open the layer to a deformation of squared residual `level`, the lag to its prior."""
+    def _open_layer(self, level: float = np.inf) -> None:
+        """
+        Open the layer to a deformation of squared residual `level`, the lag to its prior.
+
+        The full prior by default, as after a shift.
+        """
         lag = self.layer.lag
         self.layer_covariance = np.diag(self.layer.prior) * min(1.0, level / self.prior_std ** 2)
         self.layer_covariance[lag, lag] = self.layer.prior[lag]
