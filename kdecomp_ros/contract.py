@@ -15,7 +15,7 @@ __all__ = [
     'DIAGNOSTICS', 'END_EFFECTOR_POSE', 'ERROR_KEYS', 'EVALUATOR_NODE', 'FK_ANSWER',
     'FK_QUERY', 'IK_GOAL', 'IK_SOLUTION', 'JOINT_COMMAND', 'JOINT_STATES', 'JOINT_TRAJECTORY',
     'KEY_CHAINS', 'KEY_CLOCK_JUMPS', 'KEY_DRIFTS', 'KEY_HELD_FOR_LAG', 'KEY_HELD_FOR_TIME_OFFSET',
-    'KEY_LEARNER_TYPE', 'KEY_MODE',
+    'KEY_LAYER_REFITS', 'KEY_LEARNER_TYPE', 'KEY_MODE',
     'KEY_PAIRS', 'KEY_PAIRS_THINNED', 'KEY_PHASE',
     'KEY_POSES_DROPPED', 'KEY_POSES_SKIPPED', 'KEY_PREDICTIONS', 'KEY_PREDICTIONS_SKIPPED',
     'KEY_RATE_HZ', 'KEY_REFITS', 'KEY_REFITS_SKIPPED', 'KEY_REJECTED', 'KEY_RESIDUAL_LAG_MS',
@@ -92,6 +92,7 @@ KEY_SHIFTS = 'shifts'                        # persistent shifts the online guar
 KEY_SHIFTS_REVERTED = 'shifts_reverted'      # of those, undone: the stream contradicted them
 KEY_UNEXPLAINED_SHIFTS = 'unexplained_shifts'  # of those, beyond the deformation layer
 KEY_DRIFTS = 'drifts'                        # deformations under the shift limit, by the layer
+KEY_LAYER_REFITS = 'layer_refits'            # refits of the opened layer to recent samples
 KEY_REFITS = 'refits'                        # concurrent refits of the replay memory started
 KEY_REFITS_SKIPPED = 'refits_skipped'        # not started: a worker's refit still running
 KEY_RESIDUAL_LAG_MS = 'residual_lag_ms'      # joint states behind the poses, left after pairing

@@ -54,8 +54,7 @@ def test_the_jacobian_is_the_change_of_the_composed_pose():
     index = layer.parameters([1])                      # n2_only: places 1 and 2, joints 3-4
     assert list(index) == [*range(TWIST, 3 * TWIST), 3 * TWIST + 3, 3 * TWIST + 4]
     q = ROBOT.random_configurations(1, np.random.default_rng(2))[0]
-    outputs = [o[0] for o in decomp.chain_outputs(q[None])]
-    J = layer.jacobian(decomp, q, outputs, index)
+    J = layer.jacobian(decomp, q[None], decomp.chain_outputs(q[None]), index)[0]
     online = OnlineLearner(decomp, deformation_layer=True)
     before = decomp.predict(q[None])[0]
     eps = 1e-6
@@ -123,6 +122,7 @@ def test_an_intact_robot_is_left_alone(mode):
         online.learn(qi, Ti, mode)
     assert online.counters['shifts'] == 0 and online.counters['drifts'] == 0
     assert online.counters['refits'] == 0          # the concurrent weights stay closed too
+    assert online.counters['layer_refits'] == 0    # the trusted layer is not refitted
     assert _test_error_mm(decomp, ROBOT) < start + 0.02
     assert not np.array_equal(before[1], decomp.chains[1].weights)     # the layer learned
 
@@ -147,6 +147,29 @@ def test_concurrent_learns_an_encoder_shift_with_the_layer_alone():
     assert errors[True] < errors[False] / 10.0
 
 
+def test_a_large_shift_is_refitted_to_the_last_samples_until_converged():
+    # Encoders off by up to 10 deg (130 mm): the layer's Kalman steps, linearised far from
+    # the solution, leave it mm off after 400 samples of a trajectory; Gauss-Newton steps
+    # over the recent samples relinearise, and stop once a step is within the noise.
+    robot = ROBOT.with_encoder_offset(np.radians([6.0, -5.0, 8.0, 10.0, -6.0]))
+    rng = np.random.default_rng(8)
+    q, _ = motion_stream(Motion('trajectory'), ROBOT, 400, rng)
+    T = robot.fk(q)
+    T[:, :3, 3] += rng.normal(0.0, 2e-4, (len(q), 3))
+    errors, counters = {}, {}
+    for every in (50, 0):
+        decomp = _trained('trig')
+        online = OnlineLearner(decomp, refit_every=every)
+        for qi, Ti in zip(q, T):
+            online.learn(qi, Ti, 'concurrent')
+        errors[every], counters[every] = _test_error_mm(decomp, robot), online.counters
+    assert counters[50]['shifts'] == 1 and counters[50]['unexplained_shifts'] == 0
+    assert 1 <= counters[50]['layer_refits'] < len(q) // 50       # they stopped
+    assert counters[0]['layer_refits'] == 0
+    assert errors[50] < 0.3
+    assert errors[50] < errors[0] / 4.0
+
+
 def test_a_drift_under_the_shift_limit_opens_the_trusted_layer():
     # A 5 mm tool is no shift (the outlier limit is 20 mm on a fresh model); concurrent
     # learning's trusted layer sees innovations above the noise, so it is opened to their
@@ -166,13 +189,19 @@ def test_a_drift_under_the_shift_limit_opens_the_trusted_layer():
 def test_concurrent_learning_after_n2_only_reopens_what_the_layer_was_sure_of():
     # An encoder shift in N1 under n2_only: along 100 samples the layer fits it with N2's
     # numbers, sure of the wrong values.  Concurrent learning then opens the layer (other
-    # chains) and again in each region the arm enters still off (held to the layer's
-    # covariance: 14.5 mm after 4,000 samples for PSOM, trig 0.18 mm after 2,000 so).
+    # chains) and refits it to its samples; without the refits it is opened again in each
+    # region the arm enters still off (held to the layer's covariance: 14.5 mm after 4,000
+    # samples for PSOM, trig 0.18 mm after 2,000 so).
     robot = ROBOT.with_encoder_offset(np.radians(10.0))
     q, _ = motion_stream(Motion('trajectory'), ROBOT, 2000, np.random.default_rng(1))
-    decomp = _trained('trig')
-    online = OnlineLearner(decomp, deformation_layer=True)
-    for k, (qi, Ti) in enumerate(zip(q, robot.fk(q))):
-        online.learn(qi, Ti, 'n2_only' if k < 100 else 'concurrent')
-    assert online.counters['shifts'] == 1 and online.counters['new_regions'] >= 1
-    assert _test_error_mm(decomp, robot) < 1.0
+    errors, counters = {}, {}
+    for every in (50, 0):
+        decomp = _trained('trig')
+        online = OnlineLearner(decomp, deformation_layer=True, refit_every=every)
+        for k, (qi, Ti) in enumerate(zip(q, robot.fk(q))):
+            online.learn(qi, Ti, 'n2_only' if k < 100 else 'concurrent')
+        errors[every], counters[every] = _test_error_mm(decomp, robot), online.counters
+    assert counters[50]['shifts'] == 1 and counters[50]['layer_refits'] >= 1
+    assert counters[0]['shifts'] == 1 and counters[0]['new_regions'] >= 1
+    assert errors[0] < 1.0
+    assert errors[50] < 0.01

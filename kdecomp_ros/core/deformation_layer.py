@@ -98,18 +98,22 @@ class DeformationLayer:
 
     def jacobian(self, decomp: Decomposition, q: np.ndarray, outputs: List[np.ndarray],
                  index: np.ndarray) -> np.ndarray:
-        """Return J (12, len(index)): the composed pose's change per unit of each parameter."""
-        eye = np.eye(4)
+        """
+        Return J (M, 12, len(index)): the composed pose's change per unit of each parameter.
+
+        At M configurations q (M, n) with the chain outputs there, each (M, 4, 4): one
+        sample's step, or a refit's batch (OnlineLearner._refit_layer).
+        """
+        eye = np.broadcast_to(np.eye(4), (len(q), 4, 4))
         columns = []
         joints = index[index >= self.first_offset] - self.first_offset
         for place in sorted({int(i) // TWIST for i in index if i < self.first_offset}):
             pre = compose(outputs[:place]) if place else eye
             post = compose(outputs[place:]) if place < self.d else eye
-            columns.extend(flatten_poses(pre @ G @ post) for G in _G)
+            columns.append(flatten_poses(pre[:, None] @ _G @ post[:, None]))
         if len(joints):
-            D = decomp.jacobian(q[None])[0]
-            columns.extend(flatten_poses(D[i]) for i in joints)
-        return np.array(columns).T
+            columns.append(flatten_poses(decomp.jacobian(q)[:, joints]))
+        return np.concatenate(columns, axis=1).transpose(0, 2, 1)
 
     def bakes(self, dx: np.ndarray, index: np.ndarray, chains: Sequence[int]) -> List[Bake]:
         """Return the bakes of an increment dx (len(index),) of the parameters `index`."""

@@ -188,12 +188,17 @@ _LAYER_TRUST = 10.0
 # 2 x shift_run samples is above this: the mean of the 12 pose numbers' squared errors in
 # units of the noise the filter assumes, which residuals consistent with it stay under.
 _DRIFT_NIS = 12.0
+# The last samples of concurrent learning with the layer, which it is refitted to
+# (OnlineLearner._refit_layer): (q, T, weight, pose velocity, zero without one).
+_LAYER_WINDOW = 2000
+_NO_VELOCITY = np.zeros(12)
 # s over which the pose velocity of a sample with the joints' velocity is differenced.
 _VELOCITY_STEP = 1e-3
 # What a shift replaces besides the weights, kept for the probation and restored with them.
 _SHIFT_STATE = ('covariance', 'layer_covariance', '_residuals', 'replay_memory', '_trust',
                 '_anchor', '_since_anchor', '_since_shift', '_since_refit', '_weight_level',
-                '_weights_open_in', '_weights_learn', '_layer_fresh', '_drift')
+                '_weights_open_in', '_weights_learn', '_layer_fresh', '_drift',
+                '_layer_level', '_refit_lag', '_layer_window')
 
 
 def curvature_pull(chain, ridge: np.ndarray, smoothness: float) -> Optional[np.ndarray]:
@@ -393,6 +398,11 @@ class OnlineLearner:
         # Until a shift or the first concurrent sample (_trust_fresh_layer).
         self._layer_fresh = self.layer is not None
         self._layer_chains: Optional[List[int]] = None     # learned with at the last sample
+        # The squared residual level the layer was last opened to, while concurrent learning
+        # refits it to the window of its last samples (None: trusted, or converged).
+        self._layer_level: Optional[float] = None
+        self._refit_lag = False           # whether the refits estimate the lag too
+        self._layer_window: deque = deque(maxlen=_LAYER_WINDOW)
         # The layer's normalised innovations and squared residuals while concurrent
         # learning trusts it (None: not watched).
         self._drift: Optional[deque] = None
@@ -440,7 +450,7 @@ class OnlineLearner:
                          'refused_non_finite': 0, 'shifts': 0, 'shifts_reverted': 0,
                          'new_regions': 0, 'refits': 0, 'refits_skipped': 0,
                          'held_for_lag': 0, 'residual_lag_ms': 0.0, 'unexplained_shifts': 0,
-                         'drifts': 0}
+                         'drifts': 0, 'layer_refits': 0}
 
     def _revolute_priors(self, prior: List[np.ndarray]) -> Dict[int, np.ndarray]:
         """
@@ -548,6 +558,7 @@ class OnlineLearner:
         self._shift_limit = self._outlier_limit(self.outlier_floor)
         self._residuals = deque(maxlen=_RESIDUAL_WINDOW)
         self.replay_memory = self._new_memory()
+        self._layer_window = deque(maxlen=_LAYER_WINDOW)
         if not layered:
             self._open_weights()
         else:
@@ -780,9 +791,17 @@ class OnlineLearner:
         self._layer_chains = chains
         # The layer takes all of the error; the rates share it out between the chains.
         rate = 1.0 if rates is None else float(sum(rates[j] for j in chains))
-        undo = self._learn_deformation(q, T, outputs, chains, rate, noise, pose_velocity)
+        refitting = self._refitting_layer(kalman)
+        undo = self._learn_deformation(q, T, outputs, chains, rate, noise, pose_velocity,
+                                       not refitting)
         if undo is None:
             return False
+        weight = self.noise_std ** 2 / noise
+        if not kalman:
+            self._layer_window.append((q, T, weight, _NO_VELOCITY if pose_velocity is None
+                                       else pose_velocity))
+            if refitting and self._since_shift % self.refit_every == 0:
+                self._refit_layer(chains)
         if not self._weights_learn:
             return True
         if pose_velocity is not None:
@@ -794,14 +813,15 @@ class OnlineLearner:
             learned = self._kalman(q, T, outputs, chains[0], rate, noise,
                                    pose_velocity if biased else None)
         else:
-            learned = self._replayed(q, T, mode, rates, self.noise_std ** 2 / noise)
+            learned = self._replayed(q, T, mode, rates, weight)
         if not learned:
             undo()
         return learned
 
     def _learn_deformation(self, q: np.ndarray, T: np.ndarray, outputs: List[np.ndarray],
                            chains: List[int], rate: float, noise: float,
-                           pose_velocity: Optional[np.ndarray]) -> Optional[Callable[[], None]]:
+                           pose_velocity: Optional[np.ndarray],
+                           estimate_lag: bool) -> Optional[Callable[[], None]]:
         """
         Take the layer's Kalman step (core.deformation_layer); return its undo (None: none).
 
@@ -811,15 +831,16 @@ class OnlineLearner:
         everywhere at once, and the weights learn what is left.  With the sample's pose
         velocity the lag of its joint state is a parameter too (DeformationLayer.lag): its
         pose error v lag, nearly constant along a segment, would otherwise be taken for a
-        twist that is wrong everywhere else.
+        twist that is wrong everywhere else.  Unless `estimate_lag`, the lag is held.
         """
         index = self.layer.parameters(chains)
-        J = self.layer.jacobian(self.decomp, q, outputs, index)
+        J = self.layer.jacobian(self.decomp, q[None], [o[None] for o in outputs], index)[0]
         error = flatten_poses(T) - flatten_poses(compose(outputs))
         if pose_velocity is not None:
+            error = error - pose_velocity * self.layer_lag
+        if pose_velocity is not None and estimate_lag:
             index = np.append(index, self.layer.lag)
             J = np.column_stack([J, pose_velocity])
-            error = error - pose_velocity * self.layer_lag
         block = np.ix_(index, index)
         if self._drift is not None:
             self._check_drift(J, error, self.layer_covariance[block], noise)
@@ -847,7 +868,7 @@ class OnlineLearner:
                 self.lag_bias.restore(lag)
 
         self.layer_covariance[block] = P_new
-        if pose_velocity is not None:
+        if pose_velocity is not None and estimate_lag:
             self.layer_lag = float(np.clip(self.layer_lag + dx[-1], -self.layer.max_lag,
                                            self.layer.max_lag))
             index, dx = index[:-1], dx[:-1]
@@ -902,8 +923,84 @@ class OnlineLearner:
         The full prior by default, as after a shift.
         """
         lag = self.layer.lag
-        self.layer_covariance = np.diag(self.layer.prior) * min(1.0, level / self.prior_std ** 2)
+        self._layer_level = min(float(level), self.prior_std ** 2)
+        self._refit_lag = False
+        self.layer_covariance = (np.diag(self.layer.prior) * self._layer_level
+                                 / self.prior_std ** 2)
         self.layer_covariance[lag, lag] = self.layer.prior[lag]
+
+    def _refitting_layer(self, kalman: bool) -> bool:
+        """
+        Return whether the layer is being refitted (_refit_layer), its lag held meanwhile.
+
+        In concurrent learning (not one chain's Kalman step), from an opening until the
+        refits converge, the lag estimated by the refits' second stage only.
+        The lag is held: far from the solution it takes up the deformation along a segment
+        (ur5 trig, encoders +5 deg, joint states 4 ms late: at the 50 ms limit after 50
+        samples), and a refit that estimates it beside the rest is held there by it (5.9 mm
+        after 10,000 samples).  The Kalman steps estimate it once the refits converged.
+        """
+        return not kalman and bool(self.refit_every) and self._layer_level is not None
+
+    def _refit_layer(self, chains: List[int]) -> None:
+        """
+        Refit the opened layer's numbers to the last samples: one Gauss-Newton step.
+
+        Each Kalman step of the layer linearises at the model as it was at that sample.
+        After a large shift (ur5, encoders +5 deg: 86 mm) the covariance those steps leave
+        has shrunk along directions linearised far from the solution, and on a trajectory
+        the layer then converges over thousands of samples (ur5 trig, concurrent: 0.77 mm
+        after 4,000; one step over the last 2,000 samples from there: 0.026).  A step over
+        the window (`_LAYER_WINDOW`) relinearises at the current model; the replay memory's
+        one sample per cell is too few on a trajectory (paper5: ~200 after 2,000 samples).
+        Its prior is the one the layer was opened to (`_layer_level`), not the covariance
+        since; the samples count at their precision, their poses taken back by the lag the
+        layer believes now.
+
+        First with the lag held (`_refitting_layer`), until a step is within the noise;
+        then with the lag too, until that holds over a full window.  The refits then stop
+        and the Kalman steps average the noise over more samples than the window holds
+        (refitting on, paper5 trig, encoders +5 deg: 0.060 mm after 4,000 samples instead
+        of 0.030).
+        """
+        index = self.layer.parameters(chains)
+        if len(self._layer_window) * 12 < len(index) + 1:
+            return
+        q, T, weights, velocity = (np.array(a) for a in zip(*self._layer_window))
+        outputs = self.decomp.chain_outputs(q)
+        J = self.layer.jacobian(self.decomp, q, outputs, index)
+        error = flatten_poses(T) - flatten_poses(compose(outputs)) - velocity * self.layer_lag
+        prior = self.layer.prior[index] * self._layer_level / self.prior_std ** 2
+        if self._refit_lag:
+            J = np.concatenate([J, velocity[:, :, None]], axis=2)
+            prior = np.append(prior, self.layer.prior[self.layer.lag])
+        J, error = J.reshape(-1, len(prior)), error.ravel()
+        weighted = J.T * (np.repeat(weights, 12) / self.noise_std ** 2)
+        information = weighted @ J
+        information[np.diag_indices_from(information)] += 1.0 / prior
+        dx = np.linalg.solve(information, weighted @ error)
+        if not np.all(np.isfinite(dx)):
+            return
+        # Converged when the step is no larger than the window's noise alone moves the fit
+        # by (sqrt(p / 12M) times its residuals); then once more with the lag, which the
+        # residuals left by the other numbers can now tell.
+        if np.mean((J @ dx) ** 2) <= np.mean(error ** 2) * len(dx) / error.size:
+            if self._refit_lag and len(q) == _LAYER_WINDOW:
+                self._layer_level = None
+                # The Kalman steps go on from the refit's posterior, which holds how the
+                # lag and the other numbers trade off over the window.
+                full = np.append(index, self.layer.lag)
+                self.layer_covariance[full, :] = 0.0
+                self.layer_covariance[:, full] = 0.0
+                self.layer_covariance[np.ix_(full, full)] = np.linalg.inv(information)
+            self._refit_lag = True
+        if len(dx) > len(index):
+            self.layer_lag = float(np.clip(self.layer_lag + dx[-1], -self.layer.max_lag,
+                                           self.layer.max_lag))
+            self.counters['residual_lag_ms'] = self.residual_lag * 1e3
+        for bake in self.layer.bakes(dx[:len(index)], index, chains):
+            self._bake(bake)
+        self.counters['layer_refits'] += 1
 
     def _bake(self, bake: Bake) -> None:
         """Apply a layer increment to its chain's weights, the anchor and the lag's filter."""
