@@ -254,7 +254,8 @@ class OnlineLearner:
     `replay_bins` (memory cells per joint), `replay_age` (samples a memory entry lives),
     `stamp_periods` (the largest timing error, in sample periods, that moving samples are
     weighted for: core.moving_noise estimates it up to this),
-    `refit_every` (concurrent samples between joint refits over the memory, 0: none),
+    `refit_every` (concurrent samples between joint refits over the memory, and between
+    refits of an opened deformation layer over its last samples, 0: none),
     `refit_ridge` (pull of a refit towards the anchor, in units of E|h|^2),
     `refit_samples` (memory samples a refit uses at most: bounds its cost),
     `refit_smoothness` (weight of a PSOM chain's curvature in the refits' pull, relative
