@@ -28,7 +28,8 @@ def add_arguments(parser) -> None:
     """Options of docs/DESIGN.md's `kdecomp adapt`."""
     add_robot_arguments(parser)
     parser.add_argument('--deformation', required=True, type=_deformation,
-                        help='tool:X_M (extend the last link by X m), encoder:DEG or none')
+                        help='tool:X_M (extend the last link by X m), encoder:DEG, link:X_M '
+                             '(every link X m longer) or none')
     parser.add_argument('--mode', required=True, choices=[m for m in MODES if m != 'frozen'])
     parser.add_argument('--samples', required=True, type=positive_int)
     parser.add_argument('--chains', type=positive_int, default=2)

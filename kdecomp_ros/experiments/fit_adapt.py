@@ -31,23 +31,27 @@ def parse_deformation(text: str) -> Callable[[Robot], Robot]:
     """
     Parse 'tool:X_M' (extend the last link by X m), 'encoder:DEG' (shift every encoder).
 
-    'none' leaves the robot intact (do-no-harm runs of online learning).
+    'link:X_M' lengthens every link (DH a) by X m: a deformation inside the chains, which no
+    rigid transform at a chain end or joint offset (core.deformation_layer) holds.  'none'
+    leaves the robot intact (do-no-harm runs of online learning).
     """
     if text == 'none':
         return lambda robot: robot
+    usage = f'deformation must be tool:X_M, encoder:DEG, link:X_M or none, got {text!r}'
     kind, _, value = text.partition(':')
     try:
         amount = float(value)
     except ValueError:
-        raise UserInputError(
-            f'deformation must be tool:X_M, encoder:DEG or none, got {text!r}') from None
+        raise UserInputError(usage) from None
     if not np.isfinite(amount):
         raise UserInputError(f'deformation amount must be finite, got {text!r}')
     if kind == 'tool':
         return lambda robot: robot.with_tool([amount, 0.0, 0.0])
     if kind == 'encoder':
         return lambda robot: robot.with_encoder_offset(np.radians(amount))
-    raise UserInputError(f'deformation must be tool:X_M, encoder:DEG or none, got {text!r}')
+    if kind == 'link':
+        return lambda robot: robot.with_link_change(amount)
+    raise UserInputError(usage)
 
 
 def evaluate(model, q_test: np.ndarray, T_test: np.ndarray) -> dict:
