@@ -856,6 +856,19 @@ class OnlineLearner:
         P_new[np.diag_indices_from(P_new)] += self.relaxation * self.layer.prior[index]
         if not (np.all(np.isfinite(dx)) and np.all(np.isfinite(P_new))):
             return None
+        undo = self._layer_undo(chains)
+        self.layer_covariance[block] = P_new
+        if pose_velocity is not None and estimate_lag:
+            self.layer_lag = float(np.clip(self.layer_lag + dx[-1], -self.layer.max_lag,
+                                           self.layer.max_lag))
+            index, dx = index[:-1], dx[:-1]
+            self.counters['residual_lag_ms'] = self.residual_lag * 1e3
+        for bake in self.layer.bakes(dx, index, chains):
+            self._bake(bake)
+        return undo
+
+    def _layer_undo(self, chains: List[int]) -> Callable[[], None]:
+        """Return what takes back a layer step: its covariance, lag and bakes into `chains`."""
         saved = (self.layer_covariance.copy(), self.layer_lag,
                  [self._weights(j).copy() for j in chains],
                  None if self._anchor is None else list(self._anchor),
@@ -868,14 +881,6 @@ class OnlineLearner:
             if lag is not None:
                 self.lag_bias.restore(lag)
 
-        self.layer_covariance[block] = P_new
-        if pose_velocity is not None and estimate_lag:
-            self.layer_lag = float(np.clip(self.layer_lag + dx[-1], -self.layer.max_lag,
-                                           self.layer.max_lag))
-            index, dx = index[:-1], dx[:-1]
-            self.counters['residual_lag_ms'] = self.residual_lag * 1e3
-        for bake in self.layer.bakes(dx, index, chains):
-            self._bake(bake)
         return undo
 
     def _trust_fresh_layer(self) -> None:
@@ -982,6 +987,16 @@ class OnlineLearner:
         dx = np.linalg.solve(information, weighted @ error)
         if not np.all(np.isfinite(dx)):
             return
+        undo = self._layer_undo(chains)
+        if len(dx) > len(index):
+            self.layer_lag = float(np.clip(self.layer_lag + dx[-1], -self.layer.max_lag,
+                                           self.layer.max_lag))
+        for bake in self.layer.bakes(dx[:len(index)], index, chains):
+            self._bake(bake)
+        if not all(np.all(np.isfinite(self._weights(j))) for j in chains):
+            undo()              # a step that overflows the model is not taken
+            return
+        self.counters['residual_lag_ms'] = self.residual_lag * 1e3
         # Converged when the step is no larger than the window's noise alone moves the fit
         # by (sqrt(p / 12M) times its residuals); then once more with the lag, which the
         # residuals left by the other numbers can now tell.
@@ -995,12 +1010,6 @@ class OnlineLearner:
                 self.layer_covariance[:, full] = 0.0
                 self.layer_covariance[np.ix_(full, full)] = np.linalg.inv(information)
             self._refit_lag = True
-        if len(dx) > len(index):
-            self.layer_lag = float(np.clip(self.layer_lag + dx[-1], -self.layer.max_lag,
-                                           self.layer.max_lag))
-            self.counters['residual_lag_ms'] = self.residual_lag * 1e3
-        for bake in self.layer.bakes(dx[:len(index)], index, chains):
-            self._bake(bake)
         self.counters['layer_refits'] += 1
 
     def _bake(self, bake: Bake) -> None:
