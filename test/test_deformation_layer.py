@@ -170,6 +170,18 @@ def test_a_large_shift_is_refitted_to_the_last_samples_until_converged():
     assert errors[50] < errors[0] / 4.0
 
 
+def test_the_refits_run_without_a_lag_estimate():
+    # lag_window=0: no sample has a pose velocity and there is no residual lag to report.
+    robot = ROBOT.with_encoder_offset(np.radians(5.0))
+    q, _ = motion_stream(Motion('trajectory'), ROBOT, 300, np.random.default_rng(3))
+    decomp = _trained('trig')
+    online = OnlineLearner(decomp, lag_window=0)
+    for qi, Ti in zip(q, robot.fk(q)):
+        online.learn(qi, Ti, 'concurrent')
+    assert online.counters['layer_refits'] >= 1 and online.residual_lag is None
+    assert _test_error_mm(decomp, robot) < 0.05
+
+
 def test_a_drift_under_the_shift_limit_opens_the_trusted_layer():
     # A 5 mm tool is no shift (the outlier limit is 20 mm on a fresh model); concurrent
     # learning's trusted layer sees innovations above the noise, so it is opened to their

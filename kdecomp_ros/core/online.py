@@ -799,8 +799,9 @@ class OnlineLearner:
             return False
         weight = self.noise_std ** 2 / noise
         if not kalman:
-            self._layer_window.append((q, T, weight, _NO_VELOCITY if pose_velocity is None
-                                       else pose_velocity))
+            # Copies: the caller's arrays may be reused buffers.
+            self._layer_window.append((q.copy(), T.copy(), weight, _NO_VELOCITY
+                                       if pose_velocity is None else pose_velocity))
             if refitting and self._since_shift % self.refit_every == 0:
                 self._refit_layer(chains)
         if not self._weights_learn:
@@ -839,7 +840,8 @@ class OnlineLearner:
         error = flatten_poses(T) - flatten_poses(compose(outputs))
         if pose_velocity is not None:
             error = error - pose_velocity * self.layer_lag
-        if pose_velocity is not None and estimate_lag:
+        lagged = pose_velocity is not None and estimate_lag
+        if lagged:
             index = np.append(index, self.layer.lag)
             J = np.column_stack([J, pose_velocity])
         block = np.ix_(index, index)
@@ -858,14 +860,19 @@ class OnlineLearner:
             return None
         undo = self._layer_undo(chains)
         self.layer_covariance[block] = P_new
-        if pose_velocity is not None and estimate_lag:
-            self.layer_lag = float(np.clip(self.layer_lag + dx[-1], -self.layer.max_lag,
-                                           self.layer.max_lag))
-            index, dx = index[:-1], dx[:-1]
+        self._step_layer(dx[:-1] if lagged else dx, dx[-1] if lagged else 0.0,
+                         index[:-1] if lagged else index, chains)
+        if lagged:
             self.counters['residual_lag_ms'] = self.residual_lag * 1e3
+        return undo
+
+    def _step_layer(self, dx: np.ndarray, lag: float, index: np.ndarray,
+                    chains: List[int]) -> None:
+        """Add `lag` to the layer's lag (within max_lag) and bake dx, of `index`, in `chains`."""
+        self.layer_lag = float(np.clip(self.layer_lag + lag, -self.layer.max_lag,
+                                       self.layer.max_lag))
         for bake in self.layer.bakes(dx, index, chains):
             self._bake(bake)
-        return undo
 
     def _layer_undo(self, chains: List[int]) -> Callable[[], None]:
         """Return what takes back a layer step: its covariance, lag and bakes into `chains`."""
@@ -940,11 +947,12 @@ class OnlineLearner:
         Return whether the layer is being refitted (_refit_layer), its lag held meanwhile.
 
         In concurrent learning (not one chain's Kalman step), from an opening until the
-        refits converge, the lag estimated by the refits' second stage only.
-        The lag is held: far from the solution it takes up the deformation along a segment
-        (ur5 trig, encoders +5 deg, joint states 4 ms late: at the 50 ms limit after 50
-        samples), and a refit that estimates it beside the rest is held there by it (5.9 mm
-        after 10,000 samples).  The Kalman steps estimate it once the refits converged.
+        refits converge.  Meanwhile the Kalman steps hold the lag, and only the refits'
+        second stage estimates it: far from the solution it takes up the deformation along
+        a segment (ur5 trig, encoders +5 deg, joint states 4 ms late: at the 50 ms limit
+        after 50 samples), and a refit that estimates it beside the rest from the first is
+        held there by it (5.9 mm after 10,000 samples).  The Kalman steps estimate it again
+        once the refits converged.
         """
         return not kalman and bool(self.refit_every) and self._layer_level is not None
 
@@ -988,15 +996,12 @@ class OnlineLearner:
         if not np.all(np.isfinite(dx)):
             return
         undo = self._layer_undo(chains)
-        if len(dx) > len(index):
-            self.layer_lag = float(np.clip(self.layer_lag + dx[-1], -self.layer.max_lag,
-                                           self.layer.max_lag))
-        for bake in self.layer.bakes(dx[:len(index)], index, chains):
-            self._bake(bake)
+        self._step_layer(dx[:len(index)], dx[-1] if self._refit_lag else 0.0, index, chains)
         if not all(np.all(np.isfinite(self._weights(j))) for j in chains):
             undo()              # a step that overflows the model is not taken
             return
-        self.counters['residual_lag_ms'] = self.residual_lag * 1e3
+        if self.lag is not None:        # else no sample has a pose velocity
+            self.counters['residual_lag_ms'] = self.residual_lag * 1e3
         # Converged when the step is no larger than the window's noise alone moves the fit
         # by (sqrt(p / 12M) times its residuals); then once more with the lag, which the
         # residuals left by the other numbers can now tell.
