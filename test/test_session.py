@@ -214,6 +214,34 @@ def test_a_lag_the_pairing_left_is_estimated_by_the_learner(model_file, mode):
     assert session.learned == session.pairing.pairs - values[contract.KEY_STALE_POSES] > 550
 
 
+def test_an_encoder_shift_on_real_robot_streams_is_refitted(model_file):
+    """Concurrent, encoders +5 deg: a 500 Hz driver, a noisy 100 Hz tracker 4 ms late."""
+    session = trained(model_file, mode='concurrent')
+    shifted = ROBOT.with_encoder_offset(np.radians(5.0))
+    rng = np.random.default_rng(9)
+    _, q = motion_stream(Motion('trajectory', sample_hz=500.0), ROBOT, 12000, rng)
+    q_test = ROBOT.random_configurations(300, np.random.default_rng(11))
+
+    def error_mm():
+        return 1e3 * np.linalg.norm(session.decomp.predict(q_test)[:, :3, 3]
+                                    - shifted.fk(q_test)[:, :3, 3], axis=1).mean()
+
+    before = error_mm()
+    for k in range(len(q)):
+        session.on_joint_state(2 * k * MS, q[k], 2 * k * MS, lambda pose: None)
+        if k >= 2 and (k - 2) % 5 == 0:
+            T = shifted.fk(q[k - 2][None])[0]
+            T[:3, 3] += rng.normal(0.0, 2e-4, 3)
+            session.on_pose(2 * k * MS, T, 2 * k * MS)
+    session.tick(2 * len(q) * MS)
+    values = session.status(2 * len(q) * MS).values
+    assert values[contract.KEY_SHIFTS] == 1 and values[contract.KEY_UNEXPLAINED_SHIFTS] == 0
+    assert values[contract.KEY_LAYER_REFITS] >= 1
+    assert values[contract.KEY_RESIDUAL_LAG_MS] == pytest.approx(-4.0, abs=0.5)
+    # The offline PSOM's own floor is 0.13 mm (measured: 0.17 after 2,400 pairs).
+    assert before > 40.0 and error_mm() < 0.3
+
+
 @pytest.mark.parametrize('layer', [True, False])
 def test_the_deformation_layer_parameter_reaches_the_learner(model_file, layer):
     """n2_only after a 1 cm tool: learned either way, by the layer or by the weights."""
