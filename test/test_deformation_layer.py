@@ -173,7 +173,7 @@ def test_a_large_shift_is_refitted_to_the_last_samples_until_converged():
 def test_the_refits_run_without_a_lag_estimate():
     # lag_window=0: no sample has a pose velocity and there is no residual lag to report.
     robot = ROBOT.with_encoder_offset(np.radians(5.0))
-    q, _ = motion_stream(Motion('trajectory'), ROBOT, 300, np.random.default_rng(3))
+    q, _ = motion_stream(Motion('trajectory'), ROBOT, 400, np.random.default_rng(3))
     decomp = _trained('trig')
     online = OnlineLearner(decomp, lag_window=0)
     for qi, Ti in zip(q, robot.fk(q)):
@@ -201,9 +201,9 @@ def test_a_drift_under_the_shift_limit_opens_the_trusted_layer():
 def test_concurrent_learning_after_n2_only_reopens_what_the_layer_was_sure_of():
     # An encoder shift in N1 under n2_only: along 100 samples the layer fits it with N2's
     # numbers, sure of the wrong values.  Concurrent learning then opens the layer (other
-    # chains) and refits it to its samples; without the refits it is opened again in each
-    # region the arm enters still off (held to the layer's covariance: 14.5 mm after 4,000
-    # samples for PSOM, trig 0.18 mm after 2,000 so).
+    # chains) and refits it to its samples; without the refits its Kalman steps, linearised
+    # at the wrong values, are still converging after 2,000 samples (2.6 mm; before the
+    # rotation entries were weighted by their noise, a new region reopened it: 0.27 mm).
     robot = ROBOT.with_encoder_offset(np.radians(10.0))
     q, _ = motion_stream(Motion('trajectory'), ROBOT, 2000, np.random.default_rng(1))
     errors, counters = {}, {}
@@ -214,6 +214,6 @@ def test_concurrent_learning_after_n2_only_reopens_what_the_layer_was_sure_of():
             online.learn(qi, Ti, 'n2_only' if k < 100 else 'concurrent')
         errors[every], counters[every] = _test_error_mm(decomp, robot), online.counters
     assert counters[50]['shifts'] == 1 and counters[50]['layer_refits'] >= 1
-    assert counters[0]['shifts'] == 1 and counters[0]['new_regions'] >= 1
-    assert errors[0] < 1.0
+    assert counters[0]['shifts'] == 1 and counters[0]['layer_refits'] == 0
+    assert errors[0] < 5.0
     assert errors[50] < 0.01

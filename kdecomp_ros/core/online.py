@@ -152,7 +152,7 @@ from .residual_lag import ResidualLag, Stamped
 from .se3 import invert
 from .training import chain_targets, default_rates, learning_chains
 
-__all__ = ['curvature_pull', 'OnlineLearner', 'REFITS', 'revolute_span']
+__all__ = ['curvature_pull', 'OnlineLearner', 'pose_noise', 'REFITS', 'revolute_span']
 
 # Where the concurrent refits run: in place (deterministic, holds the caller ~100 ms for
 # paper5 PSOM), a slice of a few ms per learned sample on a copy (deterministic too), or
@@ -241,12 +241,29 @@ def revolute_span(chain, variances: np.ndarray) -> Optional[np.ndarray]:
     return span * (float(np.mean(variances)) / float(np.mean(np.diag(span))))
 
 
+def pose_noise(position_std: float, orientation_std: float) -> np.ndarray:
+    """
+    Return the variances (12,) of a flattened pose's numbers relative to a position's.
+
+    A rotation R exp([d]) with d ~ N(0, s^2) per axis moves each entry of R by a sum of two
+    of them: variance (2/3) s^2.  A tracker's 0.05 deg is 7e-4 there against its 0.2 mm
+    of position noise, 3.5x the std; weighted like the positions, the rotation entries'
+    noise set the layer's floor on a trajectory (puma560 trig, intact, 10,000 samples:
+    0.0218 mm, 0.0127 weighted by it).
+    """
+    variances = np.full(12, 2.0 / 3.0 * (orientation_std / position_std) ** 2)
+    variances[3::4] = 1.0
+    return variances
+
+
 class OnlineLearner:
     """
     Stateful online learning of a Decomposition from a stream of (q, pose) samples.
 
     Options: `prior_std` (prior std of a chain output number after a reset or a shift: m
-    or rad), `noise_std` (measurement std: pose noise, stamp and model errors), `memory`
+    or rad), `noise_std` (measurement std: pose noise, stamp and model errors; m on the
+    positions), `noise_orientation_std` (the poses' rotation noise per axis, rad: the
+    deformation layer weights the rotation entries by it), `memory`
     (samples averaged in steady state), `outlier_factor`, `outlier_floor`
     (residual norm of the 12 pose numbers below which nothing is refused), `shift_run`
     (suspicious samples in a row that make a persistent shift), `gauge` (fix C in
@@ -282,7 +299,8 @@ class OnlineLearner:
     """
 
     def __init__(self, decomp: Decomposition, prior_std: float = 0.1,
-                 noise_std: float = 1e-3, memory: float = 2000.0,
+                 noise_std: float = 1e-3, noise_orientation_std: float = np.radians(0.25),
+                 memory: float = 2000.0,
                  outlier_factor: float = 8.0, outlier_floor: float = 0.02,
                  shift_run: int = 5, gauge: bool = True, replay: int = 3,
                  replay_bins: int = 12, replay_age: int = 6000, stamp_periods: float = 1.0,
@@ -294,6 +312,7 @@ class OnlineLearner:
                  lag_bias: bool = True, revolute_prior: float = 1.0,
                  deformation_layer: bool = True):
         for name, value in (('prior_std', prior_std), ('noise_std', noise_std),
+                            ('noise_orientation_std', noise_orientation_std),
                             ('memory', memory)):
             if not (np.isfinite(value) and value > 0.0):
                 raise ValueError(f'{name} must be a finite number > 0, got {value}')
@@ -306,6 +325,7 @@ class OnlineLearner:
         self.prior_std = float(prior_std)
         self.noise_std = float(noise_std)
         self.memory = float(memory)
+        self._pose_noise = pose_noise(self.noise_std, float(noise_orientation_std))
         # Random-walk relaxation per sample: a steady Kalman filter then averages about
         # `memory` samples along a direction excited by every sample.
         self.relaxation = (self.noise_std / (self.prior_std * self.memory)) ** 2
@@ -522,7 +542,7 @@ class OnlineLearner:
             if self._suspicious < self.shift_run:
                 return False
             if self._since_shift >= self._anchor_every:
-                self._shift(layered)
+                self._shift(layered, several)
             elif self._suspicious == self.shift_run:
                 self.counters['new_regions'] += 1
                 if layered and several:
@@ -539,7 +559,7 @@ class OnlineLearner:
             return default
         return max(self.outlier_floor, self.outlier_factor * float(np.median(self._residuals)))
 
-    def _shift(self, layered: bool) -> None:
+    def _shift(self, layered: bool, several: bool) -> None:
         """Start over after a persistent shift: the history no longer describes the robot."""
         self.counters['shifts'] += 1
         if self.probation and len(self._residuals) >= _RESIDUAL_MIN:
@@ -566,7 +586,11 @@ class OnlineLearner:
             self._open_layer()
             self._layer_fresh = False
             self._drift = None
-            self._weights_open_in = 2 * self.shift_run
+            # In concurrent learning the layer's first refit comes first: the Kalman steps
+            # alone, linearised far from the solution, may not have explained the shift
+            # within 2 x shift_run samples (paper8 trig, encoders +5 deg, i.i.d.: the
+            # weights opened, 0.41 mm after 10,000 samples instead of 0.0089).
+            self._weights_open_in = 2 * self.shift_run + (self.refit_every if several else 0)
             self._weights_learn = False
 
     def _open_weights(self) -> None:
@@ -849,7 +873,7 @@ class OnlineLearner:
             self._check_drift(J, error, self.layer_covariance[block], noise)
         P = self.layer_covariance[block]
         PJ = P @ J.T
-        gain = np.linalg.solve(J @ PJ + noise * np.eye(12), PJ.T).T
+        gain = np.linalg.solve(J @ PJ + noise * np.diag(self._pose_noise), PJ.T).T
         # A step that overflows is refused below (the finiteness check is the guard).
         with np.errstate(over='ignore', invalid='ignore'):
             dx = rate * (gain @ error)
@@ -916,7 +940,7 @@ class OnlineLearner:
         to the full prior as after a shift: a prior far wider than the deformation lets
         the few segments seen fit the noise into the map (docs/LEARNERS.md, phase 10).
         """
-        S = J @ P @ J.T + noise * np.eye(12)
+        S = J @ P @ J.T + noise * np.diag(self._pose_noise)
         self._drift.append((float(error @ np.linalg.solve(S, error)), float(error @ error)))
         if (len(self._drift) < self._drift.maxlen
                 or np.median([nis for nis, _ in self._drift]) <= _DRIFT_NIS):
@@ -989,7 +1013,7 @@ class OnlineLearner:
             J = np.concatenate([J, velocity[:, :, None]], axis=2)
             prior = np.append(prior, self.layer.prior[self.layer.lag])
         J, error = J.reshape(-1, len(prior)), error.ravel()
-        weighted = J.T * (np.repeat(weights, 12) / self.noise_std ** 2)
+        weighted = J.T * (np.outer(weights, 1.0 / self._pose_noise).ravel() / self.noise_std ** 2)
         information = weighted @ J
         information[np.diag_indices_from(information)] += 1.0 / prior
         dx = np.linalg.solve(information, weighted @ error)
