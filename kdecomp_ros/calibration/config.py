@@ -61,6 +61,7 @@ class SessionConfig:
     max_learn_rate_hz: float = 120.0         # pairs learned per s at most (0: all)
     refits: str = 'sliced'                   # where concurrent refits run (core.online)
     deformation_layer: bool = True           # core.deformation_layer for one learning chain
+    tracker_orientation_noise: float = 4.4e-3    # rad per axis (core.online.pose_noise)
     learning: str = 'in_node'                # or process (calibration.session.LEARNING)
     settle_tolerance: float = 1e-4
     settle_time: float = 0.3

@@ -149,11 +149,11 @@ class CalibrationSession:
                               f'{", ".join(LEARNING)}')
         if not self._learns_online():
             return None
+        options = {'deformation_layer': self.config.deformation_layer,
+                   'noise_orientation_std': self.config.tracker_orientation_noise}
         if learning == 'process':
-            return LearningProcess(self.decomp, backlog=self.config.learn_buffer,
-                                   deformation_layer=self.config.deformation_layer)
-        return OnlineLearner(self.decomp, refits=self.config.refits,
-                             deformation_layer=self.config.deformation_layer)
+            return LearningProcess(self.decomp, backlog=self.config.learn_buffer, **options)
+        return OnlineLearner(self.decomp, refits=self.config.refits, **options)
 
     def _sync(self) -> None:
         """Take what the learning process learned since: its newest weights, its counts."""

@@ -68,11 +68,10 @@ class _Report:
 class _Worker:
     """The worker process's loop: read every pair waiting, learn the oldest, report."""
 
-    def __init__(self, channel: Channel, backlog: int, report_period: float,
-                 deformation_layer: bool):
+    def __init__(self, channel: Channel, backlog: int, report_period: float, options: dict):
         self.channel = channel
         self.backlog = backlog
-        self.deformation_layer = deformation_layer
+        self.options = options
         self.report_period = report_period
         self.learner: Optional[OnlineLearner] = None
         self.generation = 0
@@ -106,7 +105,7 @@ class _Worker:
     def take(self, message: tuple) -> None:
         if message[0] == 'reset':
             _, self.generation, decomp = message
-            self.learner = OnlineLearner(decomp, deformation_layer=self.deformation_layer)
+            self.learner = OnlineLearner(decomp, **self.options)
             self.tally[2] += len(self.waiting)      # pairs for the model replaced
             self.waiting.clear()
             self.unreported = True
@@ -144,14 +143,13 @@ class _Worker:
         self.reported = time.monotonic()
 
 
-def _serve(sock: socket.socket, backlog: int, report_period: float,
-           deformation_layer: bool) -> None:
+def _serve(sock: socket.socket, backlog: int, report_period: float, options: dict) -> None:
     """Run the worker; an error is sent to the learner, raised there by `update`."""
     os.nice(_NICE)
     channel = Channel(sock)
     with threadpool_limits(1, user_api='blas'):
         try:
-            _Worker(channel, backlog, report_period, deformation_layer).run()
+            _Worker(channel, backlog, report_period, options).run()
         except Exception:
             channel.send(RuntimeError('the learning process failed:\n'
                                       + traceback.format_exc()))
@@ -162,18 +160,21 @@ class LearningProcess:
     An OnlineLearner of `decomp` in a worker process: pairs go in, weights come back.
 
     `backlog` is how many pairs may wait in the worker, the oldest dropped beyond it;
-    `deformation_layer` is the OnlineLearner's option.
+    `deformation_layer` and `noise_orientation_std` are the OnlineLearner's options.
     Totals over its life: `learned`, `refused` and `dropped` (by the worker's backlog, or
     here when the worker has `_IN_FLIGHT` pairs unread), as of the last `update`;
     `counters` are the current model's OnlineLearner counters.
     """
 
     def __init__(self, decomp: Decomposition, backlog: int = 50,
-                 report_period: float = _REPORT_PERIOD, deformation_layer: bool = True):
+                 report_period: float = _REPORT_PERIOD, deformation_layer: bool = True,
+                 noise_orientation_std: float = 4.4e-3):
         if int(backlog) < 1:
             raise ValueError(f'backlog must be >= 1, got {backlog}')
         self._worker: Optional[Worker] = Worker(
-            _serve, (int(backlog), float(report_period), bool(deformation_layer)),
+            _serve, (int(backlog), float(report_period),
+                     {'deformation_layer': bool(deformation_layer),
+                      'noise_orientation_std': float(noise_orientation_std)}),
             'kdecomp-learning')
         self._channel = self._worker.channel
         self._generation = 0

@@ -262,8 +262,8 @@ class OnlineLearner:
 
     Options: `prior_std` (prior std of a chain output number after a reset or a shift: m
     or rad), `noise_std` (measurement std: pose noise, stamp and model errors; m on the
-    positions), `noise_orientation_std` (the poses' rotation noise per axis, rad: the
-    deformation layer weights the rotation entries by it), `memory`
+    positions), `noise_orientation_std` (the poses' rotation noise per axis, rad, 4.4e-3: 0.25
+    deg; the deformation layer weights the rotation entries by it), `memory`
     (samples averaged in steady state), `outlier_factor`, `outlier_floor`
     (residual norm of the 12 pose numbers below which nothing is refused), `shift_run`
     (suspicious samples in a row that make a persistent shift), `gauge` (fix C in
@@ -299,7 +299,7 @@ class OnlineLearner:
     """
 
     def __init__(self, decomp: Decomposition, prior_std: float = 0.1,
-                 noise_std: float = 1e-3, noise_orientation_std: float = np.radians(0.25),
+                 noise_std: float = 1e-3, noise_orientation_std: float = 4.4e-3,
                  memory: float = 2000.0,
                  outlier_factor: float = 8.0, outlier_floor: float = 0.02,
                  shift_run: int = 5, gauge: bool = True, replay: int = 3,
