@@ -1,12 +1,14 @@
 """The deformation layer: rigid transforms at chain ends and joint offsets beside the weights."""
 
-from kdecomp_ros.core.arm import SimulatedArm
+from kdecomp_ros.core.arm import add_pose_noise, SimulatedArm
 from kdecomp_ros.core.deformation_layer import DeformationLayer, TWIST
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.grid import apply_per_axis
-from kdecomp_ros.core.online import OnlineLearner
+from kdecomp_ros.core.learner import flatten_poses
+from kdecomp_ros.core.online import OnlineLearner, pose_noise
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.training import fit_offline
+from kdecomp_ros.experiments.fit_adapt import adapt_experiment
 from kdecomp_ros.experiments.motion import Motion, motion_stream
 import numpy as np
 import pytest
@@ -217,3 +219,35 @@ def test_concurrent_learning_after_n2_only_reopens_what_the_layer_was_sure_of():
     assert counters[0]['shifts'] == 1 and counters[0]['layer_refits'] == 0
     assert errors[0] < 5.0
     assert errors[50] < 0.01
+
+
+def test_pose_noise_is_the_variance_of_a_tracker_s_noise():
+    # The flattened pose's 12 numbers under add_pose_noise (the simulated tracker's): the
+    # rotation entries' variance relative to a position's is on average what pose_noise
+    # says (each entry's depends on the orientation).
+    position_std, orientation_std = 2e-4, np.radians(0.05)
+    T = ROBOT.fk(ROBOT.random_configurations(20000, np.random.default_rng(0)))
+    noisy = add_pose_noise(T, position_std, orientation_std, np.random.default_rng(1))
+    variances = np.var(flatten_poses(noisy) - flatten_poses(T), axis=0) / position_std ** 2
+    expected = pose_noise(position_std, orientation_std)
+    rotation = np.ones(12, bool)
+    rotation[3::4] = False
+    np.testing.assert_allclose(variances[~rotation], expected[~rotation], rtol=0.05)
+    assert variances[rotation].mean() == pytest.approx(expected[rotation].mean(), rel=0.03)
+    assert expected[rotation].mean() > 10.0
+
+
+def test_weighting_the_rotation_by_its_noise_lowers_the_layer_s_floor_on_a_trajectory():
+    # The intact robot, a noisy trajectory (0.2 mm / 0.05 deg): the trusted layer learns
+    # only noise, less of it when the rotation entries count at their noise (the default)
+    # than when they count like the positions (pose_noise's ratio 1).
+    curves = {}
+    equal = {'noise_orientation_std': 1e-3 * 1.5 ** 0.5}
+    for name, options in (('weighted', {}), ('equal', equal)):
+        result = adapt_experiment(ROBOT, 'none', 'concurrent', 2000, grid=GRID['trig'],
+                                  learner='trig', eval_every=500, test_size=300,
+                                  motion=Motion('trajectory'), noise_position_mm=0.2,
+                                  noise_orientation_deg=0.05, online=options)
+        curves[name] = np.array([e for _, e in result['curve'][1:]])
+    assert np.all(np.isfinite(curves['weighted'])) and np.all(curves['weighted'] < 0.05)
+    assert curves['weighted'].mean() < 0.75 * curves['equal'].mean()

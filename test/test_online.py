@@ -2,6 +2,7 @@
 
 from kdecomp_ros.core.arm import SimulatedArm
 from kdecomp_ros.core.factory import make_decomposition
+from kdecomp_ros.core.online import OnlineLearner
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.se3 import invert
 from kdecomp_ros.core.training import (chain_targets, default_rates, fit_offline, learn_sample,
@@ -126,6 +127,14 @@ def test_modes_and_rates():
     assert default_rates('n2_only', 2) == [0.0, 1.0]
     with pytest.raises(ValueError):
         learning_chains('sideways', 2)
+
+
+@pytest.mark.parametrize('option', ['noise_std', 'noise_orientation_std'])
+def test_a_noise_that_is_not_a_positive_number_is_refused(paper5, option):
+    decomp = make_decomposition('trig', paper5.joint_names, paper5.lower, paper5.upper, 3)
+    for value in (0.0, -1e-3, float('nan')):
+        with pytest.raises(ValueError, match=option):
+            OnlineLearner(decomp, **{option: value})
 
 
 def test_frozen_mode_changes_nothing(paper5):

@@ -242,6 +242,17 @@ def test_an_encoder_shift_on_real_robot_streams_is_refitted(model_file):
     assert before > 40.0 and error_mm() < 0.3
 
 
+@pytest.mark.parametrize('learning', ['in_node', 'process'])
+def test_the_tracker_orientation_noise_reaches_the_learner(model_file, learning):
+    session = trained(model_file, tracker_orientation_noise=0.01, learning=learning)
+    try:
+        options = (session.online.options if learning == 'process'
+                   else {'noise_orientation_std': session.online.noise_orientation_std})
+        assert options['noise_orientation_std'] == 0.01
+    finally:
+        session.close()
+
+
 @pytest.mark.parametrize('layer', [True, False])
 def test_the_deformation_layer_parameter_reaches_the_learner(model_file, layer):
     """n2_only after a 1 cm tool: learned either way, by the layer or by the weights."""

@@ -171,11 +171,11 @@ class LearningProcess:
                  noise_orientation_std: float = 4.4e-3):
         if int(backlog) < 1:
             raise ValueError(f'backlog must be >= 1, got {backlog}')
+        # The worker's OnlineLearner options.
+        self.options = {'deformation_layer': bool(deformation_layer),
+                        'noise_orientation_std': float(noise_orientation_std)}
         self._worker: Optional[Worker] = Worker(
-            _serve, (int(backlog), float(report_period),
-                     {'deformation_layer': bool(deformation_layer),
-                      'noise_orientation_std': float(noise_orientation_std)}),
-            'kdecomp-learning')
+            _serve, (int(backlog), float(report_period), self.options), 'kdecomp-learning')
         self._channel = self._worker.channel
         self._generation = 0
         self._sent = 0

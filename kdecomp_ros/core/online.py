@@ -246,7 +246,7 @@ def pose_noise(position_std: float, orientation_std: float) -> np.ndarray:
     Return the variances (12,) of a flattened pose's numbers relative to a position's.
 
     A rotation R exp([d]) with d ~ N(0, s^2) per axis moves each entry of R by a sum of two
-    of them: variance (2/3) s^2.  A tracker's 0.05 deg is 7e-4 there against its 0.2 mm
+    of them: variance (2/3) s^2 on average over the nine (each one's depends on R).  A tracker's 0.05 deg is 7e-4 there against its 0.2 mm
     of position noise, 3.5x the std; weighted like the positions, the rotation entries'
     noise set the layer's floor on a trajectory (puma560 trig, intact, 10,000 samples:
     0.0218 mm, 0.0127 weighted by it).
@@ -325,7 +325,8 @@ class OnlineLearner:
         self.prior_std = float(prior_std)
         self.noise_std = float(noise_std)
         self.memory = float(memory)
-        self._pose_noise = pose_noise(self.noise_std, float(noise_orientation_std))
+        self.noise_orientation_std = float(noise_orientation_std)
+        self._pose_noise = pose_noise(self.noise_std, self.noise_orientation_std)
         # Random-walk relaxation per sample: a steady Kalman filter then averages about
         # `memory` samples along a direction excited by every sample.
         self.relaxation = (self.noise_std / (self.prior_std * self.memory)) ** 2
