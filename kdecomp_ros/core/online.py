@@ -246,10 +246,10 @@ def pose_noise(position_std: float, orientation_std: float) -> np.ndarray:
     Return the variances (12,) of a flattened pose's numbers relative to a position's.
 
     A rotation R exp([d]) with d ~ N(0, s^2) per axis moves each entry of R by a sum of two
-    of them: variance (2/3) s^2 on average over the nine (each one's depends on R).  A tracker's 0.05 deg is 7e-4 there against its 0.2 mm
-    of position noise, 3.5x the std; weighted like the positions, the rotation entries'
-    noise set the layer's floor on a trajectory (puma560 trig, intact, 10,000 samples:
-    0.0218 mm, 0.0127 weighted by it).
+    of them: variance (2/3) s^2 on average over the nine (each one's depends on R).  A
+    tracker's 0.05 deg is 7e-4 there against its 0.2 mm of position noise, 3.5x the std;
+    weighted like the positions, the rotation entries' noise set the layer's floor on a
+    trajectory (puma560 trig, intact, 10,000 samples: 0.0218 mm, 0.0127 weighted by it).
     """
     variances = np.full(12, 2.0 / 3.0 * (orientation_std / position_std) ** 2)
     variances[3::4] = 1.0
