@@ -166,9 +166,11 @@ def run_demo(out: Path, schedule: Schedule = FULL, domain_id: Optional[int] = No
                                 'orientation_noise_std': 2e-4, 'seed': 1,
                                 'tracker_delay': TRACKER_DELAY, 'tracker_stamp': 'receive'})
         # trig: the learner that follows a deformation within seconds on trajectories
-        # (docs/LEARNERS.md); pose_time_offset 0 and estimated online.
+        # (docs/LEARNERS.md); pose_time_offset 0 and estimated online; the rotation noise
+        # is sim_arm's 0.2 mrad scaled by the learner's 1 mm over sim_arm's 0.1 mm.
         group.start('learner', {'mode': 'concurrent', 'learner_type': 'trig', 'grid': [3],
-                                'pose_time_offset': 0.0, 'estimate_time_offset': True})
+                                'pose_time_offset': 0.0, 'estimate_time_offset': True,
+                                'tracker_orientation_noise': 2e-3})
         group.start('evaluator', {'period': schedule.evaluator_period})
         group.start('recorder', {'output': str(bag.resolve()),
                                  'topics': ['joint_states', 'end_effector_pose', 'joint_command',

@@ -33,9 +33,11 @@ SPECS = [
               "ends, their joints' offsets and the pairs' lag first, the chains' weights only "
               'after a shift those leave unexplained (core/deformation_layer.py), in every '
               'mode; false: the weights alone.', as_bool),
-    ParamSpec('tracker_orientation_noise', 4.4e-3, "The tracker's rotation noise per axis, "
-              "rad, by which the deformation layer weights a pose's rotation against its "
-              'position (core.online.pose_noise: 1 mm there).', as_float(0.0, low_open=True)),
+    ParamSpec('tracker_orientation_noise', 4.4e-3, "The poses' rotation noise per axis, rad, "
+              'beside the 1 mm the learner assumes on their positions: the tracker\'s '
+              'orientation std times 1 mm over its position std (0.25 deg: 0.05 deg at 0.2 '
+              "mm). The deformation layer weights a pose's rotation by it "
+              '(core.online.pose_noise).', as_float(0.0, low_open=True)),
     ParamSpec('reference', [], 'Reference configuration of Algorithms 1-2, rad, one per '
               'joint; empty: the middle of every joint range.', as_float_list()),
     *joint_specs(),
