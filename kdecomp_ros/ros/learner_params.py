@@ -34,7 +34,7 @@ SPECS = [
               'after a shift those leave unexplained (core/deformation_layer.py), in every '
               'mode; false: the weights alone.', as_bool),
     ParamSpec('tracker_orientation_noise', 4.4e-3, "The poses' rotation noise per axis, rad, "
-              'beside the 1 mm the learner assumes on their positions: the tracker\'s '
+              "beside the 1 mm the learner assumes on their positions: the tracker's "
               'orientation std times 1 mm over its position std (0.25 deg: 0.05 deg at 0.2 '
               "mm). The deformation layer weights a pose's rotation by it "
               '(core.online.pose_noise).', as_float(0.0, low_open=True)),
