@@ -160,20 +160,17 @@ class LearningProcess:
     An OnlineLearner of `decomp` in a worker process: pairs go in, weights come back.
 
     `backlog` is how many pairs may wait in the worker, the oldest dropped beyond it;
-    `deformation_layer` and `noise_orientation_std` are the OnlineLearner's options.
+    `options` are the worker's OnlineLearner options (its defaults where not given).
     Totals over its life: `learned`, `refused` and `dropped` (by the worker's backlog, or
     here when the worker has `_IN_FLIGHT` pairs unread), as of the last `update`;
     `counters` are the current model's OnlineLearner counters.
     """
 
     def __init__(self, decomp: Decomposition, backlog: int = 50,
-                 report_period: float = _REPORT_PERIOD, deformation_layer: bool = True,
-                 noise_orientation_std: float = 4.4e-3):
+                 report_period: float = _REPORT_PERIOD, **options):
         if int(backlog) < 1:
             raise ValueError(f'backlog must be >= 1, got {backlog}')
-        # The worker's OnlineLearner options.
-        self.options = {'deformation_layer': bool(deformation_layer),
-                        'noise_orientation_std': float(noise_orientation_std)}
+        self.options = dict(options)
         self._worker: Optional[Worker] = Worker(
             _serve, (int(backlog), float(report_period), self.options), 'kdecomp-learning')
         self._channel = self._worker.channel
