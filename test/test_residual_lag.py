@@ -24,10 +24,9 @@ def _run(lag, paired, observed, stamps):
         held = lag.push(Stamped(q, A @ observed[k], stamp, A @ q))
         if held is None:
             continue
-        sample, q_at_pose, pose_velocity, _ = held
-        if pose_velocity is not None:
-            lag.update(sample.T - A @ q_at_pose, pose_velocity)
-        corrected.append(q_at_pose)
+        if held.pose_velocity is not None:
+            lag.update(held.sample.T - A @ held.q, held.pose_velocity)
+        corrected.append(held.q)
         index.append(k - 1)
     return np.array(corrected), np.array(index)
 
@@ -60,16 +59,29 @@ def test_samples_without_a_neighbour_in_time_are_released_as_given():
     q = rng.uniform(-2, 2, size=(4, 5))
     assert lag.push(Stamped(q[0], None, 0.0, A @ q[0])) is None
     # i.i.d. configurations 10 ms apart: no neighbour (steps above max_step).
-    sample, q_at_pose, pose_velocity, _ = lag.push(Stamped(q[1], None, 0.01, A @ q[1]))
-    assert np.array_equal(sample.q, q[0]) and np.array_equal(q_at_pose, q[0])
-    assert pose_velocity is None
+    held = lag.push(Stamped(q[1], None, 0.01, A @ q[1]))
+    assert np.array_equal(held.sample.q, q[0]) and np.array_equal(held.q, q[0])
+    assert held.pose_velocity is None and held.step is None
     # A gap of 1 s (an occlusion): none either.
     near = q[1] + 0.01
-    _, q_at_pose, pose_velocity, _ = lag.push(Stamped(near, None, 1.01, A @ near))
-    assert np.array_equal(q_at_pose, q[1]) and pose_velocity is None
+    held = lag.push(Stamped(near, None, 1.01, A @ near))
+    assert np.array_equal(held.q, q[1]) and held.pose_velocity is None
     # Stamps going back: none.
-    _, _, pose_velocity, _ = lag.push(Stamped(near + 0.01, None, 1.0, A @ near))
-    assert pose_velocity is None
+    assert lag.push(Stamped(near + 0.01, None, 1.0, A @ near)).pose_velocity is None
+
+
+@pytest.mark.parametrize('side', [0.004, -0.004])
+def test_the_step_a_sample_is_weighed_by_is_on_the_lag_s_side(side):
+    # A joint starting to move at the sample: at rest before it, moving after it.
+    lag = ResidualLag()
+    q = [np.zeros(5), np.zeros(5), np.full(5, 0.01)]
+    for k in range(2):
+        lag.push(Stamped(q[k], None, 0.01 * k, A @ q[k]), side)
+    held = lag.push(Stamped(q[2], None, 0.02, A @ q[2]), side)
+    later, earlier = (q[2], q[1]) if side > 0 else (q[1], q[0])
+    np.testing.assert_allclose(held.pose_velocity, A @ (later - earlier) / 0.01)
+    assert held.step == pytest.approx(float(np.sum((A @ (later - earlier)) ** 2)))
+    assert (held.step > 0.0) == (side > 0)
 
 
 def test_the_lag_waits_for_enough_pairs_and_is_clipped():

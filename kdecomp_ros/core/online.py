@@ -189,9 +189,8 @@ _LAYER_TRUST = 10.0
 # units of the noise the filter assumes, which residuals consistent with it stay under.
 _DRIFT_NIS = 12.0
 # The last samples of concurrent learning with the layer, which it is refitted to
-# (OnlineLearner._refit_layer): (q, T, weight, pose velocity, zero without one).
+# (OnlineLearner._refit_layer): (q, T, weight, the joints' rate, zero without one).
 _LAYER_WINDOW = 2000
-_NO_VELOCITY = np.zeros(12)
 # s over which the pose velocity of a sample with the joints' velocity is differenced.
 _VELOCITY_STEP = 1e-3
 # What a shift replaces besides the weights, kept for the probation and restored with them.
@@ -696,35 +695,42 @@ class OnlineLearner:
                              self.residual_lag)
         if held is None:
             return None
-        sample, q_at_pose, pose_velocity, turn = held
         # Nothing else guards these pairs' timing: moving ones wait for the lag estimate.
-        return self._learn(q_at_pose, sample.T, mode, rates,
-                           [o[0] for o in decomp.chain_outputs(q_at_pose[None])],
-                           pose_velocity, wait_for_lag=True, turn=turn)
+        return self._learn(held.q, held.sample.T, mode, rates,
+                           [o[0] for o in decomp.chain_outputs(held.q[None])],
+                           held.pose_velocity, wait_for_lag=True, turn=held.turn,
+                           step=held.step, joint_rate=held.rate)
 
     def _learn_moving(self, q: np.ndarray, T: np.ndarray, mode: str,
                       rates: Optional[Sequence[float]], velocity: np.ndarray) -> Optional[bool]:
         """Learn at q, the joint state at the pose's time, with the joints' velocity there."""
-        # The pose velocity J q' by a difference over _VELOCITY_STEP s back: both
-        # configurations in one evaluation of the chains.
+        # Both configurations in one evaluation of the chains.
         both = self.decomp.chain_outputs(np.stack([q, q - _VELOCITY_STEP * velocity]))
         outputs = [o[0] for o in both]
-        pose_velocity = (flatten_poses(compose(outputs))
-                         - flatten_poses(compose([o[1] for o in both]))) / _VELOCITY_STEP
-        return self._learn(q, T, mode, rates, outputs, pose_velocity)
+        pose_velocity = self._pose_velocities([o[:1] for o in both], [o[1:] for o in both])[0]
+        return self._learn(q, T, mode, rates, outputs, pose_velocity, joint_rate=velocity)
+
+    @staticmethod
+    def _pose_velocities(outputs: List[np.ndarray], before: List[np.ndarray]) -> np.ndarray:
+        """Return the model's pose velocities J q' (M, 12): chain outputs at q, q - dt q'."""
+        return (flatten_poses(compose(outputs)) - flatten_poses(compose(before))) / _VELOCITY_STEP
 
     def _learn(self, q: np.ndarray, T: np.ndarray, mode: str,
                rates: Optional[Sequence[float]], outputs: List[np.ndarray],
                pose_velocity: Optional[np.ndarray] = None,
                wait_for_lag: bool = False,
-               turn: Optional[np.ndarray] = None) -> Optional[bool]:
+               turn: Optional[np.ndarray] = None,
+               step: Optional[float] = None,
+               joint_rate: Optional[np.ndarray] = None) -> Optional[bool]:
         """
         Learn a valid sample at q (the joint state at the pose's time, lag undone).
 
         `outputs` are the chain outputs at q, `pose_velocity` the model's pose velocity
-        there when the sample had a neighbour in time (core.residual_lag).  With
-        `wait_for_lag` a moving sample only feeds the lag estimate until it is settled (a
-        live session's pairs wait for its own time offset estimate instead).
+        there when the sample had a neighbour in time (core.residual_lag), `joint_rate` the
+        joints' rate it was taken with, `step` the squared pose step to that neighbour
+        (default: since the last learned sample).
+        With `wait_for_lag` a moving sample only feeds the lag estimate until it is settled
+        (a live session's pairs wait for its own time offset estimate instead).
         """
         chains = learning_chains(mode, self.decomp.d)
         # One chain small enough learns by a Kalman step, its lag estimated beside its
@@ -740,8 +746,9 @@ class OnlineLearner:
         # periods makes a pose error of about tau times this step, so a moving sample is a
         # noisier measurement than one taken at rest.  Both poses come from the current
         # model: across a refit the previous prediction is of another model.
-        moved = self._last is not None
-        step = float(np.sum((predicted - self._last) ** 2)) if moved else 0.0
+        moved = step is not None or self._last is not None
+        if step is None:
+            step = float(np.sum((predicted - self._last) ** 2)) if moved else 0.0
         self._last = predicted
         error = flatten_poses(T) - predicted
         residual = float(np.linalg.norm(error))
@@ -776,7 +783,7 @@ class OnlineLearner:
         self._layered = layered
         if layered:
             learned = self._learn_layered(q, T, outputs, mode, kalman, rates, noise,
-                                          pose_velocity, biased)
+                                          pose_velocity, joint_rate, biased)
         elif kalman:
             learned = self._kalman(q, T, outputs, chains[0], 1.0 if rates is None
                                    else rates[chains[0]], noise,
@@ -790,7 +797,8 @@ class OnlineLearner:
 
     def _learn_layered(self, q: np.ndarray, T: np.ndarray, outputs: List[np.ndarray],
                        mode: str, kalman: bool, rates: Optional[Sequence[float]], noise: float,
-                       pose_velocity: Optional[np.ndarray], biased: bool) -> bool:
+                       pose_velocity: Optional[np.ndarray], joint_rate: Optional[np.ndarray],
+                       biased: bool) -> bool:
         """
         Learn with the deformation layer, then with the weights while they are open.
 
@@ -825,8 +833,8 @@ class OnlineLearner:
         weight = self.noise_std ** 2 / noise
         if not kalman:
             # Copies: the caller's arrays may be reused buffers.
-            self._layer_window.append((q.copy(), T.copy(), weight, _NO_VELOCITY
-                                       if pose_velocity is None else pose_velocity))
+            self._layer_window.append((q.copy(), T.copy(), weight, np.zeros_like(q)
+                                       if joint_rate is None else joint_rate.copy()))
             if refitting and self._since_shift % self.refit_every == 0:
                 self._refit_layer(chains)
         if not self._weights_learn:
@@ -1005,8 +1013,13 @@ class OnlineLearner:
         index = self.layer.parameters(chains)
         if len(self._layer_window) * 12 < len(index) + 1:
             return
-        q, T, weights, velocity = (np.array(a) for a in zip(*self._layer_window))
+        q, T, weights, joint_rate = (np.array(a) for a in zip(*self._layer_window))
         outputs = self.decomp.chain_outputs(q)
+        # The pose velocities of the model now: those of the model a sample was learned
+        # with are off by what the layer has learned since (ur5 trig, encoders +5 deg, +4
+        # ms: the lag 3.6 ms when the refits stop, 3.94 after 10,000 samples).
+        velocity = self._pose_velocities(
+            outputs, self.decomp.chain_outputs(q - _VELOCITY_STEP * joint_rate))
         J = self.layer.jacobian(self.decomp, q, outputs, index)
         error = flatten_poses(T) - flatten_poses(compose(outputs)) - velocity * self.layer_lag
         prior = self.layer.prior[index] * self._layer_level / self.prior_std ** 2

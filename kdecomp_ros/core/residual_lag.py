@@ -36,11 +36,11 @@ wanders.  So the learner estimates what is left, from its own stream:
 """
 
 from dataclasses import dataclass
-from typing import Optional, Tuple
+from typing import NamedTuple, Optional, Tuple
 
 import numpy as np
 
-__all__ = ['ResidualLag', 'Stamped']
+__all__ = ['Held', 'ResidualLag', 'Stamped']
 
 # Pairs a new estimate needs before it is used, and before moving samples are learned:
 # learned before, they teach the model the lag (paper5 trig, intact, -4 ms: 0.6 mm after
@@ -60,6 +60,24 @@ class Stamped:
     T: np.ndarray
     stamp: float
     predicted: np.ndarray
+
+
+class Held(NamedTuple):
+    """A sample released by ResidualLag.push, now that its neighbours in time are known."""
+
+    sample: Stamped
+    q: np.ndarray                        # the joint state at the pose's time
+    # The model's pose velocity there, from the neighbour on the lag's side (None: none).
+    pose_velocity: Optional[np.ndarray]
+    # The joints' rate (rad/s) to that neighbour (None: none).
+    rate: Optional[np.ndarray]
+    # The change of that velocity across the sample (None: a neighbour is missing).
+    turn: Optional[np.ndarray]
+    # The model's pose step to that neighbour, |later - earlier|^2 (None: none).  Moving
+    # samples are weighed by it: taken on the other side, it weighed most the samples at a
+    # corner of the motion, where the velocity on the lag's side tells the lag least
+    # (paper8 trig, intact, +4 ms, noise-free: 3.67 ms and 0.035 mm, -4 ms: -4.0 and 0.004).
+    step: Optional[float]
 
 
 class ResidualLag:
@@ -88,18 +106,14 @@ class ResidualLag:
         self._before: Optional[Stamped] = None
         self._held: Optional[Stamped] = None
 
-    def push(self, sample: Stamped, side: Optional[float] = None
-             ) -> Optional[Tuple[Stamped, np.ndarray, Optional[np.ndarray],
-                                 Optional[np.ndarray]]]:
+    def push(self, sample: Stamped, side: Optional[float] = None) -> Optional[Held]:
         """
         Hold `sample`; return the sample held before it, now that its neighbours are known.
 
-        Returns (sample, q at its pose's time, pose velocity v there or None when it has no
-        neighbour on the lag's side, the change of v across the sample or None when a
-        neighbour is missing), or None when nothing was held.  `side` is the lag whose
-        sign picks the neighbour when another estimate than this one's is in use
-        (core.lag_bias); q is corrected by this one's.  Where v changes (a joint arriving,
-        a new target) a lag L moves the pose by up to |change| L more than v L says.
+        None when nothing was held.  `side` is the lag whose sign picks the neighbour when
+        another estimate than this one's is in use (core.lag_bias); q is corrected by this
+        one's.  Where v changes (a joint arriving, a new target) a lag L moves the pose by
+        up to |turn| L more than v L says.
         """
         ready, before = self._held, self._before
         self._before, self._held = ready, sample
@@ -109,21 +123,22 @@ class ResidualLag:
         lag = self.lag if side is None else side
         velocity = velocities[1] if lag >= 0.0 else velocities[0]
         if velocity is None:
-            return ready, ready.q, None, None
-        q_rate, pose_velocity = velocity
+            return Held(ready, ready.q, None, None, None, None)
+        q_rate, pose_velocity, step = velocity
         turn = (None if None in velocities
                 else velocities[1][1] - velocities[0][1])
-        return ready, ready.q + self.lag * q_rate, pose_velocity, turn
+        return Held(ready, ready.q + self.lag * q_rate, pose_velocity, q_rate, turn, step)
 
     def _velocity(self, earlier: Optional[Stamped], later: Stamped
-                  ) -> Optional[Tuple[np.ndarray, np.ndarray]]:
-        """Return (joint rate, pose velocity) between two samples, None if not a motion."""
+                  ) -> Optional[Tuple[np.ndarray, np.ndarray, float]]:
+        """Return (joint rate, pose velocity, pose step^2) between two samples, None: no motion."""
         if earlier is None:
             return None
         dt = later.stamp - earlier.stamp
         if not (0.0 < dt <= self.max_gap) or np.max(np.abs(later.q - earlier.q)) > self.max_step:
             return None
-        return (later.q - earlier.q) / dt, (later.predicted - earlier.predicted) / dt
+        step = later.predicted - earlier.predicted
+        return (later.q - earlier.q) / dt, step / dt, float(step @ step)
 
     def at_pose(self, q: np.ndarray, velocity: np.ndarray) -> Optional[np.ndarray]:
         """
