@@ -107,16 +107,19 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
   within `_REVERT_FACTOR`), the stream agrees with it again and it is restored with its
   history (`shifts_reverted`).
 * Moving samples: a timing error of tau sample periods makes a pose error of about tau
-  times the model's step since the last sample, so the Kalman noise grows with it (capped
-  at 100x).  tau^2 is estimated from the residuals (core.moving_noise), at most
-  `stamp_periods`^2: a fixed tau of 1 weighed the samples at rest up to 100x above the
-  moving ones even when the stamps were right (paper8 trig, tool +0.1 m, n2_only, 10,000
-  trajectory samples: 1.62 mm; estimated: 0.226, a least-squares fit of them 0.204).
-  Where the velocity changes (`turn`, from the stamps' neighbours on both sides), the lag
-  in use adds up to |turn| lag of pose error that undoing v lag leaves (same case, +4 ms:
-  0.997 -> 0.707 mm).  The concurrent path weighs its replayed steps and refit rows by the
-  precision of tau = `stamp_periods` (its memory keeps a cell's weightier sample, the one
-  taken at rest, which weighed alike it lost).
+  times the model's step over a sample period, so the Kalman noise grows with it (capped
+  at 100x).  With stamps the step is the one to the neighbour the lag is undone with: to
+  the sample before, it weighed a sample where a joint starts most, where the velocity
+  after it tells the lag least (paper8 trig, intact, +4 ms, noise-free: 3.67 ms).  tau^2
+  is estimated from the residuals (core.moving_noise), at most `stamp_periods`^2: a fixed
+  tau of 1 weighed the samples at rest up to 100x above the moving ones even when the
+  stamps were right (paper8 trig, tool +0.1 m, n2_only, 10,000 trajectory samples: 1.62
+  mm; estimated: 0.226, a least-squares fit of them 0.204).  Where the velocity changes
+  (`turn`, from the stamps' neighbours on both sides), the lag in use adds up to |turn|
+  lag of pose error that undoing v lag leaves (same case, +4 ms: 0.997 -> 0.707 mm).  The
+  concurrent path weighs its replayed steps and refit rows by the precision of tau =
+  `stamp_periods` (its memory keeps a cell's weightier sample, the one taken at rest,
+  which weighed alike it lost).
 * Residual lag: given the joints' velocity at each sample, or the samples' stamps, the lag
   of the joint states behind the poses that the pairing left is estimated and undone
   (core.residual_lag): 4 ms at 1 rad/s are mm that no map averages out (paper5 trig,
@@ -773,9 +776,11 @@ class OnlineLearner:
         # were replaced (paper5 trig, intact, +-4 ms undone: 0.063 / 0.056 -> 0.088 /
         # 0.113 mm with the estimate).
         spread = (self.moving_noise.slope if kalman else self.stamp_periods ** 2) * step / 12.0
-        if kalman and turn is not None and self.residual_lag:
+        if turn is not None and self.residual_lag:
             # Where the velocity changes, the lag in use moves the pose by up to
-            # |turn| lag more than the correction for it says.
+            # |turn| lag more than the correction for it says.  In the concurrent path too:
+            # at a new target one such sample took the layer from 0.032 to 0.13 mm (ur5
+            # trig, encoders +5 deg, +4 ms, sample 2,809).
             spread += float(turn @ turn) * self.residual_lag ** 2 / 12.0
         noise = self.noise_std ** 2 * (1.0 + min(spread / self.noise_std ** 2, _STEP_NOISE_MAX))
         if moved:
