@@ -113,6 +113,18 @@ def test_a_residual_lag_is_estimated_and_undone(paper5, stamp_ms):
     assert layered['mean_mm'] < 0.5 * kept['mean_mm']
 
 
+@pytest.mark.parametrize('stamp_ms', [4.0, -4.0])
+def test_the_layer_s_lag_is_unbiased_on_noise_free_poses(paper5, stamp_ms):
+    # Moving samples are weighed by their step to the neighbour the lag is undone with;
+    # weighed by the step to the sample before, a lag of +4 ms ended at 3.67 ms (0.018 mm
+    # after 3,000 samples), -4 ms at -4.0.
+    motion = Motion('trajectory', stamp_error_ms=stamp_ms)
+    result = adapt_experiment(paper5, 'none', 'concurrent', 2000, grid='3', learner='trig',
+                              eval_every=2000, motion=motion)
+    assert result['residual_lag_ms'] == pytest.approx(stamp_ms, abs=0.05)
+    assert result['mean_mm'] < 0.005
+
+
 @pytest.fixture(scope='module')
 def trig_encoder_runs(paper5):
     """trig, encoders +5 deg, concurrent, noise, 10,000 samples: trajectory and i.i.d."""
@@ -126,6 +138,13 @@ def test_concurrent_follows_an_encoder_shift_on_a_trajectory(trig_encoder_runs):
     trajectory = trig_encoder_runs['trajectory']
     assert trajectory['curve'][0][1] > 50.0
     assert trajectory['mean_mm'] <= 2.0 * trig_encoder_runs['random']['mean_mm']
+
+
+def test_the_opened_layer_weighs_moving_samples_by_the_measured_timing_error(trig_encoder_runs):
+    # Weighed by the largest timing error (stamp_periods), the trajectory taught the
+    # opened layer less: 1.36x the i.i.d. figure (0.0128 against 0.0094 mm); 1.14x so.
+    assert (trig_encoder_runs['trajectory']['mean_mm']
+            <= 1.25 * trig_encoder_runs['random']['mean_mm'])
 
 
 def _psom_curve(robot, deformation, mode, samples, **online):

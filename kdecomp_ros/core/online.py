@@ -769,26 +769,29 @@ class OnlineLearner:
         # as much as the lag.
         if pose_velocity is not None and self._before_shift is None and not beside:
             self._update_lag(error, pose_velocity)
-        # Capped at 100x the noise variance: i.i.d. samples (a jump per sample) must not
-        # weigh less than a fast trajectory sample does.
         # The concurrent path keeps the largest timing error: its memory keeps the weightier
         # sample of a cell, so with the moving ones weighed alike the poses taken at rest
         # were replaced (paper5 trig, intact, +-4 ms undone: 0.063 / 0.056 -> 0.088 /
         # 0.113 mm with the estimate).
-        spread = (self.moving_noise.slope if kalman else self.stamp_periods ** 2) * step / 12.0
-        if turn is not None and self.residual_lag:
-            # Where the velocity changes, the lag in use moves the pose by up to
-            # |turn| lag more than the correction for it says.  In the concurrent path too:
-            # at a new target one such sample took the layer from 0.032 to 0.13 mm (ur5
-            # trig, encoders +5 deg, +4 ms, sample 2,809).
-            spread += float(turn @ turn) * self.residual_lag ** 2 / 12.0
-        noise = self.noise_std ** 2 * (1.0 + min(spread / self.noise_std ** 2, _STEP_NOISE_MAX))
+        noise = self._sample_noise(self.moving_noise.slope if kalman else self.stamp_periods ** 2,
+                                   step, turn)
+        # Once its refits after a shift converged, the layer of concurrent learning weighs
+        # its Kalman steps by the measured timing error, as one chain's Kalman step does:
+        # with the largest, the rest of a trajectory taught it as much as a tenth of its
+        # samples (puma560 trig, encoders +5 deg, 10,000 samples: 0.0181 -> ...).  The
+        # refits keep the largest: their lag is held or not yet estimated (paper5 PSOM,
+        # same shift, +4 ms: worst 0.217 -> 1.48 mm measured in them).  So does the fresh
+        # model's trusted layer: a trajectory's first segments would teach it their noise
+        # (ur5 trig, intact: worst 0.0144 -> 0.0204 mm).
+        layer_noise = (self._sample_noise(self.moving_noise.slope, step, turn)
+                       if layered and not kalman and not self._layer_trusted
+                       and self._layer_level is None else noise)
         if moved:
             self.moving_noise.update(step, residual ** 2)
         self._layered = layered
         if layered:
             learned = self._learn_layered(q, T, outputs, mode, kalman, rates, noise,
-                                          pose_velocity, joint_rate, biased)
+                                          layer_noise, pose_velocity, joint_rate, biased)
         elif kalman:
             learned = self._kalman(q, T, outputs, chains[0], 1.0 if rates is None
                                    else rates[chains[0]], noise,
@@ -800,12 +803,36 @@ class OnlineLearner:
         self.counters['updates'] += 1
         return True
 
+    def _sample_noise(self, tau2: float, step: float, turn: Optional[np.ndarray]) -> float:
+        """
+        Return a sample's noise variance per pose number for a timing error of tau periods.
+
+        `step` is the model's squared pose step over a sample period, `turn` the change of
+        the pose velocity across the sample.  Capped at 100x the noise variance: i.i.d.
+        samples (a jump per sample) must not weigh less than a fast trajectory sample does.
+        """
+        spread = tau2 * step / 12.0
+        if turn is not None and self.residual_lag:
+            # Where the velocity changes, the lag in use moves the pose by up to
+            # |turn| lag more than the correction for it says.  In the concurrent path too:
+            # at a new target one such sample took the layer from 0.032 to 0.13 mm (ur5
+            # trig, encoders +5 deg, +4 ms, sample 2,809).
+            spread += float(turn @ turn) * self.residual_lag ** 2 / 12.0
+        return self.noise_std ** 2 * (1.0 + min(spread / self.noise_std ** 2, _STEP_NOISE_MAX))
+
+    @property
+    def _layer_trusted(self) -> bool:
+        """Whether the layer is the fresh model's, trusted (not opened by a shift or drift)."""
+        return self._layer_fresh or self._drift is not None
+
     def _learn_layered(self, q: np.ndarray, T: np.ndarray, outputs: List[np.ndarray],
                        mode: str, kalman: bool, rates: Optional[Sequence[float]], noise: float,
-                       pose_velocity: Optional[np.ndarray], joint_rate: Optional[np.ndarray],
-                       biased: bool) -> bool:
+                       layer_noise: float, pose_velocity: Optional[np.ndarray],
+                       joint_rate: Optional[np.ndarray], biased: bool) -> bool:
         """
         Learn with the deformation layer, then with the weights while they are open.
+
+        `noise` is the sample's noise variance for the weights, `layer_noise` for the layer.
 
         One learning chain's weights take a Kalman step (`kalman`), several chains' the
         replayed steps and refits.
@@ -831,7 +858,7 @@ class OnlineLearner:
         # The layer takes all of the error; the rates share it out between the chains.
         rate = 1.0 if rates is None else float(sum(rates[j] for j in chains))
         refitting = self._refitting_layer(kalman)
-        undo = self._learn_deformation(q, T, outputs, chains, rate, noise, pose_velocity,
+        undo = self._learn_deformation(q, T, outputs, chains, rate, layer_noise, pose_velocity,
                                        not refitting)
         if undo is None:
             return False
