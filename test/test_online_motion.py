@@ -142,7 +142,7 @@ def test_concurrent_follows_an_encoder_shift_on_a_trajectory(trig_encoder_runs):
 
 def test_the_opened_layer_weighs_moving_samples_by_the_measured_timing_error(trig_encoder_runs):
     # Weighed by the largest timing error (stamp_periods), the trajectory taught the
-    # opened layer less: 1.36x the i.i.d. figure (0.0128 against 0.0094 mm); 1.14x so.
+    # opened layer less: 1.36x the i.i.d. figure (0.0128 against 0.0094 mm); 1.13x so.
     assert (trig_encoder_runs['trajectory']['mean_mm']
             <= 1.25 * trig_encoder_runs['random']['mean_mm'])
 

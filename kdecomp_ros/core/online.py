@@ -778,7 +778,7 @@ class OnlineLearner:
         # Once its refits after a shift converged, the layer of concurrent learning weighs
         # its Kalman steps by the measured timing error, as one chain's Kalman step does:
         # with the largest, the rest of a trajectory taught it as much as a tenth of its
-        # samples (puma560 trig, encoders +5 deg, 10,000 samples: 0.0181 -> ...).  The
+        # samples (puma560 trig, encoders +5 deg, 10,000 samples: 0.0181 -> 0.0105 mm).  The
         # refits keep the largest: their lag is held or not yet estimated (paper5 PSOM,
         # same shift, +4 ms: worst 0.217 -> 1.48 mm measured in them).  So does the fresh
         # model's trusted layer: a trajectory's first segments would teach it their noise
@@ -1049,9 +1049,11 @@ class OnlineLearner:
         outputs = self.decomp.chain_outputs(q)
         # The pose velocities of the model now: those of the model a sample was learned
         # with are off by what the layer has learned since (ur5 trig, encoders +5 deg, +4
-        # ms: the lag 3.6 ms when the refits stop, 3.94 after 10,000 samples).
-        velocity = self._pose_velocities(
+        # ms: the lag 3.14 ms after 1,000 samples, 3.98 so).  A window without a joints'
+        # rate (a live session that estimates its time offset) has none to evaluate.
+        velocity = (self._pose_velocities(
             outputs, self.decomp.chain_outputs(q - _VELOCITY_STEP * joint_rate))
+            if np.any(joint_rate) else np.zeros((len(q), 12)))
         J = self.layer.jacobian(self.decomp, q, outputs, index)
         error = flatten_poses(T) - flatten_poses(compose(outputs)) - velocity * self.layer_lag
         prior = self.layer.prior[index] * self._layer_level / self.prior_std ** 2
