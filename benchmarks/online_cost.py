@@ -5,7 +5,8 @@ paper5, trained offline (PSOM grid 5, trig grid 3), then `--samples` trajectory 
 (a new random target every 1.5 s, 1 rad/s per joint, 117 Hz) of the robot after a 5 deg
 encoder shift through `OnlineLearner.learn`, as the learner node calls it, in each mode.
 Printed per learner and mode: the CPU time per sample (mean, p50, p99, max; ms) and the
-share of it spent in the concurrent joint refits (every `refit_every` samples).  Process
+share of it spent in refits: the concurrent joint refits of the replay memory and
+the opened deformation layer's (each every `refit_every` samples).  Process
 CPU time, one BLAS thread, so other jobs on a shared machine stretch it less than wall
 time.  `--refits` is where the refits run (the learner's `refits`: in_place, sliced: a
 slice per learned sample, process: a worker process); `--clock wall` gives the wall time
@@ -44,13 +45,16 @@ def measure(robot, learner: str, mode: str, samples: int, refits: str, clock) ->
     q, _ = motion_stream(Motion('trajectory'), robot, samples, np.random.default_rng(0))
     T = robot.with_encoder_offset(np.radians(5.0)).fk(q)
     refits = []
-    refit = state._refit
 
-    def timed_refit(chains):
-        start = clock()
-        refit(chains)
-        refits.append(clock() - start)
-    state._refit = timed_refit
+    def timed(refit):
+        def run(chains):
+            start = clock()
+            refit(chains)
+            refits.append(clock() - start)
+        return run
+
+    # The replay memory's joint refits and the opened deformation layer's refits.
+    state._refit, state._refit_layer = timed(state._refit), timed(state._refit_layer)
     times = np.empty(samples)
     for k in range(samples):
         start = clock()

@@ -32,13 +32,25 @@ def test_invert_is_inverse():
     assert np.allclose(se3.invert(T) @ T, np.eye(4), atol=1e-12)
 
 
-def test_gram_schmidt_tangent_matches_finite_differences():
+@pytest.mark.parametrize('count', [5, 40])     # the Python-float path, the NumPy path
+def test_gram_schmidt_tangent_matches_finite_differences(count):
     rng = np.random.default_rng(2)
-    T = _random_transforms(rng, 5) + rng.normal(0, 0.1, size=(5, 4, 4))
-    dT = rng.normal(size=(5, 4, 4))
+    T = _random_transforms(rng, count) + rng.normal(0, 0.1, size=(count, 4, 4))
+    dT = rng.normal(size=(count, 4, 4))
     h = 1e-6
     fd = (se3.gram_schmidt(T + h * dT) - se3.gram_schmidt(T - h * dT)) / (2 * h)
     assert np.allclose(se3.gram_schmidt_tangent(T, dT), fd, atol=1e-7)
+
+
+def test_gram_schmidt_tangent_broadcasts_one_pose_to_its_partials_on_both_paths():
+    rng = np.random.default_rng(4)
+    T = _random_transforms(rng, 10) + rng.normal(0, 0.1, size=(10, 4, 4))
+    dT = rng.normal(size=(10, 3, 4, 4))
+    batch = se3.gram_schmidt_tangent(T[:, None], dT)             # 30 directions: NumPy
+    assert batch.shape == (10, 3, 4, 4)
+    for i in range(10):                                          # 3 directions: floats
+        one = se3.gram_schmidt_tangent(T[i:i + 1, None], dT[i:i + 1])
+        assert np.allclose(one[0], batch[i], atol=1e-13)
 
 
 def test_quaternion_round_trip():

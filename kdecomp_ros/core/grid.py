@@ -11,7 +11,8 @@ from typing import List, Sequence
 
 import numpy as np
 
-__all__ = ['SPACINGS', 'apply_per_axis', 'axis_nodes', 'grid_nodes', 'grid_points']
+__all__ = ['SPACINGS', 'apply_per_axis', 'axis_nodes', 'grid_nodes', 'grid_points',
+           'partial_bases', 'tensor_rows']
 
 SPACINGS = ('chebyshev', 'equidistant')
 
@@ -66,3 +67,29 @@ def apply_per_axis(weights: np.ndarray, shape: Sequence[int],
     for axis, M in enumerate(matrices):
         W = np.moveaxis(np.tensordot(M, W, axes=([1], [axis])), 0, axis)
     return W.reshape(-1, m)
+
+
+def partial_bases(bases: Sequence[np.ndarray],
+                  derivatives: Sequence[np.ndarray]) -> List[np.ndarray]:
+    """
+    Return the per-axis bases (N * k, m_i) of all k partial derivatives of a tensor basis.
+
+    `bases` and `derivatives`: per axis i, the basis and its derivative at N inputs, each
+    (N, m_i).  Row n * k + j takes axis j's derivative and every other axis's basis, so the
+    tensor product of the rows is d/dq_j of the tensor basis at input n: one contraction
+    with the weights gives every partial, instead of one contraction per joint.
+    """
+    k = len(bases)
+    own = np.eye(k, dtype=bool)[:, :, None]                     # (partial j, axis i, 1)
+    return [np.where(own[:, i], d[:, None], b[:, None]).reshape(-1, b.shape[1])
+            for i, (b, d) in enumerate(zip(bases, derivatives))]
+
+
+def tensor_rows(bases: list, n: int = 0) -> np.ndarray:
+    """Tensor-product basis per query, (n, prod of sizes), C order of the weights; no bases: 1."""
+    if not bases:
+        return np.ones((n, 1))
+    out = bases[0]
+    for b in bases[1:]:
+        out = (out[:, :, None] * b[:, None, :]).reshape(len(out), -1)
+    return out

@@ -14,7 +14,7 @@ from typing import Optional, Sequence
 import numpy as np
 from numpy.polynomial import polynomial as poly
 
-from .grid import apply_per_axis, axis_nodes, grid_points
+from .grid import apply_per_axis, axis_nodes, grid_points, partial_bases, tensor_rows
 from .learner import flatten_poses, unflatten_poses
 
 __all__ = ['coarse_chains', 'PSOM', 'REVOLUTE_TOLERANCE', 'lagrange_basis',
@@ -56,16 +56,22 @@ def lagrange_basis(nodes: np.ndarray, x: np.ndarray, inv_diff: np.ndarray = None
 
 def lagrange_basis_derivative(nodes: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Evaluate the Lagrange basis derivatives at x: shape (N, m); exact at nodes too."""
-    m = len(nodes)
     inv_diff = _inverse_differences(nodes)
-    ratio = (x[:, None, None] - nodes[None, None, :]) * inv_diff[None] + np.eye(m)  # (N, a, c)
-    out = np.zeros((len(x), m))
-    for b in range(m):
-        # d/dx of prod_c (x - x_c)/(x_a - x_c) picks factor b out: 1/(x_a - x_b) * rest.
-        others = ratio.copy()
-        others[:, :, b] = 1.0
-        out += others.prod(axis=2) * inv_diff[:, b][None]
-    return out
+    ratio = (x[:, None, None] - nodes[None, None, :]) * inv_diff[None] + _eye(len(nodes))
+    return _product_derivative(ratio, inv_diff)
+
+
+def _product_derivative(ratio: np.ndarray, inv_diff: np.ndarray) -> np.ndarray:
+    """
+    Return d/dx of prod_c ratio[..., a, c], whose factor c has the slope inv_diff[a, c].
+
+    The product rule as sum_b slope_b * (the factors before b) * (those after b): prefix
+    and suffix products, so no division by a factor that is 0 at a node.
+    """
+    ones = np.ones(ratio.shape[:-1] + (1,))
+    prefix = np.concatenate([ones, np.cumprod(ratio[..., :-1], axis=-1)], axis=-1)
+    suffix = np.concatenate([np.cumprod(ratio[..., :0:-1], axis=-1)[..., ::-1], ones], axis=-1)
+    return (prefix * suffix * inv_diff).sum(axis=-1)
 
 
 def _axis_grams(nodes: np.ndarray, lower: float, upper: float) -> tuple:
@@ -140,22 +146,19 @@ def _basis_table(x: np.ndarray, stacked: tuple) -> np.ndarray:
     return np.moveaxis(prefix * suffix, 0, -1) * weights
 
 
+def _basis_derivative_table(x: np.ndarray, stacked: tuple) -> np.ndarray:
+    """Return the Lagrange basis derivatives of every joint at x (k,) or (N, k): (..., k, m)."""
+    nodes, inv_diff, unit = stacked[:3]
+    ratio = (x[..., :, None, None] - nodes[:, None, :]) * inv_diff + unit
+    return _product_derivative(ratio, inv_diff)
+
+
 def _balanced_split(grid: tuple) -> int:
     """Return how many leading joints to contract first: lead and rest nodes near sqrt(size)."""
     leads = np.cumprod(grid)[:-1]
     if not len(leads):
         return len(grid)            # one joint: everything is lead
     return int(np.argmin(np.abs(np.log(leads) - np.log(np.prod(grid)) / 2))) + 1
-
-
-def _tensor_rows(bases: list, n: int = 0) -> np.ndarray:
-    """Tensor-product basis per query, (n, prod of sizes), C order of the weights; no bases: 1."""
-    if not bases:
-        return np.ones((n, 1))
-    out = bases[0]
-    for b in bases[1:]:
-        out = (out[:, :, None] * b[:, None, :]).reshape(len(out), -1)
-    return out
 
 
 def coarse_chains(chains) -> list:
@@ -224,23 +227,19 @@ class PSOM:
         weights = self.weights.reshape(self.size, 12)
         weights[flat] = flatten_poses(np.asarray(T, dtype=float))
 
-    def _bases(self, q: np.ndarray, derivative_joint: int = -1) -> list:
+    def _bases(self, q: np.ndarray) -> list:
         """
         Return the per-joint bases at inputs q (N, k): a list of (N, grid[j]) arrays.
 
         All joints are evaluated together on the padded node table (see `_stack_axes`): a
         few numpy calls instead of a few per joint, as per-call overhead dominates the one
-        configuration of a joint state.  `derivative_joint` gets the basis derivative.
+        configuration of a joint state.
         """
         if len(q) == 1:
             table = _basis_table(q[0], self._stacked)[None]
         else:
             table = _basis_table(q, self._stacked)
-        bases = [table[:, j, :g] for j, g in enumerate(self.grid)]
-        if derivative_joint >= 0:
-            bases[derivative_joint] = lagrange_basis_derivative(self.nodes[derivative_joint],
-                                                                q[:, derivative_joint])
-        return bases
+        return [table[:, j, :g] for j, g in enumerate(self.grid)]
 
     def _tensor_basis(self, q: np.ndarray):
         """
@@ -275,7 +274,7 @@ class PSOM:
 
     def design(self, q: np.ndarray) -> np.ndarray:
         """Return the bases H (N, size) at inputs q (N, k) at once: raw outputs H @ weights."""
-        return _tensor_rows(self._bases(np.atleast_2d(np.asarray(q, dtype=float))))
+        return tensor_rows(self._bases(np.atleast_2d(np.asarray(q, dtype=float))))
 
     def _contract(self, bases: list) -> np.ndarray:
         """
@@ -295,9 +294,9 @@ class PSOM:
         out = np.empty((n, 12))
         for start in range(0, n, step):
             sl = slice(start, start + step)
-            head = _tensor_rows([b[sl] for b in bases[:self._split]])
+            head = tensor_rows([b[sl] for b in bases[:self._split]])
             acc = (head @ flat_w).reshape(len(head), rest, 12)
-            tail = _tensor_rows([b[sl] for b in bases[self._split:]], len(head))
+            tail = tensor_rows([b[sl] for b in bases[self._split:]], len(head))
             out[sl] = (tail[:, None, :] @ acc)[:, 0]
         return out
 
@@ -310,11 +309,20 @@ class PSOM:
         return unflatten_poses(self._contract(self._bases(q)))
 
     def derivative(self, q: np.ndarray) -> np.ndarray:
-        """Analytic partial derivatives of the raw output, (N, k, 4, 4)."""
+        """
+        Analytic partial derivatives of the raw output, (N, k, 4, 4).
+
+        Row (query, j) of one contraction has joint j's basis derivative in place of its
+        basis: one pass over the weights for all k partials (k passes cost 25x more for
+        the one configuration of an online step).
+        """
         q = np.atleast_2d(np.asarray(q, dtype=float))
-        out = np.zeros((len(q), self.n_inputs, 4, 4))
-        for j in range(self.n_inputs):
-            out[:, j, :3, :] = self._contract(self._bases(q, j)).reshape(-1, 3, 4)
+        n, k = q.shape
+        table = _basis_derivative_table(q, self._stacked)
+        derivatives = [table[:, j, :g] for j, g in enumerate(self.grid)]
+        out = np.zeros((n, k, 4, 4))
+        rows = partial_bases(self._bases(q), derivatives)
+        out[:, :, :3, :] = self._contract(rows).reshape(n, k, 3, 4)
         return out
 
     def shifted_weights(self, delta: np.ndarray,
@@ -359,8 +367,8 @@ class PSOM:
         """
         if self.revolute_misfit() > REVOLUTE_TOLERANCE:
             return None
-        Phi = _tensor_rows([np.stack([np.ones_like(x), np.cos(x), np.sin(x)], axis=1)
-                            for x in self.training_inputs().T])
+        Phi = tensor_rows([np.stack([np.ones_like(x), np.cos(x), np.sin(x)], axis=1)
+                           for x in self.training_inputs().T])
         return Phi @ Phi.T
 
     def roughness(self) -> np.ndarray:

@@ -123,13 +123,47 @@ def _gram_schmidt_one(m: list) -> list:
             [x2, y2, x0 * y1 - x1 * y0, a23], [0.0, 0.0, 0.0, 1.0]]
 
 
+def _tangent_one(m: list, dm: list) -> list:
+    """Return `gram_schmidt_tangent` of one transform along one direction, in Python floats."""
+    (a00, a01, _, _), (a10, a11, _, _), (a20, a21, _, _), _ = m
+    (b00, b01, _, b03), (b10, b11, _, b13), (b20, b21, _, b23), _ = dm
+    n0 = math.sqrt(a00 * a00 + a10 * a10 + a20 * a20)
+    x0, x1, x2 = a00 / n0, a10 / n0, a20 / n0
+    dot = x0 * b00 + x1 * b10 + x2 * b20
+    dx0, dx1, dx2 = (b00 - dot * x0) / n0, (b10 - dot * x1) / n0, (b20 - dot * x2) / n0
+    xc1 = x0 * a01 + x1 * a11 + x2 * a21
+    u0, u1, u2 = a01 - xc1 * x0, a11 - xc1 * x1, a21 - xc1 * x2
+    nu = math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+    y0, y1, y2 = u0 / nu, u1 / nu, u2 / nu
+    dot = dx0 * a01 + dx1 * a11 + dx2 * a21 + x0 * b01 + x1 * b11 + x2 * b21
+    du0, du1, du2 = b01 - dot * x0 - xc1 * dx0, b11 - dot * x1 - xc1 * dx1, \
+        b21 - dot * x2 - xc1 * dx2
+    dot = y0 * du0 + y1 * du1 + y2 * du2
+    dy0, dy1, dy2 = (du0 - dot * y0) / nu, (du1 - dot * y1) / nu, (du2 - dot * y2) / nu
+    # d(x cross y) = dx cross y + x cross dy
+    return [[dx0, dy0, dx1 * y2 - dx2 * y1 + x1 * dy2 - x2 * dy1, b03],
+            [dx1, dy1, dx2 * y0 - dx0 * y2 + x2 * dy0 - x0 * dy2, b13],
+            [dx2, dy2, dx0 * y1 - dx1 * y0 + x0 * dy1 - x1 * dy0, b23],
+            [0.0, 0.0, 0.0, 0.0]]
+
+
 def gram_schmidt_tangent(T: np.ndarray, dT: np.ndarray) -> np.ndarray:
     """
     Directional derivative of `gram_schmidt` at T along dT (both (..., 4, 4)).
 
     Used for exact Jacobians of orthonormalised network outputs (eq. 12 of the paper).
-    T broadcasts against dT, so one pose can be paired with several directions.
+    T broadcasts against dT, so one pose can be paired with several directions.  The
+    partials of one configuration take a Python-float path, as `gram_schmidt` does (5x
+    cheaper than the ~25 NumPy calls below, which cost 90 us for one chain's partials).
     """
+    shape = np.broadcast_shapes(T.shape, dT.shape)
+    if np.prod(shape) <= _FEW_TRANSFORMS * 16:
+        try:
+            pairs = zip(np.broadcast_to(T, shape).reshape(-1, 4, 4).tolist(),
+                        np.broadcast_to(dT, shape).reshape(-1, 4, 4).tolist())
+            return np.array([_tangent_one(t, d) for t, d in pairs], dtype=float).reshape(shape)
+        except ZeroDivisionError:
+            pass                # a zero column: NumPy's inf / nan, as for a batch
     c0, c1 = T[..., :3, 0], T[..., :3, 1]
     d0, d1 = dT[..., :3, 0], dT[..., :3, 1]
     x, n0 = _normalise(c0)
@@ -140,7 +174,6 @@ def gram_schmidt_tangent(T: np.ndarray, dT: np.ndarray) -> np.ndarray:
     du = d1 - (np.sum(dx * c1, axis=-1, keepdims=True)
                + np.sum(x * d1, axis=-1, keepdims=True)) * x - xc1 * dx
     dy = (du - np.sum(y * du, axis=-1, keepdims=True) * y) / nu
-    shape = np.broadcast_shapes(T.shape, dT.shape)
     out = np.zeros(shape, dtype=float)
     out[..., :3, 0] = dx
     out[..., :3, 1] = dy

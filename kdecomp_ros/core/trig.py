@@ -69,7 +69,7 @@ import numpy as np
 from scipy.linalg import cho_factor, cho_solve, LinAlgError
 
 from .decomposition import compose, Decomposition
-from .grid import apply_per_axis, axis_nodes, grid_points
+from .grid import apply_per_axis, axis_nodes, grid_points, partial_bases, tensor_rows
 from .learner import flatten_poses, unflatten_poses
 from .se3 import gram_schmidt, invert
 
@@ -176,13 +176,9 @@ class TrigLearner:
         raw = (_raw_basis_derivative if derivative else _raw_basis)(x, self.centres[j])
         return raw @ self.transforms[j].T
 
-    def _features(self, q: np.ndarray, derivative_joint: int = -1) -> np.ndarray:
+    def _features(self, q: np.ndarray) -> np.ndarray:
         """Tensor-product features (N, 3^k), joint 0 the slowest index (C order)."""
-        out = None
-        for j in range(self.n_inputs):
-            b = self._joint_basis(j, q[:, j], derivative=j == derivative_joint)
-            out = b if out is None else (out[:, :, None] * b[:, None, :]).reshape(len(q), -1)
-        return out
+        return tensor_rows([self._joint_basis(j, q[:, j]) for j in range(self.n_inputs)])
 
     def basis(self, q: np.ndarray) -> np.ndarray:
         """Return the features phi (3^k,) at one input q (k,): the raw output is phi @ weights."""
@@ -272,9 +268,11 @@ class TrigLearner:
     def derivative(self, q: np.ndarray) -> np.ndarray:
         """Analytic partial derivatives of the raw output, (N, k, 4, 4)."""
         q = np.atleast_2d(np.asarray(q, dtype=float))
-        out = np.zeros((len(q), self.n_inputs, 4, 4))
-        for j in range(self.n_inputs):
-            out[:, j, :3, :] = (self._features(q, j) @ self.weights).reshape(-1, 3, 4)
+        k = self.n_inputs
+        rows = partial_bases([self._joint_basis(j, q[:, j]) for j in range(k)],
+                             [self._joint_basis(j, q[:, j], derivative=True) for j in range(k)])
+        out = np.zeros((len(q), k, 4, 4))
+        out[:, :, :3, :] = (tensor_rows(rows) @ self.weights).reshape(len(q), k, 3, 4)
         return out
 
     def shifted_weights(self, delta: np.ndarray,
