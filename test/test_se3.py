@@ -53,6 +53,19 @@ def test_gram_schmidt_tangent_broadcasts_one_pose_to_its_partials_on_both_paths(
         assert np.allclose(one[0], batch[i], atol=1e-13)
 
 
+@pytest.mark.parametrize('scale', [0.0, 1e-9, 1e-4, 1e-3, 0.1, 1.0, 3.0])
+def test_exp_twist_is_the_matrix_exponential(scale):
+    from scipy.linalg import expm
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        twist = rng.normal(size=6) * scale
+        w, v = twist[:3], twist[3:]
+        xi = np.zeros((4, 4))
+        xi[:3, :3] = [[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]]
+        xi[:3, 3] = v
+        assert np.allclose(se3.exp_twist(twist), expm(xi), rtol=0.0, atol=1e-12)
+
+
 def test_quaternion_round_trip():
     T = _random_transforms(np.random.default_rng(3), 10)
     p, q = se3.pose_from_matrix(T)

@@ -27,10 +27,10 @@ from dataclasses import dataclass
 from typing import List, Optional, Sequence
 
 import numpy as np
-from scipy.linalg import expm
 
 from .decomposition import compose, Decomposition
 from .learner import flatten_poses
+from .se3 import exp_twist
 
 __all__ = ['Bake', 'DeformationLayer', 'TWIST']
 
@@ -127,7 +127,7 @@ class DeformationLayer:
             if j is None:
                 continue
             k = int(np.searchsorted(index, TWIST * place))
-            X = expm(np.tensordot(dx[k:k + TWIST], _G, axes=1))
+            X = exp_twist(dx[k:k + TWIST])
             out.append(Bake(j, right=X) if j == place - 1 else Bake(j, left=X))
         for j in sorted(chains):
             out.append(Bake(j, offset=offsets[self.slices[j]]))

@@ -14,6 +14,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 __all__ = [
+    'exp_twist',
     'gram_schmidt',
     'gram_schmidt_tangent',
     'identity',
@@ -180,6 +181,37 @@ def gram_schmidt_tangent(T: np.ndarray, dT: np.ndarray) -> np.ndarray:
     out[..., :3, 2] = _cross(dx, y) + _cross(x, dy)
     out[..., :3, 3] = dT[..., :3, 3]
     return out
+
+
+def exp_twist(twist: Sequence[float]) -> np.ndarray:
+    """
+    Return the rigid transform (4, 4) exp of the twist (wx, wy, wz, vx, vy, vz).
+
+    The closed form (Rodrigues' rotation, and V v for the translation) of the matrix
+    exponential of [w]x v; 0 0, in Python floats: a tenth of scipy.linalg.expm's cost
+    for the one 4x4 an online step applies per place.  Below 1e-3 rad the coefficients
+    are their Taylor series (the closed forms lose digits by cancellation there).
+    """
+    wx, wy, wz, vx, vy, vz = np.asarray(twist, dtype=float).tolist()
+    t2 = wx * wx + wy * wy + wz * wz
+    if t2 < 1e-6:
+        a = 1.0 - t2 / 6.0 + t2 * t2 / 120.0                     # sin t / t
+        b = 0.5 - t2 / 24.0 + t2 * t2 / 720.0                     # (1 - cos t) / t^2
+        c = 1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0             # (t - sin t) / t^3
+    else:
+        t = math.sqrt(t2)
+        a, b, c = math.sin(t) / t, (1.0 - math.cos(t)) / t2, (t - math.sin(t)) / (t2 * t)
+    # K = [w]x and K^2 = w w^T - t^2 I; R = I + a K + b K^2, V = I + b K + c K^2.
+    K = ((0.0, -wz, wy), (wz, 0.0, -wx), (-wy, wx, 0.0))
+    w, v = (wx, wy, wz), (vx, vy, vz)
+    rows = []
+    for i in range(3):
+        K2 = [w[i] * w[j] - (t2 if i == j else 0.0) for j in range(3)]
+        R = [(i == j) + a * K[i][j] + b * K2[j] for j in range(3)]
+        V = [(i == j) + b * K[i][j] + c * K2[j] for j in range(3)]
+        rows.append(R + [V[0] * v[0] + V[1] * v[1] + V[2] * v[2]])
+    rows.append([0.0, 0.0, 0.0, 1.0])
+    return np.array(rows)
 
 
 def rotation_angle(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
