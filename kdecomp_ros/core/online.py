@@ -138,7 +138,9 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
 """
 
 from collections import deque
-from typing import Callable, Dict, List, Optional, Sequence
+import copy
+from dataclasses import dataclass
+from typing import Callable, Dict, Generator, List, Optional, Sequence
 
 import numpy as np
 from scipy.linalg import block_diag
@@ -146,8 +148,9 @@ from scipy.linalg import block_diag
 from .background_refit import ProcessRefit, RefitJob, SlicedRefit
 from .decomposition import compose, Decomposition
 from .deformation_layer import Bake, DeformationLayer
-from .joint_refit import gauss_newton_steps, refit_chains_steps, run_steps
+from .joint_refit import advance, gauss_newton_steps, refit_chains_steps, run_steps
 from .lag_bias import LagBias
+from .layer_refit import layer_refit_steps, LayerNormals, pose_velocities, VELOCITY_STEP
 from .learner import flatten_poses
 from .moving_noise import MovingNoise
 from .replay import ReplayMemory
@@ -194,13 +197,23 @@ _DRIFT_NIS = 12.0
 # The last samples of concurrent learning with the layer, which it is refitted to
 # (OnlineLearner._refit_layer): (q, T, weight, the joints' rate, zero without one).
 _LAYER_WINDOW = 2000
-# s over which the pose velocity of a sample with the joints' velocity is differenced.
-_VELOCITY_STEP = 1e-3
 # What a shift replaces besides the weights, kept for the probation and restored with them.
 _SHIFT_STATE = ('covariance', 'layer_covariance', '_residuals', 'replay_memory', '_trust',
                 '_anchor', '_since_anchor', '_since_shift', '_since_refit', '_weight_level',
                 '_weights_open_in', '_weights_learn', '_layer_fresh', '_drift',
                 '_layer_level', '_refit_lag', '_layer_window')
+
+
+@dataclass
+class _LayerRefit:
+    """The opened layer's refit in flight: its steps, and what it refits."""
+
+    steps: Generator[None, None, LayerNormals]
+    chains: List[int]
+    index: np.ndarray
+    with_lag: bool
+    samples: int
+    generation: int
 
 
 def curvature_pull(chain, ridge: np.ndarray, smoothness: float) -> Optional[np.ndarray]:
@@ -427,6 +440,9 @@ class OnlineLearner:
         self._layer_level: Optional[float] = None
         self._refit_lag = False           # whether the refits estimate the lag too
         self._layer_window: deque = deque(maxlen=_LAYER_WINDOW)
+        # The layer's refit in flight (sliced), and the layer's steps taken since it began.
+        self._layer_refit: Optional[_LayerRefit] = None
+        self._layer_since: Optional[np.ndarray] = None
         # The layer's normalised innovations and squared residuals while concurrent
         # learning trusts it (None: not watched).
         self._drift: Optional[deque] = None
@@ -708,15 +724,10 @@ class OnlineLearner:
                       rates: Optional[Sequence[float]], velocity: np.ndarray) -> Optional[bool]:
         """Learn at q, the joint state at the pose's time, with the joints' velocity there."""
         # Both configurations in one evaluation of the chains.
-        both = self.decomp.chain_outputs(np.stack([q, q - _VELOCITY_STEP * velocity]))
+        both = self.decomp.chain_outputs(np.stack([q, q - VELOCITY_STEP * velocity]))
         outputs = [o[0] for o in both]
-        pose_velocity = self._pose_velocities([o[:1] for o in both], [o[1:] for o in both])[0]
+        pose_velocity = pose_velocities([o[:1] for o in both], [o[1:] for o in both])[0]
         return self._learn(q, T, mode, rates, outputs, pose_velocity, joint_rate=velocity)
-
-    @staticmethod
-    def _pose_velocities(outputs: List[np.ndarray], before: List[np.ndarray]) -> np.ndarray:
-        """Return the model's pose velocities J q' (M, 12): chain outputs at q, q - dt q'."""
-        return (flatten_poses(compose(outputs)) - flatten_poses(compose(before))) / _VELOCITY_STEP
 
     def _learn(self, q: np.ndarray, T: np.ndarray, mode: str,
                rates: Optional[Sequence[float]], outputs: List[np.ndarray],
@@ -855,6 +866,7 @@ class OnlineLearner:
             # alone: 5.1 and 12.1).
             self._open_layer(self._recent_level())
         self._layer_chains = chains
+        self._advance_layer_refit()
         # The layer takes all of the error; the rates share it out between the chains.
         rate = 1.0 if rates is None else float(sum(rates[j] for j in chains))
         refitting = self._refitting_layer(kalman)
@@ -934,8 +946,12 @@ class OnlineLearner:
     def _step_layer(self, dx: np.ndarray, lag: float, index: np.ndarray,
                     chains: List[int]) -> None:
         """Add `lag` to the layer's lag (within max_lag) and bake dx, of `index`, in `chains`."""
+        before = self.layer_lag
         self.layer_lag = float(np.clip(self.layer_lag + lag, -self.layer.max_lag,
                                        self.layer.max_lag))
+        if self._layer_refit is not None:       # what a refit in flight must not repeat
+            self._layer_since[index] += dx
+            self._layer_since[self.layer.lag] += self.layer_lag - before
         for bake in self.layer.bakes(dx, index, chains):
             self._bake(bake)
 
@@ -1045,47 +1061,70 @@ class OnlineLearner:
         index = self.layer.parameters(chains)
         if len(self._layer_window) * 12 < len(index) + 1:
             return
+        if self._layer_refit is not None:
+            # Due again with one in flight: it ends now, as a joint refit does.
+            self._advance_layer_refit(wait=True)
         q, T, weights, joint_rate = (np.array(a) for a in zip(*self._layer_window))
-        outputs = self.decomp.chain_outputs(q)
-        # The pose velocities of the model now: those of the model a sample was learned
-        # with are off by what the layer has learned since (ur5 trig, encoders +5 deg, +4
-        # ms: the lag 3.14 ms after 1,000 samples, 3.98 so).  A window without a joints'
-        # rate (a live session that estimates its time offset) has none to evaluate.
-        velocity = (self._pose_velocities(
-            outputs, self.decomp.chain_outputs(q - _VELOCITY_STEP * joint_rate))
-            if np.any(joint_rate) else np.zeros((len(q), 12)))
-        J = self.layer.jacobian(self.decomp, q, outputs, index)
-        error = flatten_poses(T) - flatten_poses(compose(outputs)) - velocity * self.layer_lag
         prior = self.layer.prior[index] * self._layer_level / self.prior_std ** 2
         if self._refit_lag:
-            J = np.concatenate([J, velocity[:, :, None]], axis=2)
             prior = np.append(prior, self.layer.prior[self.layer.lag])
-        J, error = J.reshape(-1, len(prior)), error.ravel()
-        weighted = J.T * (np.outer(weights, 1.0 / self._pose_noise).ravel() / self.noise_std ** 2)
-        information = weighted @ J
-        information[np.diag_indices_from(information)] += 1.0 / prior
-        dx = np.linalg.solve(information, weighted @ error)
+        precision = np.outer(weights, 1.0 / self._pose_noise) / self.noise_std ** 2
+        # Sliced like the joint refits: on a copy, so that the Kalman steps meanwhile leave
+        # the model it linearises at alone.
+        sliced = isinstance(self._deferred, SlicedRefit)
+        model = copy.deepcopy(self.decomp) if sliced else self.decomp
+        steps = layer_refit_steps(model, self.layer, q, T, precision, joint_rate, index,
+                                  self.layer_lag, self._refit_lag, prior)
+        self._layer_refit = _LayerRefit(steps, chains, index, self._refit_lag, len(q),
+                                        self._generation)
+        self._layer_since = np.zeros(len(self.layer.prior))
+        if not sliced:
+            self._advance_layer_refit(wait=True)
+
+    def _advance_layer_refit(self, wait: bool = False) -> None:
+        """Run the layer's refit in flight a slice on (`wait`: to its end); take its step."""
+        refit = self._layer_refit
+        if refit is None:
+            return
+        done, normals = advance(refit.steps)
+        while wait and not done:
+            done, normals = advance(refit.steps)
+        if not done:
+            return
+        self._layer_refit = None
+        if (refit.generation != self._generation or refit.chains != self._layer_chains
+                or self._layer_level is None):
+            return              # the opened layer it refitted is gone (a reset, a shift)
+        self._end_layer_refit(refit, normals)
+
+    def _end_layer_refit(self, refit: '_LayerRefit', normals: LayerNormals) -> None:
+        """Take a refit's step; close the refits when it is within the noise (with the lag)."""
+        index, chains = refit.index, refit.chains
+        dx = normals.step()
         if not np.all(np.isfinite(dx)):
             return
+        # The step goes from the model the refit was summed at: the layer's Kalman steps
+        # since (a sliced refit's ~16 samples) are taken back, not added on top of it.
+        since = self._layer_since[np.append(index, self.layer.lag) if refit.with_lag else index]
+        move = dx - since
         undo = self._layer_undo(chains)
-        self._step_layer(dx[:len(index)], dx[-1] if self._refit_lag else 0.0, index, chains)
+        self._step_layer(move[:len(index)], move[-1] if refit.with_lag else 0.0, index, chains)
         if not all(np.all(np.isfinite(self._weights(j))) for j in chains):
             undo()              # a step that overflows the model is not taken
             return
         if self.lag is not None:        # else no sample has a pose velocity
             self.counters['residual_lag_ms'] = self.residual_lag * 1e3
-        # Converged when the step is no larger than the window's noise alone moves the fit
-        # by (sqrt(p / 12M) times its residuals); then once more with the lag, which the
-        # residuals left by the other numbers can now tell.
-        if np.mean((J @ dx) ** 2) <= np.mean(error ** 2) * len(dx) / error.size:
-            if self._refit_lag and len(q) == _LAYER_WINDOW:
+        # Converged when the step is within the window's noise; then once more with the
+        # lag, which the residuals left by the other numbers can now tell.
+        if normals.converged(dx):
+            if refit.with_lag and refit.samples == _LAYER_WINDOW:
                 self._layer_level = None
                 # The Kalman steps go on from the refit's posterior, which holds how the
                 # lag and the other numbers trade off over the window.
                 full = np.append(index, self.layer.lag)
                 self.layer_covariance[full, :] = 0.0
                 self.layer_covariance[:, full] = 0.0
-                self.layer_covariance[np.ix_(full, full)] = np.linalg.inv(information)
+                self.layer_covariance[np.ix_(full, full)] = np.linalg.inv(normals.information)
             self._refit_lag = True
         self.counters['layer_refits'] += 1
 
@@ -1326,8 +1365,9 @@ class OnlineLearner:
             self._deferred.close()
 
     def wait_refit(self) -> None:
-        """Finish a deferred refit in flight and apply it."""
+        """Finish the refits in flight (the memory's, the layer's) and apply them."""
         self._apply_deferred_refit(wait=True)
+        self._advance_layer_refit(wait=True)
 
     def _fix_gauge(self) -> None:
         """Move C = N_j(reference) of each identity-at-reference chain into its neighbour."""
