@@ -16,6 +16,7 @@ slices of a sliced refit are counted in the samples that run them).  Not a test.
 
     OPENBLAS_NUM_THREADS=1 .venv/bin/python benchmarks/online_cost.py [--samples 1500]
         [--refits {in_place,sliced,process}] [--clock {cpu,wall}]
+        [--deformation {encoder,none}] [--velocity]
 """
 
 import argparse
@@ -36,14 +37,18 @@ GRID = {'psom': '5', 'trig': '3'}
 MODES = ('concurrent', 'n2_only')
 
 
-def measure(robot, learner: str, mode: str, samples: int, refits: str, clock) -> dict:
+def measure(robot, learner: str, mode: str, samples: int, refits: str, clock,
+            deformation: str = 'encoder', velocity: bool = False) -> dict:
     """Learn `samples` trajectory samples; return the per-sample times (s) and refits'."""
     decomp = make_decomposition(learner, robot.joint_names, robot.lower, robot.upper,
                                 GRID[learner])
     fit_offline(decomp, SimulatedArm(robot))
     state = OnlineLearner(decomp, refits=refits)
     q, _ = motion_stream(Motion('trajectory'), robot, samples, np.random.default_rng(0))
-    T = robot.with_encoder_offset(np.radians(5.0)).fk(q)
+    seen = robot.with_encoder_offset(np.radians(5.0)) if deformation == 'encoder' else robot
+    T = seen.fk(q)
+    # The joints' velocity at each sample, as a live session's pairing gives it.
+    rates = np.gradient(q, Motion('trajectory').stamps(samples), axis=0) if velocity else None
     refits = []
 
     def timed(refit):
@@ -58,7 +63,7 @@ def measure(robot, learner: str, mode: str, samples: int, refits: str, clock) ->
     times = np.empty(samples)
     for k in range(samples):
         start = clock()
-        state.learn(q[k], T[k], mode)
+        state.learn(q[k], T[k], mode, velocity=None if rates is None else rates[k])
         times[k] = clock() - start
     return {'times': times, 'refit_s': float(np.sum(refits)), 'refits': len(refits)}
 
@@ -71,6 +76,10 @@ def main(argv=None) -> int:
                         help='where the concurrent refits run')
     parser.add_argument('--clock', choices=('cpu', 'wall'), default='cpu',
                         help='process CPU time (default) or wall time per learn call')
+    parser.add_argument('--deformation', choices=('encoder', 'none'), default='encoder',
+                        help='encoders +5 deg (default), or the intact robot')
+    parser.add_argument('--velocity', action='store_true',
+                        help="give each sample the joints' velocity, as the learner node does")
     args = parser.parse_args(argv)
     clock = time.process_time if args.clock == 'cpu' else time.perf_counter
     if args.samples < 1:
@@ -78,7 +87,9 @@ def main(argv=None) -> int:
     robot = load_robot('paper5')
     what = (f'{"CPU" if args.clock == "cpu" else "wall time"} per learn call, refits '
             f'{args.refits}')
-    print(f'## Online learning, {what}: paper5, encoders +5 deg, trajectory, '
+    seen = 'encoders +5 deg' if args.deformation == 'encoder' else 'intact'
+    rates = " with the joints' velocity," if args.velocity else ''
+    print(f'## Online learning, {what}: paper5, {seen}, trajectory,{rates} '
           f'{args.samples} samples (Gauss-Newton refits up to '
           f'{online._GAUSS_NEWTON_MAX} weights)')
     print('| learner | mode | mean ms | p50 ms | p99 ms | max ms | refits | refit share |')
@@ -86,7 +97,8 @@ def main(argv=None) -> int:
     with threadpool_limits(1):
         for learner in GRID:
             for mode in MODES:
-                r = measure(robot, learner, mode, args.samples, args.refits, clock)
+                r = measure(robot, learner, mode, args.samples, args.refits, clock,
+                            args.deformation, args.velocity)
                 t = r['times'] * 1e3
                 share = r['refit_s'] / max(float(np.sum(r['times'])), 1e-12)
                 print(f'| {learner} | {mode} | {t.mean():.3f} | {np.percentile(t, 50):.3f} | '

@@ -140,6 +140,7 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
 from collections import deque
 import copy
 from dataclasses import dataclass
+from statistics import median
 from typing import Callable, Dict, Generator, List, Optional, Sequence
 
 import numpy as np
@@ -576,7 +577,7 @@ class OnlineLearner:
         """Return the residual above which a sample is suspicious; `default` without history."""
         if len(self._residuals) < _RESIDUAL_MIN:
             return default
-        return max(self.outlier_floor, self.outlier_factor * float(np.median(self._residuals)))
+        return max(self.outlier_floor, self.outlier_factor * median(self._residuals))
 
     def _shift(self, layered: bool, several: bool) -> None:
         """Start over after a persistent shift: the history no longer describes the robot."""
@@ -625,7 +626,7 @@ class OnlineLearner:
         self._weights_open_in -= 1
         if self._weights_open_in > 0:
             return
-        if np.median(list(self._residuals)[-self.shift_run:]) > self._shift_limit:
+        if median(list(self._residuals)[-self.shift_run:]) > self._shift_limit:
             self.counters['unexplained_shifts'] += 1
             self._open_weights()
         self._weights_open_in = None
@@ -658,8 +659,8 @@ class OnlineLearner:
         if len(self._probation_residuals) < self.probation:
             return False
         self._before_shift = None
-        if (np.median(self._probation_residuals[self.probation // 2:])
-                > _REVERT_FACTOR * np.median(state['_residuals'])):
+        if (median(self._probation_residuals[self.probation // 2:])
+                > _REVERT_FACTOR * median(state['_residuals'])):
             return False
         self._put_weights(state['weights'])
         for name in _SHIFT_STATE:
@@ -1000,15 +1001,15 @@ class OnlineLearner:
         S = J @ P @ J.T + noise * np.diag(self._pose_noise)
         self._drift.append((float(error @ np.linalg.solve(S, error)), float(error @ error)))
         if (len(self._drift) < self._drift.maxlen
-                or np.median([nis for nis, _ in self._drift]) <= _DRIFT_NIS):
+                or median([nis for nis, _ in self._drift]) <= _DRIFT_NIS):
             return
-        self._open_layer(float(np.median([squared for _, squared in self._drift])))
+        self._open_layer(median([squared for _, squared in self._drift]))
         self._drift = None
         self.counters['drifts'] += 1
 
     def _recent_level(self) -> float:
         """Return the median squared residual of the last shift_run learned samples."""
-        return float(np.median(np.square(list(self._residuals)[-self.shift_run:])))
+        return median([r * r for r in list(self._residuals)[-self.shift_run:]])
 
     def _open_layer(self, level: float = np.inf) -> None:
         """
@@ -1132,16 +1133,21 @@ class OnlineLearner:
         """Apply a layer increment to its chain's weights, the anchor and the lag's filter."""
         j = bake.chain
 
-        def baked(weights: np.ndarray) -> np.ndarray:
-            if bake.offset is not None:
-                return self.decomp.chains[j].shifted_weights(bake.offset, weights)
-            return self._transformed(j, weights, bake.left, bake.right)
+        def baked(*weights: np.ndarray) -> List[np.ndarray]:
+            if bake.offset is None:
+                return [self._transformed(j, W, bake.left, bake.right) for W in weights]
+            # Side by side, the weights and the anchor shift in one product per axis.
+            shifted = self.decomp.chains[j].shifted_weights(bake.offset,
+                                                            np.concatenate(weights, axis=1))
+            return np.split(shifted, len(weights), axis=1)
 
         if self.lag_bias is not None and self.lag_bias.holds(self._weights(j)):
-            self.lag_bias.transform(baked)
-        self._set_weights(j, baked(self._weights(j)))
-        if self._anchor is not None:
-            self._anchor[j] = baked(self._anchor[j])
+            self.lag_bias.transform(lambda W: baked(W)[0])
+        if self._anchor is None:
+            self._set_weights(j, baked(self._weights(j))[0])
+        else:
+            W, self._anchor[j] = baked(self._weights(j), self._anchor[j])
+            self._set_weights(j, W)
 
     def _update_lag(self, error: np.ndarray, pose_velocity: np.ndarray) -> None:
         self.lag.update(error, pose_velocity)

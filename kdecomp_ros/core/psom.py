@@ -328,9 +328,10 @@ class PSOM:
     def shifted_weights(self, delta: np.ndarray,
                         weights: Optional[np.ndarray] = None) -> np.ndarray:
         """
-        Return the weights (size, 12) of the map q -> N(q + delta): an encoder offset.
+        Return the weights (size, 12 m) of the map q -> N(q + delta): an encoder offset.
 
-        `weights` (size, 12): those of another map of this chain's basis (default its own).
+        `weights` (size, 12 m): those of m other maps of this chain's basis, side by side
+        (default its own).
 
         Exact: a polynomial of degree g - 1 per joint shifted is one of the same degree, so
         its values at the nodes (the weights) are those of this map at the shifted nodes.
@@ -338,7 +339,7 @@ class PSOM:
         matrices = [lagrange_basis(nodes, nodes + d, inv)
                     for nodes, d, inv in zip(self.nodes, delta, self._inv_diff)]
         weights = self.weights if weights is None else weights
-        return apply_per_axis(weights.reshape(self._size, 12), self.grid, matrices)
+        return apply_per_axis(weights.reshape(self._size, -1), self.grid, matrices)
 
     def revolute_misfit(self) -> float:
         """

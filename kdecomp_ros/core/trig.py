@@ -278,9 +278,10 @@ class TrigLearner:
     def shifted_weights(self, delta: np.ndarray,
                         weights: Optional[np.ndarray] = None) -> np.ndarray:
         """
-        Return the weights (3^k, 12) of the map q -> N(q + delta): an encoder offset.
+        Return the weights (3^k, 12 m) of the map q -> N(q + delta): an encoder offset.
 
-        `weights` (3^k, 12): those of another map of this chain's basis (default its own).
+        `weights` (3^k, 12 m): those of m other maps of this chain's basis, side by side
+        (default its own).
 
         Exact: (1, cos(u + d), sin(u + d)) = (1, cos u, sin u) R(d), so each joint's
         orthonormalised features map by A^-T R(d) A^T.
