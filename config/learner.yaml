@@ -92,9 +92,10 @@ learner:
     learn_buffer: 50
     # Where the concurrent refits of the replay memory run: sliced (on a copy, a slice of a few ms
     # per learned pair, its correction applied when done: deterministic, and no answer waits for a
-    # whole refit), process (on a copy in a worker process at idle CPU priority: takes the refits
-    # off the node, but on 2 shared cores it measured a worse p99 latency, docs/BENCHMARKS.md) or
-    # in_place (holds the answers for the whole refit, ~100 ms for paper5 PSOM).
+    # whole refit; the opened deformation layer's refits are sliced too, else whole), process (on
+    # a copy in a worker process at idle CPU priority: takes the refits off the node, but on 2
+    # shared cores it measured a worse p99 latency, docs/BENCHMARKS.md) or in_place (holds the
+    # answers for the whole refit, ~100 ms for paper5 PSOM).
     refits: sliced
     # Where online learning runs: in_node (on the thread that answers, a few pairs per batch) or
     # process (a worker process of its own, refits in place: no answer waits for learning; the node
