@@ -40,7 +40,7 @@ SHEDDING_SPECS = [
     ParamSpec('refits', 'sliced', 'Where the concurrent refits of the replay memory run: '
               'sliced (on a copy, a slice of a few ms per learned pair, its correction '
               'applied when done: deterministic, and no answer waits for a whole refit; '
-              'the opened deformation layer\'s refits are sliced too, else whole), '
+              "the opened deformation layer's refits are sliced too, else whole), "
               'process (on a copy in a worker process at idle CPU priority: takes the '
               'refits off the node, but on 2 shared cores it measured a worse p99 latency, '
               'docs/BENCHMARKS.md) or in_place (holds the answers for the whole refit, '
