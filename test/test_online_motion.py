@@ -125,6 +125,27 @@ def test_the_layer_s_lag_is_unbiased_on_noise_free_poses(paper5, stamp_ms):
     assert result['mean_mm'] < 0.005
 
 
+@pytest.mark.parametrize('stamp_ms', [4.0, -4.0])
+def test_the_live_path_s_lag_is_unbiased_on_noise_free_poses(paper5, stamp_ms):
+    # As the learner node learns: the joint state paired with the joints' velocity there
+    # and the pose's stamp.  Weighed by the step to the sample before, without the stamp:
+    # +4 ms 4.03 ms and 0.0094 mm after 2,000 samples, -4 ms -3.78 ms and 0.018 mm.
+    decomp = make_decomposition('trig', paper5.joint_names, paper5.lower, paper5.upper, '3')
+    fit_offline(decomp, SimulatedArm(paper5))
+    motion = Motion('trajectory', stamp_error_ms=stamp_ms)
+    paired, observed = motion_stream(motion, paper5, 2000, np.random.default_rng(0))
+    stamps = motion.stamps(len(paired))
+    velocity = np.gradient(paired, stamps, axis=0)
+    T = paper5.fk(observed)
+    online = OnlineLearner(decomp)
+    for k in range(len(paired)):
+        online.learn(paired[k], T[k], 'concurrent', stamp=stamps[k], velocity=velocity[k])
+    assert online.residual_lag * 1e3 == pytest.approx(stamp_ms, abs=0.05)
+    q = paper5.random_configurations(500, np.random.default_rng(1))
+    error = decomp.predict(q)[:, :3, 3] - paper5.fk(q)[:, :3, 3]
+    assert np.mean(np.linalg.norm(error, axis=1)) < 0.005e-3
+
+
 @pytest.fixture(scope='module')
 def trig_encoder_runs(paper5):
     """trig, encoders +5 deg, concurrent, noise, 10,000 samples: trajectory and i.i.d."""

@@ -370,9 +370,11 @@ class CalibrationSession:
         # With the joints' velocity the learner undoes the lag the pairing left
         # (core.residual_lag): when the offset is given, not estimated here (one
         # estimator per stream; two chased each other in the demo's concurrent stage).
+        # The stamp goes with it: the time since the last pair weighs a moving sample.
+        moving = velocity is not None and not self.config.estimate_time_offset
         learned = self.online.learn(
             q, T, self.config.mode, self.config.rates(), [o[0] for o in outputs],
-            velocity=None if self.config.estimate_time_offset else velocity)
+            stamp=stamp / 1e9 if moving else None, velocity=velocity if moving else None)
         # None: sent to the learning process (counted by _sync), or only fed the lag
         # estimate (held_for_lag).
         if learned is None:

@@ -463,6 +463,7 @@ class OnlineLearner:
         self._since_shift = self._anchor_every
         self._fresh = True
         self._last = None
+        self._last_stamp: Optional[float] = None     # s, of the last moving sample
         self.moving_noise.reset()
         if self.lag is not None:
             self.lag.reset()
@@ -668,6 +669,7 @@ class OnlineLearner:
         self._generation += 1            # a deferred refit of the dropped model is void
         self._suspicious = 0
         self._last = None
+        self._last_stamp: Optional[float] = None     # s, of the last moving sample
         self.counters['shifts_reverted'] += 1
         return True
 
@@ -685,8 +687,9 @@ class OnlineLearner:
         the joints' at q) or else `stamp` (s, the pose's time) let the learner estimate and
         undo a residual lag of the joint states behind the poses (core.residual_lag); with
         a stamp alone the sample is held until the next stamped one, its neighbour in
-        time, and the one held before is learned instead.  None: nothing was learned or
-        refused (none was held, or it only fed the lag estimate: `held_for_lag`).
+        time, and the one held before is learned instead.  With both, the stamp only
+        times the sample's motion since the last one (`_learn_moving`).  None: nothing was
+        learned or refused (none was held, or it only fed the lag estimate: `held_for_lag`).
         """
         decomp = self.decomp
         q = np.asarray(q, dtype=float)
@@ -706,7 +709,8 @@ class OnlineLearner:
                 return self._refuse('refused_non_finite')
             q_at_pose = self.lag.at_pose(q, velocity)
             if q_at_pose is not None:
-                return self._learn_moving(q_at_pose, T, mode, rates, velocity)
+                return self._learn_moving(q_at_pose, T, mode, rates, velocity, stamp)
+            stamp = None            # a jump, not a motion: learned as it is, not held
         if outputs is None:
             outputs = [o[0] for o in decomp.chain_outputs(q[None])]
         if stamp is None or self.lag is None:
@@ -722,13 +726,27 @@ class OnlineLearner:
                            step=held.step, joint_rate=held.rate)
 
     def _learn_moving(self, q: np.ndarray, T: np.ndarray, mode: str,
-                      rates: Optional[Sequence[float]], velocity: np.ndarray) -> Optional[bool]:
-        """Learn at q, the joint state at the pose's time, with the joints' velocity there."""
+                      rates: Optional[Sequence[float]], velocity: np.ndarray,
+                      stamp: Optional[float]) -> Optional[bool]:
+        """
+        Learn at q, the joint state at the pose's time, with the joints' velocity there.
+
+        With the pose's `stamp` the sample is weighed by its own pose velocity over the
+        time since the last one: the lag is undone with this velocity, and the step to the
+        sample before (the default) is the wrong side's for a negative lag (paper5 trig,
+        intact, noise-free, -4 ms: -3.78 ms and 0.018 mm after 2,000 samples).
+        """
         # Both configurations in one evaluation of the chains.
         both = self.decomp.chain_outputs(np.stack([q, q - VELOCITY_STEP * velocity]))
         outputs = [o[0] for o in both]
         pose_velocity = pose_velocities([o[:1] for o in both], [o[1:] for o in both])[0]
-        return self._learn(q, T, mode, rates, outputs, pose_velocity, joint_rate=velocity)
+        period = (None if stamp is None or self._last_stamp is None
+                  else float(stamp) - self._last_stamp)
+        self._last_stamp = None if stamp is None else float(stamp)
+        step = (float(pose_velocity @ pose_velocity) * period ** 2
+                if period is not None and period > 0.0 else None)
+        return self._learn(q, T, mode, rates, outputs, pose_velocity, step=step,
+                           joint_rate=velocity)
 
     def _learn(self, q: np.ndarray, T: np.ndarray, mode: str,
                rates: Optional[Sequence[float]], outputs: List[np.ndarray],
