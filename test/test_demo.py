@@ -74,6 +74,9 @@ def test_offline_phase_then_each_deformation_raised_and_adaptation_lowered_the_e
     # Each deformation raised the error, and adaptation lowered it again by at least 5x.
     assert tool_peak > 2 * online_end and tool_end * 5 <= tool_peak
     assert encoder_peak > 2 * tool_end and encoder_end * 5 <= encoder_peak
+    # And down to the noise: the layer's sliced refits once took a second time what they
+    # had corrected (the demo's encoder stage stalled at 1.1 mm; it ends at 0.03-0.07).
+    assert tool_end < 0.5 and encoder_end < 0.5
 
 
 def test_plots_and_report_exist(demo):

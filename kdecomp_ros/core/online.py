@@ -885,7 +885,6 @@ class OnlineLearner:
             # alone: 5.1 and 12.1).
             self._open_layer(self._recent_level())
         self._layer_chains = chains
-        self._advance_layer_refit()
         # The layer takes all of the error; the rates share it out between the chains.
         rate = 1.0 if rates is None else float(sum(rates[j] for j in chains))
         refitting = self._refitting_layer(kalman)
@@ -898,6 +897,10 @@ class OnlineLearner:
             # Copies: the caller's arrays may be reused buffers.
             self._layer_window.append((q.copy(), T.copy(), weight, np.zeros_like(q)
                                        if joint_rate is None else joint_rate.copy()))
+            # After this sample's step, as a refit in place: the step of a refit that ends
+            # before it would leave the sample's chain outputs, taken before, stale, and
+            # the sample's step would take the refit's correction a second time.
+            self._advance_layer_refit()
             if refitting and self._since_shift % self.refit_every == 0:
                 self._refit_layer(chains)
         if not self._weights_learn:
