@@ -669,7 +669,7 @@ class OnlineLearner:
         self._generation += 1            # a deferred refit of the dropped model is void
         self._suspicious = 0
         self._last = None
-        self._last_stamp: Optional[float] = None     # s, of the last moving sample
+        self._last_stamp = None
         self.counters['shifts_reverted'] += 1
         return True
 
