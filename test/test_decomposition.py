@@ -108,3 +108,17 @@ def test_learned_jacobian_approaches_the_true_one():
                     axis=1)
     error = np.abs(decomp.jacobian(q)[..., :3, 3] - true[..., :3, 3]).max()
     assert error < 0.01 * np.abs(true[..., :3, 3]).max()
+
+
+@pytest.mark.parametrize('kind, grid', [('psom', 4), ('trig', 3), ('gmm', 4)])
+def test_one_configuration_predicts_as_the_batch(kind, grid):
+    # One configuration takes the chains' output_one and se3.rigid_product (PSOM and
+    # trig; the GMM has none and takes the batch path): the same poses as a batch.
+    robot = load_robot('paper5')
+    decomp = make_decomposition(kind, robot.joint_names, robot.lower, robot.upper, grid)
+    fit_offline(decomp, SimulatedArm(robot))
+    assert decomp._outputs_one == (kind != 'gmm')
+    q = robot.random_configurations(50, np.random.default_rng(8))
+    one = np.concatenate([decomp.predict(row[None]) for row in q])
+    np.testing.assert_allclose(one, decomp.predict(q), rtol=0, atol=1e-12)
+    assert not np.allclose(one, np.eye(4))      # trained: not the identity of an untrained map

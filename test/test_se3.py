@@ -125,3 +125,15 @@ def test_one_pose_in_python_floats_equals_the_numpy_conversions():
         np.testing.assert_allclose(se3.quaternion_of_rows(Ti.tolist()), quat[0], atol=1e-15)
         np.testing.assert_allclose(se3.matrix_of_pose_floats(position[0], 3.0 * quat[0]), Ti,
                                    atol=1e-15)
+
+
+def test_rigid_product_is_the_composed_gram_schmidt_of_the_tops():
+    # A joint state's answer: the chains' raw outputs (top 3x4 rows, noisy), each
+    # orthonormalised, then composed, in Python floats; as the batch path does it.
+    noisy = np.random.default_rng(7).normal(size=(3, 4, 4))
+    expected = se3.gram_schmidt(noisy)
+    expected = expected[0] @ expected[1] @ expected[2]
+    np.testing.assert_allclose(se3.rigid_product(noisy.reshape(3, 16)[:, :12].tolist()),
+                               expected, rtol=0, atol=1e-14)
+    with pytest.raises(ZeroDivisionError):
+        se3.rigid_product([[0.0] * 12])

@@ -234,7 +234,10 @@ class TimePairing:
         """Refuse a state of a second source; swap the sources when that one is denser."""
         if not self._stamps:
             return
-        speed = self._speeds(self._stamps[-1], self._q[-1], stamp, q, self._stall_ns())
+        # No stall is shorter than _min_stall_ns: most states need no median of the periods.
+        last = self._stamps[-1]
+        stall_ns = self._min_stall_ns if stamp - last <= self._min_stall_ns else self._stall_ns()
+        speed = self._speeds(last, self._q[-1], stamp, q, stall_ns)
         if speed is not None and not np.any(speed > self._speed):
             return
         # The rival's own rate is unknown: only a gap ends its continuity.

@@ -14,7 +14,7 @@ from typing import List, Sequence
 
 import numpy as np
 
-from .se3 import gram_schmidt, gram_schmidt_tangent
+from .se3 import gram_schmidt, gram_schmidt_tangent, rigid_product
 
 __all__ = ['compose', 'Decomposition', 'VARIANTS', 'parse_split', 'split_chains']
 
@@ -72,6 +72,7 @@ class Decomposition:
         self.upper = np.concatenate([c.upper for c in self.chains])
         self.lower.setflags(write=False)
         self.upper.setflags(write=False)
+        self._outputs_one = all(hasattr(c, 'output_one') for c in self.chains)
 
     @property
     def n_joints(self) -> int:
@@ -100,7 +101,20 @@ class Decomposition:
         return list(gram_schmidt(raw))
 
     def predict(self, q: np.ndarray) -> np.ndarray:
-        """Learned forward kinematics (N, 4, 4) = N1(q1) ... Nd(qd) (eq. 8)."""
+        """
+        Learned forward kinematics (N, 4, 4) = N1(q1) ... Nd(qd) (eq. 8).
+
+        One configuration (a joint state's answer) goes through the chains' `output_one`
+        and se3.rigid_product, in Python floats where NumPy's per-call cost on 4x4 arrays
+        would be most of the time (paper5 PSOM grid 5: 66 -> 33 us, trig: 112 -> 19 us).
+        """
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        if len(q) == 1 and self._outputs_one:
+            try:
+                return rigid_product([c.output_one(q[0, s])
+                                      for c, s in zip(self.chains, self.slices)])[None]
+            except ZeroDivisionError:
+                pass                # a zero column: the batch path's inf / nan
         return compose(self.chain_outputs(q))
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:

@@ -308,6 +308,19 @@ class PSOM:
             return unflatten_poses((H @ self.weights.reshape(self._size, 12))[None])
         return unflatten_poses(self._contract(self._bases(q)))
 
+    def output_one(self, q: np.ndarray) -> list:
+        """
+        Return the raw output at one input q (k,) as its top 3x4 rows, 12 floats.
+
+        The weights are contracted one axis at a time (no tensor basis: a joint state's
+        answer does not need it, and the basis kept for learning stays the learner's).
+        """
+        table = _basis_table(q, self._stacked)
+        out = self.weights
+        for basis, g in zip(table, self.grid):
+            out = basis[:g] @ out.reshape(g, -1)
+        return out.tolist()
+
     def derivative(self, q: np.ndarray) -> np.ndarray:
         """
         Analytic partial derivatives of the raw output, (N, k, 4, 4).

@@ -25,6 +25,7 @@ __all__ = [
     'quaternion_from_rotation',
     'quaternion_of_rows',
     'random_rotations',
+    'rigid_product',
     'rotation_angle',
     'rotation_from_quaternion',
     'translation',
@@ -86,7 +87,8 @@ def gram_schmidt(T: np.ndarray) -> np.ndarray:
     """
     if T.size <= _FEW_TRANSFORMS * 16:
         try:
-            return np.array([_gram_schmidt_one(m) for m in T.reshape(-1, 4, 4).tolist()],
+            tops = T.reshape(-1, 16)[:, :12].tolist()
+            return np.array([_gram_schmidt_one(top) for top in tops],
                             dtype=float).reshape(T.shape)
         except ZeroDivisionError:
             pass                # a zero column: NumPy's inf / nan, as for a batch
@@ -111,9 +113,9 @@ def gram_schmidt(T: np.ndarray) -> np.ndarray:
     return out
 
 
-def _gram_schmidt_one(m: list) -> list:
-    """Return `gram_schmidt` of one transform given as nested lists, in Python floats."""
-    (a00, a01, _, a03), (a10, a11, _, a13), (a20, a21, _, a23), _ = m
+def _gram_schmidt_one(top: Sequence[float]) -> list:
+    """Return `gram_schmidt` (4 rows) of one transform given by its top 3x4 rows, 12 floats."""
+    a00, a01, _, a03, a10, a11, _, a13, a20, a21, _, a23 = top
     norm = math.sqrt(a00 * a00 + a10 * a10 + a20 * a20)
     x0, x1, x2 = a00 / norm, a10 / norm, a20 / norm
     dot = x0 * a01 + x1 * a11 + x2 * a21
@@ -122,6 +124,29 @@ def _gram_schmidt_one(m: list) -> list:
     y0, y1, y2 = u0 / norm, u1 / norm, u2 / norm
     return [[x0, y0, x1 * y2 - x2 * y1, a03], [x1, y1, x2 * y0 - x0 * y2, a13],
             [x2, y2, x0 * y1 - x1 * y0, a23], [0.0, 0.0, 0.0, 1.0]]
+
+
+def _product_one(a: list, b: list) -> list:
+    """Return the product a b (4 rows) of two rigid transforms given as 4 rows of floats."""
+    (b00, b01, b02, b03), (b10, b11, b12, b13), (b20, b21, b22, b23), _ = b
+    return [[r0 * b00 + r1 * b10 + r2 * b20, r0 * b01 + r1 * b11 + r2 * b21,
+             r0 * b02 + r1 * b12 + r2 * b22, r0 * b03 + r1 * b13 + r2 * b23 + r3]
+            for r0, r1, r2, r3 in a[:3]] + [[0.0, 0.0, 0.0, 1.0]]
+
+
+def rigid_product(tops: Sequence[Sequence[float]]) -> np.ndarray:
+    """
+    Return the product (4, 4) of transforms given by their top 3x4 rows (12 floats each).
+
+    Each is orthonormalised first, so this is `compose(gram_schmidt(...))` of the chain
+    outputs of one configuration, in Python floats: a joint state's answer, where NumPy's
+    per-call cost on 4x4 arrays would be most of the time.  A zero column raises
+    ZeroDivisionError (the batch path gives inf / nan there).
+    """
+    out = _gram_schmidt_one(tops[0])
+    for top in tops[1:]:
+        out = _product_one(out, _gram_schmidt_one(top))
+    return np.array(out)
 
 
 def _tangent_one(m: list, dm: list) -> list:

@@ -63,6 +63,7 @@ Forgetting factor default: f = 1 - 1 / (3 p), a memory of about three samples pe
 averages each unknown over a few samples.  The offline data count as R_0 until forgotten.
 """
 
+import math
 from typing import Optional, Sequence
 
 import numpy as np
@@ -150,6 +151,9 @@ class TrigLearner:
         self.forgetting = float(forgetting)
         self.centres = (self.lower + self.upper) / 2.0
         self.transforms = [_orthonormaliser(lo, hi) for lo, hi in zip(self.lower, self.upper)]
+        # The same, as Python floats for `output_one`: (centre, A's rows) per joint.
+        self._joint_floats = [(float(c), A.tolist()) for c, A in zip(self.centres,
+                                                                     self.transforms)]
         self.nodes = axis_nodes(self.lower, self.upper, self.grid, spacing)
         for j, nodes in enumerate(self.nodes):
             if np.linalg.matrix_rank(self._joint_basis(j, nodes), tol=1e-9) < 3:
@@ -264,6 +268,20 @@ class TrigLearner:
         """Raw outputs (N, 4, 4) at inputs (N, k)."""
         q = np.atleast_2d(np.asarray(q, dtype=float))
         return unflatten_poses(self._features(q) @ self.weights)
+
+    def output_one(self, q: np.ndarray) -> list:
+        """
+        Return the raw output at one input q (k,) as its top 3x4 rows, 12 floats.
+
+        The features in Python floats (a joint state's answer): `predict`'s NumPy calls on
+        arrays of 3 cost 5x more.
+        """
+        features = [1.0]
+        for x, (centre, rows) in zip(q.tolist(), self._joint_floats):
+            c, s = math.cos(x - centre), math.sin(x - centre)
+            basis = [a0 + a1 * c + a2 * s for a0, a1, a2 in rows]
+            features = [f * b for f in features for b in basis]
+        return np.dot(features, self.weights).tolist()
 
     def derivative(self, q: np.ndarray) -> np.ndarray:
         """Analytic partial derivatives of the raw output, (N, k, 4, 4)."""
