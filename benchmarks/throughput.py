@@ -7,17 +7,19 @@ runs twice in turn: once with the raw rclpy echo of benchmarks/raw_probe.py, onc
 learner (a model trained offline by the core, mode concurrent) and the evaluator and the
 recorder running.  A third process (this one) receives the answers on `predicted_pose`.
 
-Reported per target: joint states answered (% of those sent in the window), latency from
-a joint state's stamp to the reception of its answer (p50 / p99), poses learned (of the
-learnable pairs the learner formed: those max_learn_rate_hz admits; and of the poses
-sent), what it shed (predictions_skipped / poses_skipped of its status, summed over the
-robots), CPU of the answering processes with their children (a learning process) and
-of the evaluator + recorder (% of one core), that CPU per message received (joint states +
-poses: the executor, DDS and the callbacks; lower than the cost of one message answered
-alone when the node drains batches), the 1-minute load average at the end of the row,
-and the ratio learner / raw.  The driver's own
-lateness (p99) is printed too: it is part of every latency.  Not a test: numbers depend on
-the machine and its load.
+Reported per target: joint states answered (% of those sent in the window), latency from a
+joint state's stamp to the reception of its answer (p50 / p99), and from its publication
+(the stamp is the driver's schedule; it publishes `late` after it: the issue's latency, a
+stamp set when published), poses learned (of the learnable pairs the learner formed: those
+max_learn_rate_hz admits; and of the poses sent between the two statuses whose counters are
+read: a status comes once a second), what it shed (predictions_skipped / poses_skipped of
+its status, summed over the robots), CPU of the answering processes with their children (a
+learning process) and of the evaluator + recorder (% of one core), that CPU per message
+received (joint states + poses: the executor, DDS and the callbacks; lower than the cost of
+one message answered alone when the node drains batches), the 1-minute load average at the
+end of the row, and the ratio learner / raw. The driver's own lateness (p99) is printed
+too: it is part of every latency from the stamp.
+Not a test: numbers depend on the machine and its load.
 
     .venv/bin/python benchmarks/throughput.py [--loads 1k,4k,8robots] [--seconds 10]
         [--executor single|events] [--targets raw,learner]
@@ -140,7 +142,12 @@ COUNTERS = (contract.KEY_SAMPLES_LEARNED, contract.KEY_PAIRS, contract.KEY_PAIRS
 
 
 class _Sampler:
-    """CPU seconds of some processes and the learners' counters, sampled every 0.25 s."""
+    """
+    CPU seconds of some processes and the learners' counters, sampled every 0.25 s.
+
+    A status is published once a `diagnostics_period`, so its counters are as of when it
+    was published: that time (wall clock, ns) is kept per robot with them.
+    """
 
     def __init__(self, pids: List[int], client: GraphClient, statuses: List[str]):
         self.procs = [psutil.Process(pid) for pid in pids]
@@ -151,11 +158,14 @@ class _Sampler:
         self._thread.start()
 
     def _counters(self):
-        latest = [self.client.latest(name) for name in self.statuses]
-        if not latest or any(status is None for status in latest):
+        """Return ({counter: sum over the robots}, [each robot's status time, ns]) or None."""
+        latest = [self.client.latest_received(name) for name in self.statuses]
+        if not latest or any(item is None for item in latest):
             return None
-        values = [status_values(status) for status in latest]
-        return {key: sum(int(v.get(key, 0)) for v in values) for key in COUNTERS}
+        values = [status_values(status) for _, status in latest]
+        age = time.monotonic() - np.array([received for received, _ in latest])
+        return ({key: sum(int(v.get(key, 0)) for v in values) for key in COUNTERS},
+                (time.time_ns() - 1e9 * age).astype(np.int64))
 
     def _run(self) -> None:
         while not self._stop.wait(0.25):
@@ -169,15 +179,21 @@ class _Sampler:
         self._thread.join()
 
     def between(self, start: int, end: int):
-        """Return (CPU % of one core, {counter: increase} or None) between two times (ns)."""
+        """
+        Return CPU % of one core, {counter: increase} and each robot's (from, to) status times.
+
+        Between two times (ns); the counters and spans are None without a status at both.
+        """
         inside = [s for s in self.samples if start <= s[0] <= end]
         if len(inside) < 2:
-            return float('nan'), None
+            return float('nan'), None, None
         first, last = inside[0], inside[-1]
         cpu = 100 * (last[1] - first[1]) / ((last[0] - first[0]) / 1e9)
         if first[2] is None or last[2] is None:
-            return cpu, None
-        return cpu, {key: last[2][key] - first[2][key] for key in COUNTERS}
+            return cpu, None, None
+        (before, since), (after, until) = first[2], last[2]
+        return (cpu, {key: after[key] - before[key] for key in COUNTERS},
+                list(zip(since, until)))
 
 
 def _start_target(group: ProcessGroup, target: str, executor: str, ns: str, tmp: Path,
@@ -254,23 +270,30 @@ def run_once(load: Load, target: str, executor: str, seconds: float, model: Path
 def _row(load, target, spaces, sent, received, sampler, seconds) -> dict:
     """Summarise one run over the measured window (the last `seconds` of the load)."""
     published = answered = poses = 0
-    latency, late = [], []
+    latency, from_publication, late = [], [], []
     start = end = None
     for ns in spaces:
         joints = sent[f'joint_{ns}']
         start = int(joints[0] + WARMUP * 1e9) if start is None else start
         end = int(joints[-1])
         in_window = joints[joints >= start]
+        late_ns = sent[f'late_{ns}'][joints >= start]
         published += len(in_window)
-        late.extend(sent[f'late_{ns}'][joints >= start] / 1e6)
+        late.extend(late_ns / 1e6)
         pose_stamps = sent[f'pose_{ns}']
         poses += int(np.sum(pose_stamps >= start))
         answers = {s: r for s, r in received[ns] if s >= start}
         hits = np.isin(in_window, np.fromiter(answers, dtype=np.int64, count=len(answers)))
         answered += int(hits.sum())
-        latency.extend((answers[s] - s) / 1e6 for s in in_window[hits])
-    cpu, counters = sampler.between(start, end)
-    lat = np.array(latency)
+        delays = np.array([answers[s] - s for s in in_window[hits]], dtype=np.int64)
+        latency.extend(delays / 1e6)
+        # The stamp is the schedule's: the driver published it `late` ns after it.
+        from_publication.extend((delays - late_ns[hits]) / 1e6)
+    cpu, counters, spans = sampler.between(start, end)
+    # The counters run between two statuses, not over the whole window: the poses sent then.
+    counted_poses = sum(int(np.sum((sent[f'pose_{ns}'] >= a) & (sent[f'pose_{ns}'] <= b)))
+                        for ns, (a, b) in zip(spaces, spans or []))
+    lat, pub = np.array(latency), np.array(from_publication)
     messages_hz = (published + poses) / seconds
     return {'load': load.name, 'target': target, 'sent_hz': published / seconds,
             'cpu_us_per_message': 1e4 * cpu / messages_hz if messages_hz else float('nan'),
@@ -278,7 +301,9 @@ def _row(load, target, spaces, sent, received, sampler, seconds) -> dict:
             'answered_pct': 100 * answered / max(published, 1),
             'p50_ms': np.percentile(lat, 50) if len(lat) else float('nan'),
             'p99_ms': np.percentile(lat, 99) if len(lat) else float('nan'),
-            'poses': poses, 'counters': counters,
+            'published_p50_ms': np.percentile(pub, 50) if len(pub) else float('nan'),
+            'published_p99_ms': np.percentile(pub, 99) if len(pub) else float('nan'),
+            'poses': poses, 'counters': counters, 'counted_poses': counted_poses,
             'cpu_pct': cpu, 'driver_late_p99_ms': float(np.percentile(late, 99)),
             'start': start, 'end': end}
 
@@ -301,7 +326,7 @@ def _learned(r: dict) -> str:
     learned = c[contract.KEY_SAMPLES_LEARNED]
     learnable = c[contract.KEY_PAIRS] - c[contract.KEY_PAIRS_THINNED]
     return (f'{learned} of {learnable} learnable pairs ({100 * learned / max(learnable, 1):.1f}'
-            f' %), {100 * learned / max(r["poses"], 1):.0f} % of poses')
+            f' %), {100 * learned / max(r["counted_poses"], 1):.0f} % of poses')
 
 
 def _skipped(r: dict) -> str:
@@ -314,15 +339,16 @@ def _skipped(r: dict) -> str:
 def table(rows: List[dict]) -> str:
     """Format the rows as Markdown, each learner row followed by its ratio to raw."""
     lines = ['| load | target | sent (joint states/s) | answered | latency p50 / p99 (ms) '
-             '| poses learned | skipped: predictions / poses | CPU (% of a core) | '
-             'CPU us / message | evaluator + recorder CPU | driver late p99 (ms) | '
-             'load average |',
-             '|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|']
+             '| from publication p50 / p99 (ms) | poses learned | skipped: predictions / poses '
+             '| CPU (% of a core) | CPU us / message | evaluator + recorder CPU '
+             '| driver late p99 (ms) | load average |',
+             '|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|']
     raw = {}
     for r in rows:
         lines.append(f'| {r["load"]} | {r["target"]} | {r["sent_hz"]:.0f} | '
                      f'{r["answered_pct"]:.1f} % | {_fmt(r["p50_ms"], ".2f")} / '
-                     f'{_fmt(r["p99_ms"], ".2f")} | {_learned(r)} | {_skipped(r)} | '
+                     f'{_fmt(r["p99_ms"], ".2f")} | {_fmt(r["published_p50_ms"], ".2f")} / '
+                     f'{_fmt(r["published_p99_ms"], ".2f")} | {_learned(r)} | {_skipped(r)} | '
                      f'{_fmt(r["cpu_pct"], ".0f")} | {_fmt(r["cpu_us_per_message"], ".0f")} | '
                      f'{_fmt(r.get("support_cpu_pct"), ".0f")} | '
                      f'{r["driver_late_p99_ms"]:.2f} | {r["load_average"]:.1f} |')
@@ -333,6 +359,8 @@ def table(rows: List[dict]) -> str:
             answered = r['answered_pct'] / max(b['answered_pct'], 1e-9)
             lines.append(f'| | ratio to raw | | {answered:.3f} | '
                          f'{r["p50_ms"] / b["p50_ms"]:.1f}x / {r["p99_ms"] / b["p99_ms"]:.1f}x '
+                         f'| {r["published_p50_ms"] / b["published_p50_ms"]:.1f}x / '
+                         f'{r["published_p99_ms"] / b["published_p99_ms"]:.1f}x '
                          f'| | | {r["cpu_pct"] / b["cpu_pct"]:.1f}x | | | | |')
     return '\n'.join(lines)
 

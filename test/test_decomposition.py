@@ -113,7 +113,8 @@ def test_learned_jacobian_approaches_the_true_one():
 @pytest.mark.parametrize('kind, grid', [('psom', 4), ('trig', 3), ('gmm', 4)])
 def test_one_configuration_predicts_as_the_batch(kind, grid):
     # One configuration takes the chains' output_one and se3.rigid_product (PSOM and
-    # trig; the GMM has none and takes the batch path): the same poses as a batch.
+    # trig; the GMM has none and takes the batch path): the same poses as a batch, the
+    # same chain outputs and the same Jacobian.
     robot = load_robot('paper5')
     decomp = make_decomposition(kind, robot.joint_names, robot.lower, robot.upper, grid)
     fit_offline(decomp, SimulatedArm(robot))
@@ -122,3 +123,9 @@ def test_one_configuration_predicts_as_the_batch(kind, grid):
     one = np.concatenate([decomp.predict(row[None]) for row in q])
     np.testing.assert_allclose(one, decomp.predict(q), rtol=0, atol=1e-12)
     assert not np.allclose(one, np.eye(4))      # trained: not the identity of an untrained map
+    outputs = [np.concatenate(o) for o in zip(*(decomp.chain_outputs(row) for row in q))]
+    for a, b in zip(outputs, decomp.chain_outputs(q)):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    # The learning step's Jacobian (eq. 12): chains' jet_one, se3.rigid_product_partials.
+    one = np.concatenate([decomp.jacobian(row[None]) for row in q])
+    np.testing.assert_allclose(one, decomp.jacobian(q), rtol=0, atol=1e-11)

@@ -14,7 +14,8 @@ from typing import List, Sequence
 
 import numpy as np
 
-from .se3 import gram_schmidt, gram_schmidt_tangent, rigid_product
+from .learner import unflatten_poses
+from .se3 import gram_schmidt, gram_schmidt_tangent, rigid_product, rigid_product_partials
 
 __all__ = ['compose', 'Decomposition', 'VARIANTS', 'parse_split', 'split_chains']
 
@@ -72,7 +73,7 @@ class Decomposition:
         self.upper = np.concatenate([c.upper for c in self.chains])
         self.lower.setflags(write=False)
         self.upper.setflags(write=False)
-        self._outputs_one = all(hasattr(c, 'output_one') for c in self.chains)
+        self._outputs_one = all(hasattr(c, 'jet_one') for c in self.chains)
 
     @property
     def n_joints(self) -> int:
@@ -97,7 +98,11 @@ class Decomposition:
         of a joint state, Gram-Schmidt's numpy call overhead then comes once, not d times.
         """
         q = np.atleast_2d(np.asarray(q, dtype=float))
-        raw = np.stack([c.predict(q[:, s]) for c, s in zip(self.chains, self.slices)])
+        if len(q) == 1 and self._outputs_one:
+            tops = [c.output_one(q[0, s]) for c, s in zip(self.chains, self.slices)]
+            raw = unflatten_poses(np.array(tops))[:, None]
+        else:
+            raw = np.stack([c.predict(q[:, s]) for c, s in zip(self.chains, self.slices)])
         return list(gram_schmidt(raw))
 
     def predict(self, q: np.ndarray) -> np.ndarray:
@@ -106,7 +111,7 @@ class Decomposition:
 
         One configuration (a joint state's answer) goes through the chains' `output_one`
         and se3.rigid_product, in Python floats where NumPy's per-call cost on 4x4 arrays
-        would be most of the time (paper5 PSOM grid 5: 66 -> 33 us, trig: 112 -> 19 us).
+        would be most of the time (paper5 PSOM grid 5: 66 -> 35 us, trig 3: 112 -> 24 us).
         """
         q = np.atleast_2d(np.asarray(q, dtype=float))
         if len(q) == 1 and self._outputs_one:
@@ -122,9 +127,17 @@ class Decomposition:
         Partial derivatives of `predict`, (N, n, 4, 4), by eq. 12.
 
         The derivative of each orthonormalised factor includes the Gram-Schmidt step, so
-        this is the exact derivative of the composed model.
+        this is the exact derivative of the composed model.  One configuration (a learning
+        step's) takes the chains' `jet_one` and se3.rigid_product_partials, as `predict`
+        does (paper5 PSOM grid 5: 393 -> 137 us, trig 3: 431 -> 66 us).
         """
         q = np.atleast_2d(np.asarray(q, dtype=float))
+        if len(q) == 1 and self._outputs_one:
+            try:                # one configuration (a learning step) in Python floats
+                return rigid_product_partials([c.jet_one(q[0, s])
+                                               for c, s in zip(self.chains, self.slices)])[None]
+            except ZeroDivisionError:
+                pass
         raw = [c.predict(q[:, s]) for c, s in zip(self.chains, self.slices)]
         outs = [gram_schmidt(r) for r in raw]
         eye = np.broadcast_to(np.eye(4), outs[0].shape)

@@ -12,7 +12,7 @@ from typing import List, Sequence
 import numpy as np
 
 __all__ = ['SPACINGS', 'apply_per_axis', 'axis_nodes', 'grid_nodes', 'grid_points',
-           'partial_bases', 'tensor_rows']
+           'partial_bases', 'tensor_jet_one', 'tensor_rows', 'tensor_value_one']
 
 SPACINGS = ('chebyshev', 'equidistant')
 
@@ -83,6 +83,38 @@ def partial_bases(bases: Sequence[np.ndarray],
     own = np.eye(k, dtype=bool)[:, :, None]                     # (partial j, axis i, 1)
     return [np.where(own[:, i], d[:, None], b[:, None]).reshape(-1, b.shape[1])
             for i, (b, d) in enumerate(zip(bases, derivatives))]
+
+
+def tensor_value_one(weights: np.ndarray, bases: Sequence) -> list:
+    """
+    Return the value (as a list) at one input of the tensor-product map with these weights.
+
+    `weights` (prod of sizes, ...) in C order of the axes, `bases` the per-axis basis at the
+    input (m_i each).  The leading axis is contracted first, one small product per axis:
+    for one configuration (a joint state's answer) no tensor basis is built.
+    """
+    out = weights
+    for b in bases:
+        out = np.dot(b, out.reshape(len(b), -1))
+    return out.tolist()
+
+
+def tensor_jet_one(weights: np.ndarray, bases: Sequence, derivatives: Sequence) -> tuple:
+    """
+    Return the value and the k partials (lists) at one input, as `tensor_value_one`.
+
+    Partial i continues the value's contraction of the axes before i with axis i's
+    derivative, so k partials cost ~k^2 / 2 small products, not k^2.
+    """
+    prefix, partials = weights, []
+    for i, (b, d) in enumerate(zip(bases, derivatives)):
+        flat = prefix.reshape(len(b), -1)
+        partial = np.dot(d, flat)
+        for later in bases[i + 1:]:
+            partial = np.dot(later, partial.reshape(len(later), -1))
+        partials.append(partial.tolist())
+        prefix = np.dot(b, flat)
+    return prefix.tolist(), partials
 
 
 def tensor_rows(bases: list, n: int = 0) -> np.ndarray:

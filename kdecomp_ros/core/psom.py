@@ -14,7 +14,8 @@ from typing import Optional, Sequence
 import numpy as np
 from numpy.polynomial import polynomial as poly
 
-from .grid import apply_per_axis, axis_nodes, grid_points, partial_bases, tensor_rows
+from .grid import (apply_per_axis, axis_nodes, grid_points, partial_bases, tensor_jet_one,
+                   tensor_rows, tensor_value_one)
 from .learner import flatten_poses, unflatten_poses
 
 __all__ = ['coarse_chains', 'PSOM', 'REVOLUTE_TOLERANCE', 'lagrange_basis',
@@ -309,17 +310,17 @@ class PSOM:
         return unflatten_poses(self._contract(self._bases(q)))
 
     def output_one(self, q: np.ndarray) -> list:
-        """
-        Return the raw output at one input q (k,) as its top 3x4 rows, 12 floats.
+        """Return the raw output at one input q (k,) as its top 3x4 rows, 12 floats."""
+        return tensor_value_one(self.weights, self._axis_rows(_basis_table(q, self._stacked)))
 
-        The weights are contracted one axis at a time (no tensor basis: a joint state's
-        answer does not need it, and the basis kept for learning stays the learner's).
-        """
-        table = _basis_table(q, self._stacked)
-        out = self.weights
-        for basis, g in zip(table, self.grid):
-            out = basis[:g] @ out.reshape(g, -1)
-        return out.tolist()
+    def jet_one(self, q: np.ndarray) -> tuple:
+        """Return `output_one` and the k partials of the raw output there (12 floats each)."""
+        return tensor_jet_one(self.weights, self._axis_rows(_basis_table(q, self._stacked)),
+                              self._axis_rows(_basis_derivative_table(q, self._stacked)))
+
+    def _axis_rows(self, table: np.ndarray) -> list:
+        """Return the rows of a padded (k, m) table without their padding."""
+        return [row[:g] for row, g in zip(table, self.grid)]
 
     def derivative(self, q: np.ndarray) -> np.ndarray:
         """

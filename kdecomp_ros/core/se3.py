@@ -26,6 +26,7 @@ __all__ = [
     'quaternion_of_rows',
     'random_rotations',
     'rigid_product',
+    'rigid_product_partials',
     'rotation_angle',
     'rotation_from_quaternion',
     'translation',
@@ -127,11 +128,15 @@ def _gram_schmidt_one(top: Sequence[float]) -> list:
 
 
 def _product_one(a: list, b: list) -> list:
-    """Return the product a b (4 rows) of two rigid transforms given as 4 rows of floats."""
-    (b00, b01, b02, b03), (b10, b11, b12, b13), (b20, b21, b22, b23), _ = b
+    """
+    Return the product a b (4 rows) of two 4x4 matrices given as 4 rows of floats.
+
+    Each is a transform (last row 0, 0, 0, 1) or a tangent of one (0, 0, 0, 0).
+    """
+    (b00, b01, b02, b03), (b10, b11, b12, b13), (b20, b21, b22, b23), (_, _, _, b33) = b
     return [[r0 * b00 + r1 * b10 + r2 * b20, r0 * b01 + r1 * b11 + r2 * b21,
-             r0 * b02 + r1 * b12 + r2 * b22, r0 * b03 + r1 * b13 + r2 * b23 + r3]
-            for r0, r1, r2, r3 in a[:3]] + [[0.0, 0.0, 0.0, 1.0]]
+             r0 * b02 + r1 * b12 + r2 * b22, r0 * b03 + r1 * b13 + r2 * b23 + r3 * b33]
+            for r0, r1, r2, r3 in a[:3]] + [[0.0, 0.0, 0.0, a[3][3] * b33]]
 
 
 def rigid_product(tops: Sequence[Sequence[float]]) -> np.ndarray:
@@ -149,10 +154,38 @@ def rigid_product(tops: Sequence[Sequence[float]]) -> np.ndarray:
     return np.array(out)
 
 
-def _tangent_one(m: list, dm: list) -> list:
-    """Return `gram_schmidt_tangent` of one transform along one direction, in Python floats."""
-    (a00, a01, _, _), (a10, a11, _, _), (a20, a21, _, _), _ = m
-    (b00, b01, _, b03), (b10, b11, _, b13), (b20, b21, _, b23), _ = dm
+def rigid_product_partials(jets: Sequence[tuple]) -> np.ndarray:
+    """
+    Return the partial derivatives (n, 4, 4) of `rigid_product` from each factor's jet.
+
+    A jet: (top 12 floats, [its partials' tops]).  The partial along factor j's p is
+    N_1 ... N_{j-1} dN_j N_{j+1} ... N_d, dN_j Gram-Schmidt's tangent at the top along p
+    (eq. 12): the Jacobian of one configuration, in Python floats.  A zero column raises
+    ZeroDivisionError.
+    """
+    outs = [_gram_schmidt_one(top) for top, _ in jets]
+    before = [None]                     # None: the identity, no product needed
+    for out in outs[:-1]:
+        before.append(out if before[-1] is None else _product_one(before[-1], out))
+    after = [None]
+    for out in outs[:0:-1]:
+        after.append(out if after[-1] is None else _product_one(out, after[-1]))
+    parts = []
+    for (top, partials), pre, post in zip(jets, before, after[::-1]):
+        for partial in partials:
+            part = _tangent_one(top, partial)
+            if pre is not None:
+                part = _product_one(pre, part)
+            if post is not None:
+                part = _product_one(part, post)
+            parts.append(part)
+    return np.array(parts)
+
+
+def _tangent_one(top: Sequence[float], direction: Sequence[float]) -> list:
+    """Return `gram_schmidt_tangent` (4 rows) of one transform along one, both as 12 floats."""
+    a00, a01, _, _, a10, a11, _, _, a20, a21, _, _ = top
+    b00, b01, _, b03, b10, b11, _, b13, b20, b21, _, b23 = direction
     n0 = math.sqrt(a00 * a00 + a10 * a10 + a20 * a20)
     x0, x1, x2 = a00 / n0, a10 / n0, a20 / n0
     dot = x0 * b00 + x1 * b10 + x2 * b20
@@ -185,8 +218,8 @@ def gram_schmidt_tangent(T: np.ndarray, dT: np.ndarray) -> np.ndarray:
     shape = np.broadcast_shapes(T.shape, dT.shape)
     if np.prod(shape) <= _FEW_TRANSFORMS * 16:
         try:
-            pairs = zip(np.broadcast_to(T, shape).reshape(-1, 4, 4).tolist(),
-                        np.broadcast_to(dT, shape).reshape(-1, 4, 4).tolist())
+            pairs = zip(np.broadcast_to(T, shape).reshape(-1, 16)[:, :12].tolist(),
+                        np.broadcast_to(dT, shape).reshape(-1, 16)[:, :12].tolist())
             return np.array([_tangent_one(t, d) for t, d in pairs], dtype=float).reshape(shape)
         except ZeroDivisionError:
             pass                # a zero column: NumPy's inf / nan, as for a batch

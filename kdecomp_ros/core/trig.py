@@ -70,7 +70,8 @@ import numpy as np
 from scipy.linalg import cho_factor, cho_solve, LinAlgError
 
 from .decomposition import compose, Decomposition
-from .grid import apply_per_axis, axis_nodes, grid_points, partial_bases, tensor_rows
+from .grid import (apply_per_axis, axis_nodes, grid_points, partial_bases, tensor_jet_one,
+                   tensor_rows, tensor_value_one)
 from .learner import flatten_poses, unflatten_poses
 from .se3 import gram_schmidt, invert
 
@@ -270,18 +271,25 @@ class TrigLearner:
         return unflatten_poses(self._features(q) @ self.weights)
 
     def output_one(self, q: np.ndarray) -> list:
-        """
-        Return the raw output at one input q (k,) as its top 3x4 rows, 12 floats.
+        """Return the raw output at one input q (k,) as its top 3x4 rows, 12 floats."""
+        return tensor_value_one(self.weights, self._bases_one(q)[0])
 
-        The features in Python floats (a joint state's answer): `predict`'s NumPy calls on
-        arrays of 3 cost 5x more.
+    def jet_one(self, q: np.ndarray) -> tuple:
+        """Return `output_one` and the k partials of the raw output there (12 floats each)."""
+        return tensor_jet_one(self.weights, *self._bases_one(q))
+
+    def _bases_one(self, q: np.ndarray) -> tuple:
         """
-        features = [1.0]
+        Return the per-joint bases and their derivatives at one input, in Python floats.
+
+        A joint state's answer: `_joint_basis`'s NumPy calls on arrays of 3 cost 5x more.
+        """
+        bases, derivatives = [], []
         for x, (centre, rows) in zip(q.tolist(), self._joint_floats):
             c, s = math.cos(x - centre), math.sin(x - centre)
-            basis = [a0 + a1 * c + a2 * s for a0, a1, a2 in rows]
-            features = [f * b for f in features for b in basis]
-        return np.dot(features, self.weights).tolist()
+            bases.append([a0 + a1 * c + a2 * s for a0, a1, a2 in rows])
+            derivatives.append([a2 * c - a1 * s for _, a1, a2 in rows])
+        return bases, derivatives
 
     def derivative(self, q: np.ndarray) -> np.ndarray:
         """Analytic partial derivatives of the raw output, (N, k, 4, 4)."""

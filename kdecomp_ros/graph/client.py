@@ -155,9 +155,14 @@ class GraphClient:
 
     def latest(self, name: str) -> Optional[DiagnosticStatus]:
         """Return the newest status called `name`, or None."""
+        newest = self.latest_received(name)
+        return newest[1] if newest else None
+
+    def latest_received(self, name: str) -> Optional[Tuple[float, DiagnosticStatus]]:
+        """Return (time.monotonic() at its reception, the newest status `name`), or None."""
         with self._lock:
             history = self._statuses.get(name)
-            return history[-1][1] if history else None
+            return history[-1] if history else None
 
     def latest_with_key(self, key: str) -> Optional[DiagnosticStatus]:
         """Return the newest status that carries `key` (e.g. the learner's samples_learned)."""
