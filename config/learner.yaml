@@ -79,9 +79,10 @@ learner:
     # Most predicted_pose answers per second (0: every joint state; the newest of those that
     # arrived together when behind).
     predicted_pose_rate_hz: 0.0
-    # When behind, the joint states of a drained batch stamped within this many s of its newest
+    # When behind, the joint states of a drained batch published within this many s of its newest
     # are answered too, oldest first (0: the newest only; ignored with predicted_pose_rate_hz); the
-    # older ones are skipped.
+    # older ones are skipped. Publication times are the publisher's (DDS source timestamps), so a
+    # late driver's burst is not shed.
     answer_window: 0.002
     # Pairs learned per second at most, by their stamps: a faster tracker is thinned evenly to it
     # (pairs_thinned). Online learning counts its memory, anchor and probation in samples, measured

@@ -6,7 +6,7 @@ from kdecomp_ros import contract
 from kdecomp_ros.calibration.config import ConfigError, SessionConfig
 from kdecomp_ros.calibration.offline_phase import ArmTimeout
 from kdecomp_ros.calibration.session import CalibrationSession, LEARN_PER_BATCH
-from kdecomp_ros.calibration.shedding import LearnRate
+from kdecomp_ros.calibration.shedding import LearnRate, publication_times
 from kdecomp_ros.calibration.validation import Rejections
 from kdecomp_ros.core.arm import SimulatedArm
 from kdecomp_ros.core.model_io import ModelFileError
@@ -512,6 +512,33 @@ def test_a_drained_batch_is_paired_whole_and_only_its_newest_answered(
     assert values[contract.KEY_PAIRS] == 1
     # ... and reaches the online learner (whose guards may refuse it: a pose 0.5 ms off).
     assert values[contract.KEY_SAMPLES_LEARNED] + values[contract.KEY_UPDATES_REFUSED] == 1
+
+
+@pytest.mark.parametrize('sent, answered_from', [
+    # A driver that fell 9 ms behind sends its states in one burst: none was delayed here.
+    ([None] + [20 * MS + k * 10_000 for k in range(1, 10)], 0),
+    # The learner was busy: they were published 1 ms apart, as stamped, 3 ms after it.
+    ([None] + [(3 + k) * MS for k in range(1, 10)], 8),
+    # No message info at all (one executor-handed message each): the stamps decide.
+    ([None] * 10, 8)])
+def test_the_answer_window_is_measured_between_publication_times(
+        model_file, sent, answered_from):
+    session = CalibrationSession(make_config(model_path=str(model_file), answer_window=0.0015))
+    q = np.random.default_rng(4).uniform(ROBOT.lower, ROBOT.upper, size=(10, 5)) * 0.01
+    answered = []
+    session.on_joint_states([(k * MS, q[k]) for k in range(10)], 30 * MS,
+                            lambda stamp, T: answered.append(stamp), sent)
+    assert answered == [k * MS for k in range(answered_from, 10)]
+    values = session.status(30 * MS).values
+    assert values[contract.KEY_PREDICTIONS_SKIPPED] == answered_from
+
+
+def test_publication_times_fill_the_unknown_from_the_next_delay():
+    # The first (handed over by the executor) takes the second's delay after its stamp.
+    assert publication_times([10, 20, 30], [None, 25, 36]) == [15, 25, 36]
+    assert publication_times([10, 20, 30], [None, None, 31]) == [11, 21, 31]
+    assert publication_times([10, 20, 30], [12, 25, None]) == [10, 20, 30]   # none after
+    assert publication_times([], []) == []
 
 
 def test_pairs_beyond_the_learn_buffer_are_skipped_and_counted(model_file):

@@ -29,6 +29,7 @@ import numpy as np
 from .config import ConfigError, SessionConfig
 from .offline_phase import ArmTimeout, CommandedArm
 from .pairing import Pair, TimePairing
+from .shedding import publication_times
 from .stale_tracker import StaleTracker
 from .time_offset import TimeOffsetEstimator
 from .validation import check_range, InvalidMessage, Rejections
@@ -240,23 +241,29 @@ class CalibrationSession:
                              None if publish is None else lambda _, T: publish(T))
 
     def on_joint_states(self, batch: Sequence[Tuple[int, np.ndarray]], now: int,
-                        publish: Optional[Callable[[int, np.ndarray], None]]) -> None:
+                        publish: Optional[Callable[[int, np.ndarray], None]],
+                        published: Optional[Sequence[Optional[int]]] = None) -> None:
         """
         Take joint states (stamp, q (n,)), oldest first, that arrived together; answer some.
 
         Every accepted joint state is paired (and observed by a running offline phase);
-        those stamped within answer_window of the newest are answered, `publish(stamp,
-        T (1, 4, 4))` each, oldest first (with predicted_pose_rate_hz: the newest, unless the
-        rate holds it back): the others are counted as skipped predictions
-        (shedding, calibration.shedding).  `publish` None: nobody listens, nothing is
-        predicted (nor counted as skipped).  A refused joint state (out of range, a stamp
-        rule, an implied joint speed above max_joint_speed) is counted and neither
-        predicted, paired nor used by the offline phase; the poses it would have bracketed
-        wait for the next accepted one.  The pairs completed are then learned.
+        those published within answer_window of the newest (`published`: when each was
+        published, ns, None where unknown: calibration.shedding.publication_times; without
+        it, their stamps) are answered, `publish(stamp, T (1, 4, 4))` each, oldest first
+        (with predicted_pose_rate_hz: the newest, unless the rate holds it back): the
+        others are counted as skipped predictions (shedding,
+        calibration.shedding).  `publish` None: nobody listens, nothing is predicted (nor
+        counted as skipped).  A refused joint state (out of range, a stamp rule, an implied
+        joint speed above max_joint_speed) is counted and neither predicted, paired nor
+        used by the offline phase; the poses it would have bracketed wait for the next
+        accepted one.  The pairs completed are then learned.
         """
-        accepted = [(stamp, q) for stamp, q in batch if self._accept_joint_state(stamp, q, now)]
+        kept = [k for k, (stamp, q) in enumerate(batch) if self._accept_joint_state(stamp, q, now)]
         if publish is not None:
-            chosen = [accepted[k] for k in self.throttle.take([s for s, _ in accepted], now)]
+            stamps = [batch[k][0] for k in kept]
+            times = stamps if published is None else publication_times(
+                stamps, [published[k] for k in kept])
+            chosen = [batch[kept[k]] for k in self.throttle.take(times, now)]
             if chosen:
                 poses = self.fk(np.array([q for _, q in chosen]))
                 for (stamp, _), T in zip(chosen, poses):

@@ -2,16 +2,16 @@
 Load shedding of the sample streams, newest wins (ROS-free).
 
 A driver at 1 kHz or more can outrun the learner on a loaded machine.  Then the node takes
-every joint state and pose waiting at once (ros/drain.py) and hands them here as one
-batch: every one of them still reaches the pairing (interpolation needs them all), but only
-the newest joint states are answered (those stamped within `answer_window` of the newest:
-one learning step at 1 kHz leaves one or two waiting, still fresh; a refit leaves fifty,
-most of them stale), or just the newest at most `predicted_pose_rate_hz` times a second,
-and of the pairs waiting to be learned only the newest `learn_buffer` are kept (a batch
-learns a few of them, the session's LEARN_PER_BATCH, so that the next answer is not held
-back).  What was skipped is counted (`predictions_skipped`, `poses_skipped` in the
-status) rather than queued, so the latency of an answer stays bounded by one batch, not by
-the history depth.
+every joint state and pose waiting at once (ros/drain.py) and hands them here as one batch:
+every one of them still reaches the pairing (interpolation needs them all), but only the
+newest joint states are answered (those published within `answer_window` of the newest: one
+learning step at 1 kHz leaves one or two waiting, still fresh; a refit leaves fifty, most
+of them stale; a driver that fell behind and sends a burst is not shed for it), or just the
+newest at most `predicted_pose_rate_hz` times a second, and of the pairs waiting to be
+learned only the newest `learn_buffer` are kept (a batch learns a few of them, the
+session's LEARN_PER_BATCH, so that the next answer is not held back).  What was skipped is
+counted (`predictions_skipped`, `poses_skipped` in the status) rather than queued, so the
+latency of an answer stays bounded by one batch, not by the history depth.
 
 Before any of that, a tracker faster than `max_learn_rate_hz` has its pairs thinned
 evenly to that rate (`LearnRate`, counted as `pairs_thinned`): not load shedding but what
@@ -23,22 +23,44 @@ costs ~1.7 ms of CPU (paper5 PSOM, concurrent).
 """
 
 from collections import deque
-from typing import Deque, Generic, Iterable, Iterator, List, Sequence, TypeVar
+from typing import Deque, Generic, Iterable, Iterator, List, Optional, Sequence, TypeVar
 
-__all__ = ['LearnRate', 'PairBuffer', 'PredictionThrottle']
+__all__ = ['LearnRate', 'PairBuffer', 'PredictionThrottle', 'publication_times']
 
 T = TypeVar('T')
+
+
+def publication_times(stamps: Sequence[int],
+                      published: Sequence[Optional[int]]) -> List[int]:
+    """
+    Return when each joint state of a batch was published (ns), for the answer window.
+
+    `published`: each one's publication time (the publisher's clock), None where unknown
+    (the message the executor handed over: no message info under EventsExecutor).  An
+    unknown one takes its stamp plus the delay (publication - stamp) of the next one known;
+    with none known after it, the stamps are returned instead (one clock for the batch).
+    """
+    out: List[Optional[int]] = list(published)
+    delay = None
+    for k in range(len(out) - 1, -1, -1):
+        if out[k] is not None:
+            delay = out[k] - stamps[k]
+        elif delay is None:
+            return list(stamps)
+        else:
+            out[k] = stamps[k] + delay
+    return out
 
 
 class PredictionThrottle:
     """
     Decides which joint states of a batch are answered: the newest, and not too often.
 
-    `rate_hz` 0 answers every joint state of a batch stamped within `window_s` of its
+    `rate_hz` 0 answers every joint state of a batch published within `window_s` of its
     newest (0: the newest only); otherwise only the newest, at most one per 1 / rate_hz s
-    of the receive clock.  The window is measured between stamps of the batch, so a
-    driver's clock offset does not matter.  `skipped` counts every accepted joint state
-    left unanswered.
+    of the receive clock.  The window is measured between the publication times of the
+    batch (`publication_times`; or stamps), so a driver's clock offset does not matter.
+    `skipped` counts every accepted joint state left unanswered.
     """
 
     def __init__(self, rate_hz: float, window_s: float = 0.0):
@@ -52,7 +74,11 @@ class PredictionThrottle:
         self._last_ns = None
 
     def take(self, stamps: Sequence[int], now: int) -> List[int]:
-        """Return the indices of the accepted joint states (`stamps`, ns) to answer at `now`."""
+        """
+        Return the indices of the accepted joint states to answer at `now`.
+
+        `stamps`: their publication times (or stamps), ns, oldest first.
+        """
         if not len(stamps):
             return []
         due = self._last_ns is None or now - self._last_ns >= self.period_ns

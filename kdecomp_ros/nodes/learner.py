@@ -2,17 +2,18 @@
 learner: learns the forward kinematics from joint_states + end_effector_pose only.
 
 It knows joint names and ranges (from the robot description, ros/description.py: the
-session is built, and the node serves the graph, once it is known), never the DH parameters.
-Its joints are taken by name from any joint_states message (others ignored); each pose is
-paired with the joints interpolated at its capture time and learned online in `mode`
-(Algorithm 3 or its N2-only / N1-only restrictions, or not at all when `frozen`), its
-prediction before the update published on `~/sample_prediction`; joint states are answered
-on `~/predicted_pose` (when behind, the newest few of a drained batch: ros/drain.py,
-calibration/shedding.py).  `~/start_offline_phase` runs the learner type's offline recipe
-through a CommandedArm that commands `joint_command` or `joint_trajectory` (command_type)
-and waits for settled observations; online learning pauses meanwhile, and the new model
-replaces the old one only when the phase succeeds.  All of that is the ROS-free
-calibration.session.CalibrationSession: this node converts messages and wires callbacks.
+session is built, and the node serves the graph, once it is known), never the DH
+parameters. Its joints are taken by name from any joint_states message (others ignored);
+each pose is paired with the joints interpolated at its capture time and learned online in
+`mode` (Algorithm 3 or its N2-only / N1-only restrictions, or not at all when `frozen`),
+its prediction before the update published on `~/sample_prediction`; joint states are
+answered on `~/predicted_pose` (when behind, those of a drained batch published shortly
+before its newest: ros/drain.py, calibration/shedding.py).  `~/start_offline_phase` runs the
+learner type's offline recipe through a CommandedArm that commands `joint_command` or
+`joint_trajectory` (command_type) and waits for settled observations; online learning
+pauses meanwhile, and the new model replaces the old one only when the phase succeeds.  All
+of that is the ROS-free calibration.session.CalibrationSession: this node converts messages
+and wires callbacks.
 """
 
 import sys
@@ -44,7 +45,7 @@ from ..ros.fk_query import serve_fk_queries
 from ..ros.learner_params import SPECS
 from ..ros.params import declare_parameters, on_set_parameters
 from ..ros.pose_cdr import PoseStampedCdr
-from ..ros.spin import run_in_thread, run_node
+from ..ros.spin import freeze_heap, run_in_thread, run_node
 
 __all__ = ['Learner', 'SPECS', 'main']
 
@@ -110,6 +111,7 @@ class Learner(Node):
                         f'revolute joint up to {misfit:.2g} off (of 1) on the joint ranges, so '
                         f'the model is off by about that share of the reach of each link: use '
                         f'more nodes per joint, narrower ranges or the trig learner')
+        freeze_heap()
 
     def _locked(self, callback):
         """Return `callback` run holding the session lock."""
@@ -131,8 +133,8 @@ class Learner(Node):
 
     def _on_joints(self, msg: JointState) -> None:
         """Take this joint state and every one waiting (drained): the newest are answered."""
-        batch = []
-        for m in drain(self.joint_sub, msg):
+        batch, published = [], []
+        for m, sent in drain(self.joint_sub, msg):
             try:
                 q = self.joints.select(m.name, m.position)
             except InvalidMessage as exc:
@@ -140,9 +142,10 @@ class Learner(Node):
                 continue
             if q is not None:          # else another device's joints (a gripper, an arm)
                 batch.append((stamp_ns(m.header.stamp), q))
+                published.append(sent)
         listened = self.predicted_pub.get_subscription_count() > 0
         self.session.on_joint_states(batch, self._now(), (lambda stamp, T: self._publish_pose(
-            self.predicted_pub, stamp, T[0])) if listened else None)
+            self.predicted_pub, stamp, T[0])) if listened else None, published)
 
     def _pose_of(self, msg: PoseStamped, what: str):
         """Return the checked (4, 4) pose of msg, or None (counted) when it is refused."""
@@ -156,7 +159,7 @@ class Learner(Node):
     def _on_pose(self, msg: PoseStamped) -> None:
         """Take this pose and every one waiting (drained), then learn the pairs completed."""
         batch = []
-        for m in drain(self.pose_sub, msg):
+        for m, _ in drain(self.pose_sub, msg):
             T = self._pose_of(m, contract.END_EFFECTOR_POSE)
             if T is not None:
                 batch.append((stamp_ns(m.header.stamp), T))
@@ -189,6 +192,7 @@ class Learner(Node):
             return response
         with self._lock:
             response.success, response.message = self.session.end_offline_phase(report)
+        freeze_heap()                   # the new model lives as long as the node
         self.get_logger().info(f'offline phase done: {response.message}')
         return response
 

@@ -6,10 +6,12 @@ executor would hand it the subscription's history one message per callback, olde
 the answers' latency grows to the history depth.  Inside the callback of the first message,
 `drain` takes the others waiting right away (`take_message`, under SingleThreadedExecutor
 and EventsExecutor alike: the executor then has no callback left to call for them), so the
-node handles one batch and answers its newest message.
+node handles one batch and answers its newest messages: those published shortly before the
+newest (calibration/shedding.py), so it sheds what it delayed, not what a late publisher
+sent in a burst.
 """
 
-from typing import List
+from typing import List, Optional, Tuple
 
 from rclpy.subscription import Subscription
 
@@ -27,9 +29,10 @@ SHEDDING_SPECS = [
               'every joint state; the newest of those that arrived together when behind).',
               as_float(0.0)),
     ParamSpec('answer_window', 0.002, 'When behind, the joint states of a drained batch '
-              'stamped within this many s of its newest are answered too, oldest first (0: '
-              'the newest only; ignored with predicted_pose_rate_hz); the older ones are '
-              'skipped.', as_float(0.0)),
+              'published within this many s of its newest are answered too, oldest first '
+              '(0: the newest only; ignored with predicted_pose_rate_hz); the older ones are '
+              "skipped. Publication times are the publisher's (DDS source timestamps), so a "
+              "late driver's burst is not shed.", as_float(0.0)),
     ParamSpec('max_learn_rate_hz', 120.0, 'Pairs learned per second at most, by their '
               'stamps: a faster tracker is thinned evenly to it (pairs_thinned). Online '
               'learning counts its memory, anchor and probation in samples, measured at '
@@ -53,19 +56,23 @@ SHEDDING_SPECS = [
 ]
 
 
-def drain(subscription: Subscription, first, limit: int = 10_000) -> List:
+def drain(subscription: Subscription, first,
+          limit: int = 10_000) -> List[Tuple[object, Optional[int]]]:
     """
-    Return [first] + the messages waiting on `subscription`, oldest first, at most `limit`.
+    Return (message, published) of `first` and of those waiting, oldest first, `limit` at most.
 
-    `limit` only bounds one batch when a publisher outruns even the taking (a history
-    holds far fewer messages).
+    `published`: when its publisher sent it (ns, the publisher's clock: DDS's source
+    timestamp).  The message the executor hands the callback comes without it (EventsExecutor
+    7.1.6 cannot call a callback with message info).  `limit` only bounds one batch when a
+    publisher outruns even the taking (a history holds far fewer messages).
     """
-    batch = [first]
+    batch = [(first, None)]
     handle = subscription.handle
     with handle:
         while len(batch) < limit:
             taken = handle.take_message(subscription.msg_type, subscription.raw)
             if taken is None:
                 break
-            batch.append(taken[0])
+            message, info = taken
+            batch.append((message, info['source_timestamp']))
     return batch

@@ -22,6 +22,11 @@ context, in that order.  Only the main thread touches the executor.
 (`spin_until_future_complete` is not used: it adds a done-callback to the future on every
 callback it runs, which grows without bound in a long-running node.)
 
+Once a node is built, the objects alive then (the modules of NumPy, SciPy and rclpy, the
+node, a learner's model) are moved out of the garbage collector's generations
+(`freeze_heap`): a full collection scanned them all, 35 ms on the learner, every few
+seconds of a 1 kHz stream (~35 joint states unanswered each time).
+
 NumPy's BLAS runs on one thread in a node: its work is many small products (a 1 x 125
 basis against 125 x 12 weights per joint state, a 125 x 125 solve per online refit), where
 OpenBLAS's worker threads only add hand-offs and spin-waits on cores the driver and the
@@ -30,6 +35,7 @@ other nodes need (a 125 x 125 solve measured 1.5-78 ms with two threads on the l
 """
 
 import faulthandler
+import gc
 import signal
 import threading
 from typing import Callable, Optional, Tuple, Type, Union
@@ -45,7 +51,8 @@ from threadpoolctl import threadpool_limits
 from .params import as_str, ParamSpec
 from ..errors import UserInputError
 
-__all__ = ['DUMP_SIGNAL', 'EXECUTOR_SPEC', 'run_in_thread', 'run_node', 'STOP_SIGNALS']
+__all__ = ['DUMP_SIGNAL', 'EXECUTOR_SPEC', 'freeze_heap', 'run_in_thread', 'run_node',
+           'STOP_SIGNALS']
 
 STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 # A node that does not stop is sent this before SIGKILL: it dumps every thread's stack to its
@@ -58,6 +65,17 @@ EXECUTOR_SPEC = ParamSpec('executor', 'events', 'Executor that spins the node: e
                           '(rclpy.experimental.EventsExecutor, ~20 us per message) or single '
                           '(SingleThreadedExecutor, ~110 us per message).',
                           as_str(tuple(_EXECUTORS)))
+
+
+def freeze_heap() -> None:
+    """
+    Move every object alive now out of the collector's generations (gc.freeze).
+
+    A full collection then scans only what was allocated since.  Called once a node is
+    built, and by the learner once its session (the model) is: what lives as long as the
+    node need not be scanned again and again.
+    """
+    gc.freeze()
 
 
 def run_in_thread(function: Callable[[], object],
@@ -109,6 +127,7 @@ def run_node(make_node: Callable[[], object], name: str, args=None,
             return 1
         executor = _EXECUTORS[node.get_parameter(EXECUTOR_SPEC.name).value]()
         executor.add_node(node)
+        freeze_heap()
         try:
             while not stop.is_set():
                 executor.spin_once(timeout_sec=_POLL)
