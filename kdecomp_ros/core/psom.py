@@ -246,9 +246,9 @@ class PSOM:
         """
         Return the full basis H (size,) at one input, and the per-joint bases it is made of.
 
-        Online learning predicts and then updates at the same input, so the last basis is
-        kept and reused.  Its squared norm, which only `learn` needs, is left to
-        `_squared_norm`: a prediction does not pay for it.
+        Online learning takes the basis (`basis`: its Kalman step) and then updates at the
+        same input (`learn`), so the last basis is kept and reused.  Its squared norm, which
+        only `learn` needs, is left to `_squared_norm`: `basis` does not pay for it.
         """
         key = q.tobytes()
         if self._last_basis[0] != key:
@@ -305,8 +305,7 @@ class PSOM:
         """Raw interpolated poses (N, 4, 4) at inputs (N, k)."""
         q = np.atleast_2d(np.asarray(q, dtype=float))
         if len(q) == 1:
-            H, _ = self._tensor_basis(q[0])
-            return unflatten_poses((H @ self.weights.reshape(self._size, 12))[None])
+            return unflatten_poses(np.array([self.output_one(q[0])]))
         return unflatten_poses(self._contract(self._bases(q)))
 
     def output_one(self, q: np.ndarray) -> list:

@@ -268,6 +268,8 @@ class TrigLearner:
     def predict(self, q: np.ndarray) -> np.ndarray:
         """Raw outputs (N, 4, 4) at inputs (N, k)."""
         q = np.atleast_2d(np.asarray(q, dtype=float))
+        if len(q) == 1:
+            return unflatten_poses(np.array([self.output_one(q[0])]))
         return unflatten_poses(self._features(q) @ self.weights)
 
     def output_one(self, q: np.ndarray) -> list:
