@@ -5,7 +5,8 @@ Builds the learner node in this process (real rclpy objects, a trained paper5 gr
 model, mode concurrent, a subscriber on `~/predicted_pose` so that every joint state is
 answered) without spinning it, and feeds it a recorded 1 kHz joint_states + 250 Hz tracker
 stream as benchmarks/driver_load.py sends it (async stamps, poses 4 ms late), one CDR
-message at a time: deserialised as the executor's take does, then `_on_joints` /
+message at a time: deserialised as the executor's take does (or as bytes, to a node whose
+joint_states subscription is raw), then `_on_joints` /
 `_on_pose`.  CPU time (time.process_time: far less stretched by other processes on a shared
 machine than wall time) is reported per joint state and per pose, whole, and broken down
 by step: each step is wrapped by a meter that adds up its CPU time in context (inclusive;
@@ -58,6 +59,7 @@ JOINTS, POSES = 'joint state', 'pose'
 # (label, stream, where the step lives, its attribute): wrapped by a meter when present.
 STEPS = [
     ('drain (take_message: nothing waiting)', JOINTS, 'module', 'drain'),
+    ('JointState from its CDR bytes', JOINTS, 'joint_cdr', 'read'),
     ('JointMap.select (names -> node order)', JOINTS, 'joints', 'select'),
     ('check_range', JOINTS, 'session_module', 'check_range'),
     ('pairing.add_joint_state', JOINTS, 'pairing', 'add_joint_state'),
@@ -139,8 +141,14 @@ def _feed(node: Learner, events, seconds: Dict[str, float]) -> None:
         if is_pose:
             node._on_pose(deserialize_message(raw, PoseStamped))
         else:
-            node._on_joints(deserialize_message(raw, JointState))
+            node._on_joints(raw if _takes_bytes(node) else
+                            deserialize_message(raw, JointState))
         seconds[POSES if is_pose else JOINTS] += time.process_time() - start
+
+
+def _takes_bytes(node: Learner) -> bool:
+    """Return whether the node's joint_states subscription hands it CDR bytes (raw)."""
+    return bool(getattr(node.joint_sub, 'raw', False))
 
 
 def _owners(node: Learner) -> Dict[str, object]:
@@ -149,7 +157,8 @@ def _owners(node: Learner) -> Dict[str, object]:
             'session_module': sys.modules[type(session).__module__], 'session': session,
             'pairing': session.pairing, 'stale': session.stale, 'offset': session.offset,
             'predicted_pub': node.predicted_pub, 'online': session.online,
-            'answer': getattr(node, '_answer', None)}
+            'answer': getattr(node, '_answer', None),
+            'joint_cdr': getattr(node, '_joint_cdr', None)}
 
 
 class Bench:
@@ -193,6 +202,7 @@ class Bench:
         best, counters = None, {}
         for _ in range(rounds):
             node = self.node()
+            self.joint_bytes = _takes_bytes(node)
             seconds = {JOINTS: 0.0, POSES: 0.0}
             _feed(node, self.events, seconds)
             if best is None or sum(seconds.values()) < sum(best.values()):
@@ -217,11 +227,16 @@ class Bench:
             node.destroy_node()
         return best
 
-    def deserialise(self, rounds: int) -> Dict[str, float]:
-        """Return CPU seconds of deserialising the stream, per stream (fastest round)."""
-        best = {JOINTS: np.inf, POSES: np.inf}
+    def deserialise(self, rounds: int, joint_bytes: bool) -> Dict[str, float]:
+        """
+        Return CPU seconds of deserialising the stream, per stream (fastest round).
+
+        `joint_bytes`: the node takes joint states as CDR bytes, none are deserialised.
+        """
+        best = {JOINTS: 0.0 if joint_bytes else np.inf, POSES: np.inf}
+        streams = [(POSES, PoseStamped)] + ([] if joint_bytes else [(JOINTS, JointState)])
         for _ in range(rounds):
-            for stream, kind in ((JOINTS, JointState), (POSES, PoseStamped)):
+            for stream, kind in streams:
                 raws = [raw for is_pose, raw in self.events if is_pose == (stream == POSES)]
                 start = time.process_time()
                 for raw in raws:
@@ -242,13 +257,20 @@ def hot_steps(bench: Bench, rounds: int) -> List[tuple]:
     """Return (step, CPU us) of the joint-state steps each alone in a loop (caches warm)."""
     node = bench.node()
     session = node.session
-    msgs = [deserialize_message(raw, JointState) for is_pose, raw in bench.events
-            if not is_pose]
-    qs = [node.joints.select(m.name, m.position) for m in msgs]
+    raws = [raw for is_pose, raw in bench.events if not is_pose]
+    if _takes_bytes(node):
+        msgs = raws
+        read = node._joint_cdr.read
+        select = ('read CDR bytes + JointMap.select',
+                  lambda i: node.joints.select(*read(raws[i])[1:]))
+    else:
+        msgs = [deserialize_message(raw, JointState) for raw in raws]
+        select = ('JointMap.select',
+                  lambda i: node.joints.select(msgs[i].name, msgs[i].position))
+    qs = [select[1](i) for i in range(len(msgs))]
     T = session.fk(qs[0][None])[0]
     answer = getattr(node, '_answer', None)
-    steps = [('drain', lambda i: learner_module.drain(node.joint_sub, msgs[i])),
-             ('JointMap.select', lambda i: node.joints.select(msgs[i].name, msgs[i].position)),
+    steps = [('drain', lambda i: learner_module.drain(node.joint_sub, msgs[i])), select,
              ('prediction: session.fk', lambda i: session.fk(qs[i][None])),
              ('publish predicted_pose', lambda i: node._publish_pose(node.predicted_pub, i, T))]
     if answer is not None:
@@ -303,13 +325,17 @@ def _print(bench: Bench, rounds: int) -> None:
     counts = bench.counts()
     whole, counters = bench.whole(rounds)
     steps = bench.steps(rounds)
-    wire = bench.deserialise(rounds)
+    wire = bench.deserialise(rounds, bench.joint_bytes)
     print(f'stream: {counts[JOINTS]} joint states, {counts[POSES]} poses; fastest whole round: '
           f'{counters}')
     print('| step | per | CPU us |\n|---|---|---:|')
     for stream, kind in ((JOINTS, 'JointState'), (POSES, 'PoseStamped')):
         n = counts[stream]
-        print(f'| deserialise {kind} (CDR -> Python) | {stream} | {1e6 * wire[stream] / n:.1f} |')
+        if stream == JOINTS and bench.joint_bytes:
+            print(f'| deserialise {kind} (CDR -> Python) | {stream} | - (read as bytes) |')
+        else:
+            print(f'| deserialise {kind} (CDR -> Python) | {stream} | '
+                  f'{1e6 * wire[stream] / n:.1f} |')
         for label, each, _, _ in STEPS:
             if each == stream and label in steps:
                 print(f'| {label} | {stream} | {1e6 * steps[label] / n:.1f} |')

@@ -25,6 +25,7 @@ from kdecomp_ros.ros.conversions import stamp_from_ns, stamp_ns
 from kdecomp_ros.ros.diagnostics import values_of as status_values
 import numpy as np
 import pytest
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 
 
@@ -95,6 +96,12 @@ class Publisher:
         msg.header.stamp = stamp_from_ns(stamp)
         self.joints.publish(msg)
 
+    def joint_state_bytes(self, stamp, names, positions, keep):
+        """Publish the CDR bytes of a joint state cut to its first `keep` bytes."""
+        msg = JointState(name=list(names), position=[float(v) for v in positions])
+        msg.header.stamp = stamp_from_ns(stamp)
+        self.joints.publish(serialize_message(msg)[:keep])
+
     def pose(self, stamp, T, frame='base', quat=None, position=None):
         msg = PoseStamped(pose=pose_msgs_from_matrices(T)[0])
         msg.header.stamp = stamp_from_ns(stamp)
@@ -164,6 +171,9 @@ def test_bad_input_is_counted_and_never_learned(graph):
             stamp = pub.stamp()
             pub.joint_state(stamp, names, q)             # left without a pose
             pub.pose(stamp, wrong, **kwargs)
+        stamp = pub.stamp()
+        pub.joint_state_bytes(stamp, names, q, 60)       # bytes cut short (in the names)
+        pub.pose(stamp, wrong)
     old = pub.stamp() - 500_000_000                      # out of order
     pub.joint_state(old, names, q)
     pub.pose(old, wrong)
@@ -181,11 +191,11 @@ def test_bad_input_is_counted_and_never_learned(graph):
     expected = {'non_finite': 9, 'length_mismatch': 3, 'unknown_names': 0,
                 'duplicate_names': 3, 'missing_names': 6, 'non_unit_quaternion': 6,
                 'wrong_frame': 3, 'stamp_out_of_order': 2, 'duplicate_stamp': 2,
-                'future_stamp': 2}
-    # Poses without a joint state of their stamp are dropped, not refused: the 18 sent with
+                'future_stamp': 2, 'malformed': 3}
+    # Poses without a joint state of their stamp are dropped, not refused: the 21 sent with
     # a bad joint state, the lone one, and the last one (after pair_timeout).  Joint states
     # without a pose are normal traffic.
-    dropped = 18 + 1 + 1
+    dropped = 21 + 1 + 1
 
     def counted(values):
         return (all(int(values.get(contract.rejected_key(k), 0)) == n

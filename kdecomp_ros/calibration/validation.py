@@ -134,8 +134,11 @@ def check_range(q: np.ndarray, lower: np.ndarray, upper: np.ndarray, margin: flo
     The learners extrapolate polynomially outside the joint ranges: one joint state at 1000
     rad would wreck the model, one at 1e60 rad would fill it with NaN.
     """
-    if (q < lower - margin).any() or (q > upper + margin).any():
-        raise InvalidMessage('out_of_range', f'joint positions {q.tolist()} more than '
+    # Python floats: one joint state per message, where NumPy's per-call cost is the work.
+    values = q.tolist()
+    if any(x < lo - margin or x > hi + margin
+           for x, lo, hi in zip(values, lower.tolist(), upper.tolist())):
+        raise InvalidMessage('out_of_range', f'joint positions {values} more than '
                              f'{margin:g} rad outside the joint ranges')
 
 

@@ -42,6 +42,7 @@ from ..ros.description import DescriptionFollower
 from ..ros.diagnostics import make_status, OK, WARN
 from ..ros.drain import drain
 from ..ros.fk_query import serve_fk_queries
+from ..ros.joint_state_cdr import JointStateCdr
 from ..ros.learner_params import SPECS
 from ..ros.params import declare_parameters, on_set_parameters
 from ..ros.pose_cdr import PoseStampedCdr
@@ -90,9 +91,11 @@ class Learner(Node):
         self.ik_pub = self.create_publisher(JointState, contract.IK_SOLUTION, qos.QUERY)
         self.create_subscription(PoseStamped, contract.IK_GOAL, self._locked(self._on_ik_goal),
                                  qos.QUERY)
+        # Joint states as CDR bytes (ros/joint_state_cdr.py): no message object per state.
+        self._joint_cdr = JointStateCdr()
         self.joint_sub = self.create_subscription(JointState, contract.JOINT_STATES,
                                                   self._locked(self._on_joints),
-                                                  qos.SAMPLE_SUBSCRIPTION)
+                                                  qos.SAMPLE_SUBSCRIPTION, raw=True)
         self.pose_sub = self.create_subscription(PoseStamped, contract.END_EFFECTOR_POSE,
                                                  self._locked(self._on_pose),
                                                  qos.SAMPLE_SUBSCRIPTION)
@@ -131,17 +134,18 @@ class Learner(Node):
     def _now(self) -> int:
         return self._clock.now().nanoseconds
 
-    def _on_joints(self, msg: JointState) -> None:
+    def _on_joints(self, data: bytes) -> None:
         """Take this joint state and every one waiting (drained): the newest are answered."""
         batch, published = [], []
-        for m, sent in drain(self.joint_sub, msg):
+        for raw, sent in drain(self.joint_sub, data):
             try:
-                q = self.joints.select(m.name, m.position)
+                stamp, names, positions = self._joint_cdr.read(raw)
+                q = self.joints.select(names, positions)
             except InvalidMessage as exc:
                 self.rejections(contract.JOINT_STATES, exc)
                 continue
             if q is not None:          # else another device's joints (a gripper, an arm)
-                batch.append((stamp_ns(m.header.stamp), q))
+                batch.append((stamp, q))
                 published.append(sent)
         listened = self.predicted_pub.get_subscription_count() > 0
         self.session.on_joint_states(batch, self._now(), (lambda stamp, T: self._publish_pose(

@@ -21,28 +21,14 @@ from builtin_interfaces.msg import Time
 import numpy as np
 from rclpy.serialization import serialize_message
 
+from .cdr import align, CDR_LE, read_string, read_strings, STAMP, U32
 from ..core.se3 import pose_from_matrix
 
 __all__ = ['FkCdr', 'ParsedQuery']
 
-_CDR_LE = b'\x00\x01\x00\x00'         # encapsulation: plain CDR, little endian
-_U32 = struct.Struct('<I')
-_STAMP = struct.Struct('<iI')
 
 # (stamp sec, stamp nanosec), joint names, positions (N, len(names)).
 ParsedQuery = Tuple[Tuple[int, int], List[str], np.ndarray]
-
-
-def _align(offset: int, size: int) -> int:
-    return offset + (-offset % size)
-
-
-def _string(payload: memoryview, offset: int) -> Tuple[str, int]:
-    """Return the CDR string at `offset` (4-aligned) and the offset after it."""
-    offset = _align(offset, 4)
-    (length,) = _U32.unpack_from(payload, offset)
-    start = offset + 4
-    return bytes(payload[start:start + length - 1]).decode('utf-8'), start + length
 
 
 def _padding_before_values(start):
@@ -67,8 +53,8 @@ class FkCdr:
         self._frame = frame
         # Answer: stamp 0-7, frame length 8, frame at 12, pose count (4-aligned), poses
         # (8-aligned).
-        count_at = _align(12 + len(frame), 4)
-        poses_at = _align(count_at + 4, 8)
+        count_at = align(12 + len(frame), 4)
+        poses_at = align(count_at + 4, 8)
         self._header = struct.Struct(f'<4siII{len(frame)}s{count_at - 12 - len(frame)}xI'
                                      f'{poses_at - count_at - 4}x')
         # The answer's padding, in its bytes (after the encapsulation: +4).
@@ -82,20 +68,15 @@ class FkCdr:
 
         Raises ValueError (struct.error) for bytes too short for what they announce.
         """
-        if not self.verified or data[:4] != _CDR_LE:
+        if not self.verified or data[:4] != CDR_LE:
             return None
         payload = memoryview(data)[4:]
-        stamp = _STAMP.unpack_from(payload, 0)
-        _, offset = _string(payload, 8)                     # header.frame_id
-        offset = _align(offset, 4)
-        (count,) = _U32.unpack_from(payload, offset)
-        offset += 4
-        names = []
-        for _ in range(count):
-            name, offset = _string(payload, offset)
-            names.append(name)
-        offset = _align(offset, 4)
-        (points,) = _U32.unpack_from(payload, offset)
+        stamp = STAMP.unpack_from(payload, 0)
+        _, offset = read_string(payload, 8)                     # header.frame_id
+        names, offset = read_strings(payload, offset)
+        count = len(names)
+        offset = align(offset, 4)
+        (points,) = U32.unpack_from(payload, offset)
         offset += 4
         if points == 0:
             return stamp, names, np.empty((0, count))
@@ -131,7 +112,7 @@ class FkCdr:
         """Return the PoseArray of the poses T (N, 4, 4), stamped `stamp`, as CDR bytes."""
         position, quaternion = pose_from_matrix(np.asarray(T, dtype=float).reshape(-1, 4, 4))
         poses = np.ascontiguousarray(np.concatenate([position, quaternion], axis=1), '<f8')
-        return self._header.pack(_CDR_LE, stamp[0], stamp[1], len(self._frame), self._frame,
+        return self._header.pack(CDR_LE, stamp[0], stamp[1], len(self._frame), self._frame,
                                  len(poses)) + poses.tobytes()
 
     def _agrees_with_rclpy(self, frame_id: str) -> bool:

@@ -19,12 +19,11 @@ from geometry_msgs.msg import PoseStamped
 import numpy as np
 from rclpy.serialization import serialize_message
 
+from .cdr import CDR_LE
 from .conversions import pose_stamped
 from ..core.se3 import quaternion_of_rows
 
 __all__ = ['PoseStampedCdr']
-
-_CDR_LE = b'\x00\x01\x00\x00'         # encapsulation: plain CDR, little endian
 
 
 class PoseStampedCdr:
@@ -43,7 +42,7 @@ class PoseStampedCdr:
 
     def _pack(self, stamp_ns: int, values: Sequence[float]) -> bytes:
         sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
-        return self._struct.pack(_CDR_LE, sec, nanosec, len(self._frame), self._frame, *values)
+        return self._struct.pack(CDR_LE, sec, nanosec, len(self._frame), self._frame, *values)
 
     def _agrees_with_rclpy(self) -> bool:
         """Return True when this layout is what rclpy serialises (padding bytes aside)."""
