@@ -299,13 +299,16 @@ def _row(load, target, spaces, sent, received, sampler, seconds) -> dict:
             'cpu_us_per_message': 1e4 * cpu / messages_hz if messages_hz else float('nan'),
             'load_average': os.getloadavg()[0],
             'answered_pct': 100 * answered / max(published, 1),
-            'p50_ms': np.percentile(lat, 50) if len(lat) else float('nan'),
-            'p99_ms': np.percentile(lat, 99) if len(lat) else float('nan'),
-            'published_p50_ms': np.percentile(pub, 50) if len(pub) else float('nan'),
-            'published_p99_ms': np.percentile(pub, 99) if len(pub) else float('nan'),
+            'p50_ms': _percentile(lat, 50), 'p99_ms': _percentile(lat, 99),
+            'published_p50_ms': _percentile(pub, 50), 'published_p99_ms': _percentile(pub, 99),
             'poses': poses, 'counters': counters, 'counted_poses': counted_poses,
             'cpu_pct': cpu, 'driver_late_p99_ms': float(np.percentile(late, 99)),
             'start': start, 'end': end}
+
+
+def _percentile(values: np.ndarray, q: float) -> float:
+    """Return the q-th percentile of values, nan when there are none (nothing answered)."""
+    return float(np.percentile(values, q)) if len(values) else float('nan')
 
 
 def _fmt(value, spec: str) -> str:

@@ -252,8 +252,7 @@ class PSOM:
         """
         key = q.tobytes()
         if self._last_basis[0] != key:
-            table = _basis_table(q, self._stacked)
-            bases = [table[j, :g] for j, g in enumerate(self.grid)]
+            bases = self._axis_rows(_basis_table(q, self._stacked))
             H = bases[0]
             for b in bases[1:]:
                 H = np.multiply.outer(H, b)

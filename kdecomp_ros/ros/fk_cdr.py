@@ -26,7 +26,6 @@ from ..core.se3 import pose_from_matrix
 
 __all__ = ['FkCdr', 'ParsedQuery']
 
-
 # (stamp sec, stamp nanosec), joint names, positions (N, len(names)).
 ParsedQuery = Tuple[Tuple[int, int], List[str], np.ndarray]
 

@@ -20,6 +20,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
 
 from .cdr import align, CDR_LE, read_strings, STAMP, U32
+from ..calibration.fields import stamp_ns
 from ..calibration.validation import InvalidMessage
 
 __all__ = ['JointStateCdr', 'ReadJointState']
@@ -44,8 +45,7 @@ class JointStateCdr:
             msg = deserialize_message(data, JointState)
         except (struct.error, ValueError, UnicodeDecodeError, RuntimeError) as exc:
             raise InvalidMessage('malformed', f'unreadable JointState bytes: {exc}') from None
-        stamp = msg.header.stamp
-        return stamp.sec * 1_000_000_000 + stamp.nanosec, msg.name, np.asarray(msg.position)
+        return stamp_ns(msg.header.stamp), msg.name, np.asarray(msg.position)
 
     def _read_bytes(self, payload: memoryview) -> ReadJointState:
         sec, nanosec = STAMP.unpack_from(payload, 0)
@@ -77,8 +77,7 @@ class JointStateCdr:
                 stamp, names, positions = self._read_bytes(memoryview(data)[4:])
             except (struct.error, ValueError):
                 return False
-            if (stamp != msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-                    or list(names) != list(msg.name)
+            if (stamp != stamp_ns(msg.header.stamp) or list(names) != list(msg.name)
                     or positions.tolist() != list(msg.position)):
                 return False
         self._block, self._names = b'', []
