@@ -1,7 +1,7 @@
 """The decomposition: chain split, exact composition, eq. 12 Jacobian, K and L forms."""
 
 from kdecomp_ros.core.arm import SimulatedArm
-from kdecomp_ros.core.decomposition import Decomposition, parse_split, split_chains
+from kdecomp_ros.core.decomposition import Decomposition, FEW, parse_split, split_chains
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.metrics import summarize
 from kdecomp_ros.core.robot import load_robot
@@ -126,6 +126,12 @@ def test_one_configuration_predicts_as_the_batch(kind, grid):
     outputs = [np.concatenate(o) for o in zip(*(decomp.chain_outputs(row) for row in q))]
     for a, b in zip(outputs, decomp.chain_outputs(q)):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    # Up to FEW configurations take the same path row by row.
+    for few in range(2, FEW + 1):
+        np.testing.assert_allclose(decomp.predict(q[:few]), decomp.predict(q)[:few],
+                                   rtol=0, atol=1e-12)
+        for a, b in zip(decomp.chain_outputs(q[:few]), decomp.chain_outputs(q)):
+            np.testing.assert_allclose(a, b[:few], rtol=0, atol=1e-12)
     # The learning step's Jacobian (eq. 12): chains' jet_one, se3.rigid_product_partials.
     one = np.concatenate([decomp.jacobian(row[None]) for row in q])
     np.testing.assert_allclose(one, decomp.jacobian(q), rtol=0, atol=1e-11)

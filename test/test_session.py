@@ -548,6 +548,7 @@ def test_pairs_beyond_the_learn_buffer_are_skipped_and_counted(model_file):
     session.on_joint_state(0, q, 0, lambda T: None)
     session.on_poses(poses, 0)                   # nothing brackets them yet
     session.on_joint_state(9 * MS, q, 9 * MS, lambda T: None)   # completes 8 pairs at once
+    session.tick(9 * MS)                                         # learns those still waiting
     values = session.status(9 * MS).values
     assert values[contract.KEY_PAIRS] == 8
     assert values[contract.KEY_SAMPLES_LEARNED] == 3             # the newest 3

@@ -53,10 +53,11 @@ LEARNING = ('in_node', 'process')
 OFFSET_PERIOD_NS = 2 * 10 ** 9
 # A new estimate this far from the value in use is logged (smaller refinements: status only).
 OFFSET_LOG_STEP_NS = 500_000
-# Most pairs learned per batch of messages: bounds the work between two answers when the
-# learner is behind (the rest wait in the bounded buffer, the oldest shed).  At 1 kHz joint
-# states + 250 Hz poses a batch completes ~0.25 pairs, so a learner keeping up learns all.
-LEARN_PER_BATCH = 4
+# Most pairs learned per batch of messages: bounds the work between two answers to one
+# learning step (the rest wait in the bounded buffer, the oldest shed).  At 1 kHz joint
+# states + 250 Hz poses a batch completes ~0.25 pairs, so a learner keeping up learns all;
+# 4 let up to four steps (~5 ms) hold the next answers back (docs/RATES.md, phase 8).
+LEARN_PER_BATCH = 1
 
 
 @dataclass

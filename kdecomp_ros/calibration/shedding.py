@@ -8,7 +8,7 @@ newest joint states are answered (those published within `answer_window` of the 
 learning step at 1 kHz leaves one or two waiting, still fresh; a refit leaves fifty, most
 of them stale; a driver that fell behind and sends a burst is not shed for it), or just the
 newest at most `predicted_pose_rate_hz` times a second, and of the pairs waiting to be
-learned only the newest `learn_buffer` are kept (a batch learns a few of them, the
+learned only the newest `learn_buffer` are kept (a batch learns one of them, the
 session's LEARN_PER_BATCH, so that the next answer is not held back).  What was skipped is
 counted (`predictions_skipped`, `poses_skipped` in the status) rather than queued, so the
 latency of an answer stays bounded by one batch, not by the history depth.

@@ -20,6 +20,10 @@ from .se3 import gram_schmidt, gram_schmidt_tangent, rigid_product, rigid_produc
 __all__ = ['compose', 'Decomposition', 'VARIANTS', 'parse_split', 'split_chains']
 
 VARIANTS = ('K', 'L')
+# Up to this many configurations `predict` and `chain_outputs` take the chains'
+# `output_one` row by row: the batch path's NumPy calls cost more below (paper5 PSOM grid 5,
+# 2 configurations: 170 -> 77 us; 4: equal).
+FEW = 3
 
 
 def split_chains(n: int, d: int) -> List[int]:
@@ -96,11 +100,12 @@ class Decomposition:
 
         The raw outputs are orthonormalised in one stacked call: for the one configuration
         of a joint state, Gram-Schmidt's numpy call overhead then comes once, not d times.
+        Up to FEW configurations the raw outputs are the chains' `output_one`.
         """
         q = np.atleast_2d(np.asarray(q, dtype=float))
-        if len(q) == 1 and self._outputs_one:
-            tops = [c.output_one(q[0, s]) for c, s in zip(self.chains, self.slices)]
-            raw = unflatten_poses(np.array(tops))[:, None]
+        if 0 < len(q) <= FEW and self._outputs_one:
+            raw = unflatten_poses(np.array([[c.output_one(row[s]) for row in q]
+                                            for c, s in zip(self.chains, self.slices)]))
         else:
             raw = np.stack([c.predict(q[:, s]) for c, s in zip(self.chains, self.slices)])
         return list(gram_schmidt(raw))
@@ -109,15 +114,17 @@ class Decomposition:
         """
         Learned forward kinematics (N, 4, 4) = N1(q1) ... Nd(qd) (eq. 8).
 
-        One configuration (a joint state's answer) goes through the chains' `output_one`
-        and se3.rigid_product, in Python floats where NumPy's per-call cost on 4x4 arrays
-        would be most of the time (paper5 PSOM grid 5: 66 -> 35 us, trig 3: 112 -> 24 us).
+        One configuration (a joint state's answer; up to FEW) goes through the chains'
+        `output_one` and se3.rigid_product, in Python floats where NumPy's per-call cost on
+        4x4 arrays would be most of the time (paper5 PSOM grid 5: 66 -> 35 us, trig 3: 112
+        -> 24 us).
         """
         q = np.atleast_2d(np.asarray(q, dtype=float))
-        if len(q) == 1 and self._outputs_one:
+        if 0 < len(q) <= FEW and self._outputs_one:
             try:
-                return rigid_product([c.output_one(q[0, s])
-                                      for c, s in zip(self.chains, self.slices)])[None]
+                return np.array([rigid_product([c.output_one(row[s])
+                                                for c, s in zip(self.chains, self.slices)])
+                                 for row in q])
             except ZeroDivisionError:
                 pass                # a zero column: the batch path's inf / nan
         return compose(self.chain_outputs(q))
