@@ -1,7 +1,7 @@
 """The deformation layer: rigid transforms at chain ends and joint offsets beside the weights."""
 
 from kdecomp_ros.core.arm import add_pose_noise, SimulatedArm
-from kdecomp_ros.core.deformation_layer import DeformationLayer, TWIST
+from kdecomp_ros.core.deformation_layer import Bake, DeformationLayer, TWIST
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.grid import apply_per_axis
 from kdecomp_ros.core.learner import flatten_poses
@@ -50,11 +50,15 @@ def test_shifted_weights_are_the_map_at_shifted_joints_exactly(learner):
         np.testing.assert_allclose(chain.predict(q), expected, atol=1e-12)
 
 
-def test_the_jacobian_is_the_change_of_the_composed_pose():
+@pytest.mark.parametrize('chains', [[1], [0, 1]])
+def test_the_jacobian_is_the_change_of_the_composed_pose(chains):
+    # n2_only: places 1 and 2, joints 3-4; concurrent: every place and joint, chain 0's
+    # bake with a twist on either side and its offsets at once.
     decomp = _trained('trig')
     layer = DeformationLayer(decomp, 0.1, 0.05)
-    index = layer.parameters([1])                      # n2_only: places 1 and 2, joints 3-4
-    assert list(index) == [*range(TWIST, 3 * TWIST), 3 * TWIST + 3, 3 * TWIST + 4]
+    index = layer.parameters(chains)
+    if chains == [1]:
+        assert list(index) == [*range(TWIST, 3 * TWIST), 3 * TWIST + 3, 3 * TWIST + 4]
     q = ROBOT.random_configurations(1, np.random.default_rng(2))[0]
     J = layer.jacobian(decomp, q[None], decomp.chain_outputs(q[None]), index)[0]
     online = OnlineLearner(decomp, deformation_layer=True)
@@ -63,12 +67,29 @@ def test_the_jacobian_is_the_change_of_the_composed_pose():
     for k, i in enumerate(index):
         dx = np.zeros(len(index))
         dx[k] = eps
-        saved = decomp.chains[1].weights.copy()
-        for bake in layer.bakes(dx, index, [1]):
+        saved = [c.weights.copy() for c in decomp.chains]
+        for bake in layer.bakes(dx, index, chains):
             online._bake(bake)
         change = (decomp.predict(q[None])[0] - before)[:3].ravel() / eps
-        decomp.chains[1].weights = saved
+        for c, W in zip(decomp.chains, saved):
+            c.weights = W
         np.testing.assert_allclose(change, J[:, k], atol=1e-5)
+    # All at once: chain 0 takes left @ N(q + offset) @ right in one bake, as the
+    # increments one by one would.
+    dx = np.random.default_rng(3).normal(0.0, 0.05, len(index))
+    bakes = layer.bakes(dx, index, chains)
+    assert len(bakes) == len(chains)
+    for bake in bakes:
+        online._bake(bake)
+    fused = decomp.predict(ROBOT.random_configurations(20, np.random.default_rng(4)))
+    for c, W in zip(decomp.chains, saved):
+        c.weights = W
+    for bake in bakes:
+        for part in ({'left': bake.left}, {'right': bake.right}, {'offset': bake.offset}):
+            if next(iter(part.values())) is not None:
+                online._bake(Bake(bake.chain, **part))
+    one_by_one = decomp.predict(ROBOT.random_configurations(20, np.random.default_rng(4)))
+    np.testing.assert_allclose(fused, one_by_one, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize('learner', ['psom', 'trig'])

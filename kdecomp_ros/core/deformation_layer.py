@@ -18,7 +18,7 @@ error-state Kalman filter: the composed pose residual e = T - N_1 ... N_d is lin
 small change dx of them, e = J dx + noise, J from the chain outputs at q (Pre G Post for a
 twist at a place, the model's Jacobian for a joint); dx = K e, P <- P - K J P, then
 P <- (1 - a) P + a P0 (bounded as the weights' covariance is).  Each increment is *baked*
-into a learning chain's weights at once and exactly (`Bake`): a twist as X @ N_j or
+into the learning chains' weights at once and exactly (`Bake`): a twist as X @ N_j or
 N_j @ X, an offset as N_j(q + delta) (the chains' shifted_weights), so the model stays
 N_1 ... N_d for everything else (predictions, IK, model files) and x is 0 again.
 """
@@ -52,7 +52,14 @@ _G = _generators()
 
 @dataclass(frozen=True)
 class Bake:
-    """What one increment does to learning chain `chain`: X @ N, N @ X or N(q + offset)."""
+    """
+    What one increment does to learning chain `chain`: left @ N(q + offset) @ right.
+
+    A twist at the chain's start (left), one at its end (right) and its joints' offsets in
+    one bake: they commute (a transform acts on each node's value, a shift across the
+    nodes, and the constant function a left translation goes through shifts to itself), so
+    one pass over the weights takes them all.
+    """
 
     chain: int
     left: Optional[np.ndarray] = None       # (4, 4)
@@ -117,18 +124,14 @@ class DeformationLayer:
 
     def bakes(self, dx: np.ndarray, index: np.ndarray, chains: Sequence[int]) -> List[Bake]:
         """Return the bakes of an increment dx (len(index),) of the parameters `index`."""
-        out = []
         offsets = np.zeros(self.n_joints)
         for value, i in zip(dx, index):
             if i >= self.first_offset:
                 offsets[i - self.first_offset] = value
+        sides = {j: {} for j in chains}
         for place in range(self.d + 1):
             j = self._place_chain(place, chains)
-            if j is None:
-                continue
-            k = int(np.searchsorted(index, TWIST * place))
-            X = exp_twist(dx[k:k + TWIST])
-            out.append(Bake(j, right=X) if j == place - 1 else Bake(j, left=X))
-        for j in sorted(chains):
-            out.append(Bake(j, offset=offsets[self.slices[j]]))
-        return out
+            if j is not None:
+                k = int(np.searchsorted(index, TWIST * place))
+                sides[j]['right' if j == place - 1 else 'left'] = exp_twist(dx[k:k + TWIST])
+        return [Bake(j, offset=offsets[self.slices[j]], **sides[j]) for j in sorted(chains)]

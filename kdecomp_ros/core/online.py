@@ -1155,12 +1155,11 @@ class OnlineLearner:
         j = bake.chain
 
         def baked(*weights: np.ndarray) -> List[np.ndarray]:
-            if bake.offset is None:
-                return [self._transformed(j, W, bake.left, bake.right) for W in weights]
-            # Side by side, the weights and the anchor shift in one product per axis.
-            shifted = self.decomp.chains[j].shifted_weights(bake.offset,
-                                                            np.concatenate(weights, axis=1))
-            return np.split(shifted, len(weights), axis=1)
+            # Side by side, the weights and the anchor map in one pass.
+            W = self._transformed(j, np.concatenate(weights, axis=1), bake.left, bake.right)
+            if bake.offset is not None:
+                W = self.decomp.chains[j].shifted_weights(bake.offset, W)
+            return np.split(W, len(weights), axis=1)
 
         if self.lag_bias is not None and self.lag_bias.holds(self._weights(j)):
             self.lag_bias.transform(lambda W: baked(W)[0])
@@ -1427,16 +1426,20 @@ class OnlineLearner:
 
     def _transformed(self, j: int, weights: np.ndarray, left: Optional[np.ndarray],
                      right: Optional[np.ndarray]) -> np.ndarray:
-        """Return chain j's weights (p, 12) for left @ N_j or N_j @ right."""
-        W = weights.reshape(-1, 3, 4)
+        """
+        Return chain j's weights (p, 12 m) for left @ N_j @ right (None: the identity).
+
+        m maps of the chain's basis side by side (the weights and the anchor) map alike.
+        """
+        W = weights.reshape(len(weights), -1, 3, 4)
         if right is not None:
             W = W @ right
-        else:
+        if left is not None:
             # Row 4 of N_j is (0, 0, 0, 1) = the constant function: its weights u solve
             # basis(q) @ u = 1, so the translation of `left` is added through u.
-            W = left[:3, :3] @ W + self._constant(j)[:, None, None] * \
+            W = left[:3, :3] @ W + self._constant(j)[:, None, None, None] * \
                 np.concatenate([np.zeros((3, 3)), left[:3, 3:]], axis=1)
-        return W.reshape(-1, 12)
+        return W.reshape(len(weights), -1)
 
     def _constant(self, j: int) -> np.ndarray:
         """Return weights u with basis(q) @ u = 1 for every q of chain j (cached)."""
