@@ -83,7 +83,7 @@ learner:
     # are answered too, oldest first (0: the newest only; ignored with predicted_pose_rate_hz); the
     # older ones are skipped. Publication times are the publisher's (DDS source timestamps), so a
     # late driver's burst is not shed.
-    answer_window: 0.002
+    answer_window: 0.003
     # Pairs learned per second at most, by their stamps: a faster tracker is thinned evenly to it
     # (pairs_thinned). Online learning counts its memory, anchor and probation in samples, measured
     # at 117 Hz (docs/LEARNERS.md); 0: every pair.

@@ -56,7 +56,7 @@ class SessionConfig:
     clock_jump_threshold: float = 1.0
     tracker_timeout: float = 1.0
     predicted_pose_rate_hz: float = 0.0      # 0: answer the newest of every batch
-    answer_window: float = 0.002             # s: also answer those this close to the newest
+    answer_window: float = 0.003             # s: also answer those this close to the newest
     learn_buffer: int = 50                   # pairs waiting to be learned, at most
     max_learn_rate_hz: float = 120.0         # pairs learned per s at most (0: all)
     refits: str = 'sliced'                   # where concurrent refits run (core.online)

@@ -28,7 +28,7 @@ SHEDDING_SPECS = [
     ParamSpec('predicted_pose_rate_hz', 0.0, 'Most predicted_pose answers per second (0: '
               'every joint state; the newest of those that arrived together when behind).',
               as_float(0.0)),
-    ParamSpec('answer_window', 0.002, 'When behind, the joint states of a drained batch '
+    ParamSpec('answer_window', 0.003, 'When behind, the joint states of a drained batch '
               'published within this many s of its newest are answered too, oldest first '
               '(0: the newest only; ignored with predicted_pose_rate_hz); the older ones are '
               "skipped. Publication times are the publisher's (DDS source timestamps), so a "
