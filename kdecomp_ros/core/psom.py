@@ -18,8 +18,7 @@ from .grid import (apply_per_axis, axis_nodes, grid_points, partial_bases, tenso
                    tensor_rows, tensor_value_one)
 from .learner import flatten_poses, unflatten_poses
 
-__all__ = ['coarse_chains', 'PSOM', 'REVOLUTE_TOLERANCE', 'lagrange_basis',
-           'lagrange_basis_derivative']
+__all__ = ['coarse_chains', 'PSOM', 'REVOLUTE_TOLERANCE', 'lagrange_basis']
 
 # Elements allowed in one intermediate array during batch evaluation (8 bytes each).
 _BATCH_ELEMENTS = 1 << 23
@@ -53,13 +52,6 @@ def lagrange_basis(nodes: np.ndarray, x: np.ndarray, inv_diff: np.ndarray = None
     ratio = (x[:, None, None] - nodes[None, None, :]) * inv_diff[None]
     # The diagonal of inv_diff is 0, so adding the identity makes each c = a factor 1.
     return (ratio + _eye(len(nodes))).prod(axis=2)
-
-
-def lagrange_basis_derivative(nodes: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Evaluate the Lagrange basis derivatives at x: shape (N, m); exact at nodes too."""
-    inv_diff = _inverse_differences(nodes)
-    ratio = (x[:, None, None] - nodes[None, None, :]) * inv_diff[None] + _eye(len(nodes))
-    return _product_derivative(ratio, inv_diff)
 
 
 def _product_derivative(ratio: np.ndarray, inv_diff: np.ndarray) -> np.ndarray:
