@@ -548,7 +548,8 @@ def test_pairs_beyond_the_learn_buffer_are_skipped_and_counted(model_file):
     session.on_joint_state(0, q, 0, lambda T: None)
     session.on_poses(poses, 0)                   # nothing brackets them yet
     session.on_joint_state(9 * MS, q, 9 * MS, lambda T: None)   # completes 8 pairs at once
-    session.tick(9 * MS)                                         # learns those still waiting
+    session.tick(9 * MS)                                         # after a batch: one
+    session.tick(9 * MS)                                         # quiet: those still waiting
     values = session.status(9 * MS).values
     assert values[contract.KEY_PAIRS] == 8
     assert values[contract.KEY_SAMPLES_LEARNED] == 3             # the newest 3
@@ -556,20 +557,22 @@ def test_pairs_beyond_the_learn_buffer_are_skipped_and_counted(model_file):
 
 
 def test_a_batch_learns_a_few_pairs_and_the_rest_follow(model_file):
+    # Each batch of messages learns LEARN_PER_BATCH pairs, and so does a tick while the
+    # streams flow; a tick after none (the streams stopped) learns every one waiting.
     session = CalibrationSession(make_config(model_path=str(model_file)))
     q = np.zeros(5)
-    count = 3 * LEARN_PER_BATCH
+    count = 6 * LEARN_PER_BATCH
     session.on_joint_state(0, q, 0, lambda T: None)
     session.on_poses([(k * MS + MS // 2, ROBOT.fk(q[None])[0]) for k in range(count)], 0)
     session.on_joint_state(count * MS, q, count * MS, lambda T: None)
     learned = [session.status(0).values[contract.KEY_SAMPLES_LEARNED]]
     session.on_joint_state((count + 1) * MS, q, (count + 1) * MS, lambda T: None)
     learned.append(session.status(0).values[contract.KEY_SAMPLES_LEARNED])
-    session.tick((count + 1) * MS)
-    values = session.status(0).values
-    assert learned + [values[contract.KEY_SAMPLES_LEARNED]] == [
-        LEARN_PER_BATCH, 2 * LEARN_PER_BATCH, count]
-    assert values[contract.KEY_POSES_SKIPPED] == 0
+    for _ in range(2):
+        session.tick((count + 1) * MS)
+        learned.append(session.status(0).values[contract.KEY_SAMPLES_LEARNED])
+    assert learned == [LEARN_PER_BATCH, 2 * LEARN_PER_BATCH, 3 * LEARN_PER_BATCH, count]
+    assert session.status(0).values[contract.KEY_POSES_SKIPPED] == 0
 
 
 def test_a_learning_process_learns_the_pairs_the_session_would_learn(model_file):

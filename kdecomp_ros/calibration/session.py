@@ -117,6 +117,7 @@ class CalibrationSession:
         self.learning_dropped = 0               # pairs the learning process could not take
         self.predictions = 0
         self.stale_poses = 0
+        self._batches = self._batches_at_tick = 0     # message batches taken, and at the tick
         self.last_q: Optional[np.ndarray] = None
         self._learned_at_last_status = (0, time.monotonic())
 
@@ -259,6 +260,7 @@ class CalibrationSession:
         used by the offline phase; the poses it would have bracketed wait for the next
         accepted one.  The pairs completed are then learned.
         """
+        self._batches += 1
         kept = [k for k, (stamp, q) in enumerate(batch) if self._accept_joint_state(stamp, q, now)]
         if publish is not None:
             stamps = [batch[k][0] for k in kept]
@@ -300,6 +302,7 @@ class CalibrationSession:
         holding its last frame while the joints move) is counted and not learned (`_queue`).
         """
         self._sync()
+        self._batches += 1
         for stamp, T in batch:
             self._accept_pose(stamp, T, now)
         self._learn_waiting()
@@ -397,13 +400,17 @@ class CalibrationSession:
         Do what no message triggers (call it periodically, e.g. every 0.5 s).
 
         Drops the poses no joint state bracketed within pair_timeout, learns the pairs still
-        waiting (the streams may have stopped), and refines the time offset
-        (estimate_time_offset) against the model every OFFSET_PERIOD s once trained: the
-        pairing switches to an estimate only when the estimator is confident.
+        waiting, and refines the time offset (estimate_time_offset) against the model every
+        OFFSET_PERIOD s once trained: the pairing switches to an estimate only when the
+        estimator is confident.  The waiting pairs are learned all at once only when the
+        streams stopped (no message since the last tick); while they flow, one, as a batch
+        of messages does: a full buffer learned at once would hold the answers for ~50 ms.
         """
         self._sync()
         self.pairing.expire(now)
-        self._learn_waiting(self.config.learn_buffer)
+        quiet = self._batches == self._batches_at_tick
+        self._batches_at_tick = self._batches
+        self._learn_waiting(self.config.learn_buffer if quiet else LEARN_PER_BATCH)
         if (not self.config.estimate_time_offset or not self.trained
                 or self.offline is not None or now - self._offset_checked < OFFSET_PERIOD_NS):
             return
