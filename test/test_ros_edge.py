@@ -5,13 +5,15 @@ from pathlib import Path
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseArray, PoseStamped
+from kdecomp_ros.calibration.fields import pose_arrays
 from kdecomp_ros.calibration.stamp_sync import StampSync
 from kdecomp_ros.calibration.validation import check_pose, InvalidMessage, JointMap
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.nodes import evaluator, learner, sim_arm
-from kdecomp_ros.ros.conversions import (matrices_from_poses, pose_msgs_from_matrices,
-                                         pose_stamped, stamp_from_ns, stamp_ns)
-from kdecomp_ros.ros.fk_cdr import FkCdr
+from kdecomp_ros.ros.conversions import (matrices_from_pose_values, matrices_from_poses,
+                                         pose_msgs_from_matrices, pose_stamped, stamp_from_ns,
+                                         stamp_ns)
+from kdecomp_ros.ros.fk_cdr import FkCdr, restamped
 from kdecomp_ros.ros.fk_query import answer_msg, answer_topic, parse_query, query_msg
 from kdecomp_ros.ros.params import as_float, as_float_list, as_int_or_list, as_str_list
 from kdecomp_ros.ros.pose_cdr import PoseStampedCdr
@@ -20,6 +22,7 @@ import pytest
 from rclpy.parameter import Parameter
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
 import yaml
 
 REPO = Path(__file__).resolve().parents[1]
@@ -205,6 +208,34 @@ def test_fk_query_bytes_read_and_answered_as_the_messages(frame):
     fast = deserialize_message(cdr.answer(stamp, T), PoseArray)
     slow = answer_msg(query, T, frame)
     assert fast.header == slow.header and fast.poses == slow.poses
+
+
+def test_fk_answer_bytes_read_and_the_query_restamped_as_the_messages():
+    # The evaluator's side: its test set serialised once and restamped each round, the
+    # answers read as doubles, in any frame; unreadable bytes refused as malformed.
+    cdr = FkCdr('')
+    assert cdr.verified
+    q = ROBOT.random_configurations(1000, np.random.default_rng(5))
+    data = serialize_message(query_msg(ROBOT.joint_names, q, Time(sec=1, nanosec=2)))
+    again = deserialize_message(restamped(data, (1_700_000_456, 999_999_999)), JointTrajectory)
+    assert (again.header.stamp.sec, again.header.stamp.nanosec) == (1_700_000_456, 999_999_999)
+    assert parse_query(again, JointMap(ROBOT.joint_names)).tolist() == q.tolist()
+    T = ROBOT.fk(q)
+    for frame in ('world', 'bäse_link'):
+        answer = serialize_message(answer_msg(again, T, frame))
+        stamp, positions, quaternions = cdr.read_answer(answer)
+        assert stamp == 1_700_000_456_999_999_999
+        slow = deserialize_message(answer, PoseArray)
+        np.testing.assert_array_equal(positions, pose_arrays(slow.poses)[0])
+        np.testing.assert_array_equal(quaternions, pose_arrays(slow.poses)[1])
+        np.testing.assert_allclose(matrices_from_pose_values(positions, quaternions), T,
+                                   atol=1e-12)
+    for bad in (answer[:100], answer[:-8], b'\x00\x01'):
+        with pytest.raises(InvalidMessage) as refused:
+            cdr.read_answer(bad)
+        assert refused.value.reason == 'malformed'
+    cdr.verified = False                # the message path reads the same
+    assert cdr.read_answer(answer)[0] == stamp
 
 
 def test_joint_map_rows_refuses_what_positions_refuses():

@@ -18,10 +18,12 @@ is known.
 from collections import deque
 import sys
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray, PoseStamped
 import numpy as np
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 from trajectory_msgs.msg import JointTrajectory
 
 from .. import contract
@@ -32,9 +34,11 @@ from ..calibration.stamp_sync import StampSync
 from ..calibration.validation import check_pose, InvalidMessage, Rejections
 from ..core.metrics import summarize
 from ..ros import qos
-from ..ros.conversions import matrices_from_poses, stamp_from_ns, stamp_ns
+from ..ros.cdr import CDR_LE
+from ..ros.conversions import matrices_from_pose_values, stamp_from_ns, stamp_ns
 from ..ros.description import DescriptionFollower
 from ..ros.diagnostics import error_level, level_name, make_status, STALE
+from ..ros.fk_cdr import FkCdr, restamped
 from ..ros.fk_query import answer_topic, query_msg
 from ..ros.params import as_float, as_int, as_str, declare_parameters, ParameterError, ParamSpec
 from ..ros.spin import EXECUTOR_SPEC, run_node
@@ -84,6 +88,7 @@ class Evaluator(Node):
             raise ParameterError('parameters warn_*/error_*: warn thresholds must not exceed '
                                  'error thresholds')
         self.truth = None
+        self._cdr = FkCdr('')          # reads answers in any frame
         self.answers = {}
         self.round_stamp = None
         self.last_stamp = 0
@@ -118,11 +123,15 @@ class Evaluator(Node):
         self.sources = {'model': p['model_query']}
         if self.truth is None:
             self.sources['truth'] = p['ground_truth_query']
+        # The same test set every round: serialised once, restamped (ros/fk_cdr.py).
+        self._query = serialize_message(query_msg(self.joint_names, self.q_test, Time()))
+        self._bytes = self._cdr.verified and self._query[:4] == CDR_LE
         self.query_pubs = {}
         for key, topic in self.sources.items():
             self.query_pubs[key] = self.create_publisher(JointTrajectory, topic, qos.QUERY)
             self.create_subscription(PoseArray, answer_topic(topic),
-                                     lambda msg, key=key: self._on_answer(key, msg), qos.QUERY)
+                                     lambda data, key=key: self._on_answer(key, data),
+                                     qos.QUERY, raw=True)
         self.create_timer(p['period'], self._tick)
 
     def _status_name(self, what: str) -> str:
@@ -148,20 +157,26 @@ class Evaluator(Node):
         self.round_stamp = max(self.get_clock().now().nanoseconds, self.last_stamp + 1)
         self.last_stamp = self.round_stamp
         self.answers = {}
-        query = query_msg(self.joint_names, self.q_test,
-                          stamp_from_ns(self.round_stamp))
+        stamp = stamp_from_ns(self.round_stamp)
+        query = (restamped(self._query, (stamp.sec, stamp.nanosec)) if self._bytes
+                 else query_msg(self.joint_names, self.q_test, stamp))
         for pub in self.query_pubs.values():
             pub.publish(query)
 
-    def _on_answer(self, key: str, msg: PoseArray) -> None:
-        if self.round_stamp is None or stamp_ns(msg.header.stamp) != self.round_stamp:
+    def _on_answer(self, key: str, data: bytes) -> None:
+        try:
+            stamp, positions, quaternions = self._cdr.read_answer(data)
+        except InvalidMessage as exc:
+            self.rejections(contract.FK_ANSWER, exc)
+            return
+        if self.round_stamp is None or stamp != self.round_stamp:
             return                     # an answer to an old round or to someone else
-        if len(msg.poses) != len(self.q_test):
+        if len(positions) != len(self.q_test):
             self.rejections(contract.FK_ANSWER, InvalidMessage(
-                'answer_length', f'{self.sources[key]}: {len(msg.poses)} poses for '
+                'answer_length', f'{self.sources[key]}: {len(positions)} poses for '
                 f'{len(self.q_test)} queries'))
             return
-        self.answers[key] = matrices_from_poses(msg.poses)
+        self.answers[key] = matrices_from_pose_values(positions, quaternions)
         if 'model' in self.answers and (self.truth is not None or 'truth' in self.answers):
             truth = self.truth if self.truth is not None else self.answers['truth']
             self.round_stamp = None

@@ -14,8 +14,8 @@ import numpy as np
 from ..calibration.fields import pose_arrays, stamp_ns
 from ..core.se3 import matrix_from_pose, pose_from_matrix
 
-__all__ = ['matrices_from_poses', 'matrix_from_pose_msg', 'pose_arrays',
-           'pose_msgs_from_matrices', 'pose_stamped', 'stamp_from_ns', 'stamp_ns']
+__all__ = ['matrices_from_pose_values', 'matrices_from_poses', 'matrix_from_pose_msg',
+           'pose_arrays', 'pose_msgs_from_matrices', 'pose_stamped', 'stamp_from_ns', 'stamp_ns']
 
 
 def stamp_from_ns(ns: int) -> Time:
@@ -53,7 +53,11 @@ def pose_stamped(T: np.ndarray, stamp: int, frame_id: str) -> PoseStamped:
 
 def matrices_from_poses(poses: Sequence[Pose]) -> np.ndarray:
     """Convert N geometry_msgs/Pose to transforms (N, 4, 4), normalising quaternions."""
-    positions, quats = pose_arrays(poses)
+    return matrices_from_pose_values(*pose_arrays(poses))
+
+
+def matrices_from_pose_values(positions: np.ndarray, quats: np.ndarray) -> np.ndarray:
+    """Convert positions (N, 3) and quaternions (N, 4: x y z w) to transforms (N, 4, 4)."""
     if not len(positions):
         return np.zeros((0, 4, 4))
     quats = quats / np.linalg.norm(quats, axis=1, keepdims=True)

@@ -12,22 +12,34 @@ doubles.  Both layouts are checked against rclpy's own serialisation when `FkCdr
 a query in another layout (velocities given, say) or a mismatch with rclpy goes through the
 message path instead (`FkCdr.parse` returns None).  XCDR1 little endian; offsets below are
 in the payload, after the 4-byte encapsulation.
+
+The evaluator's side is the same the other way round, each second: its query is the same
+test set with a new stamp (serialised once, restamped: `restamped`), and its two answers
+are read as N x 7 doubles (`read_answer`).  Through message objects that was ~35 ms of CPU
+a second per evaluator (building the query 8 ms, serialising it for two publishers 4.5,
+deserialising two answers 20 and converting them 3.4): a third of a core with 8 robots.
 """
 
 import struct
 from typing import List, Optional, Tuple
 
 from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PoseArray
 import numpy as np
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
+from trajectory_msgs.msg import JointTrajectory
 
 from .cdr import align, CDR_LE, read_string, read_strings, STAMP, U32
+from ..calibration.fields import pose_arrays, stamp_ns
+from ..calibration.validation import InvalidMessage
 from ..core.se3 import pose_from_matrix
 
-__all__ = ['FkCdr', 'ParsedQuery']
+__all__ = ['Answer', 'FkCdr', 'ParsedQuery', 'restamped']
 
 # (stamp sec, stamp nanosec), joint names, positions (N, len(names)).
 ParsedQuery = Tuple[Tuple[int, int], List[str], np.ndarray]
+# stamp ns, positions (N, 3), quaternions (N, 4: x y z w).
+Answer = Tuple[int, np.ndarray, np.ndarray]
 
 
 def _padding_before_values(start):
@@ -42,6 +54,18 @@ def _column(payload: memoryview, offsets: np.ndarray, dtype: str, width: int) ->
     index = offsets[:, None] + size * np.arange(width)[None, :]
     picked = raw[index[..., None] + np.arange(size)]
     return picked.reshape(len(offsets), width * size).view(dtype).reshape(len(offsets), width)
+
+
+def restamped(data: bytes, stamp: Tuple[int, int]) -> bytes:
+    """
+    Return the CDR bytes of a message whose header leads it, with the stamp (sec, nanosec).
+
+    The header's stamp is the payload's first 8 bytes (JointTrajectory, PoseArray, ...);
+    `data` must be little endian (CDR_LE), as rclpy serialises here.
+    """
+    out = bytearray(data)
+    STAMP.pack_into(out, 4, *stamp)
+    return bytes(out)
 
 
 class FkCdr:
@@ -114,6 +138,33 @@ class FkCdr:
         return self._header.pack(CDR_LE, stamp[0], stamp[1], len(self._frame), self._frame,
                                  len(poses)) + poses.tobytes()
 
+    def read_answer(self, data: bytes) -> Answer:
+        """
+        Return the stamp (ns), positions (N, 3) and quaternions (N, 4) of an answer.
+
+        Its frame may be any.  Bytes not verified or not little endian go through the
+        message; InvalidMessage (`malformed`) for bytes that cannot be read.
+        """
+        try:
+            if self.verified and data[:4] == CDR_LE:
+                return self._read_answer_bytes(memoryview(data)[4:])
+            msg = deserialize_message(data, PoseArray)
+        except (struct.error, ValueError, UnicodeDecodeError, RuntimeError) as exc:
+            raise InvalidMessage('malformed', f'unreadable PoseArray bytes: {exc}') from None
+        return (stamp_ns(msg.header.stamp), *pose_arrays(msg.poses))
+
+    @staticmethod
+    def _read_answer_bytes(payload: memoryview) -> Answer:
+        sec, nanosec = STAMP.unpack_from(payload, 0)
+        _, offset = read_string(payload, 8)                     # header.frame_id
+        offset = align(offset, 4)
+        (count,) = U32.unpack_from(payload, offset)
+        offset = align(offset + 4, 8)
+        if offset + 56 * count > len(payload):
+            raise struct.error(f'{count} poses at {offset} run past the {len(payload)} bytes')
+        values = np.frombuffer(payload, '<f8', 7 * count, offset).reshape(count, 7)
+        return sec * 10 ** 9 + nanosec, values[:, :3], values[:, 3:]
+
     def _agrees_with_rclpy(self, frame_id: str) -> bool:
         """Return True when rclpy serialises queries and answers as read and written here."""
         from .fk_query import answer_msg, query_msg        # the message path, for checking
@@ -123,16 +174,23 @@ class FkCdr:
         for names in (['joint_a', 'j2', 'the_third_joint'], ['a', 'b', 'c', 'd']):
             for rows in (q[:1, :len(names)], q[:, :len(names)]):
                 query = query_msg(names, rows, Time(sec=stamp[0], nanosec=stamp[1]))
-                parsed = self.parse(serialize_message(query))
+                data = serialize_message(query)
+                parsed = self.parse(data)
                 if (parsed is None or parsed[0] != stamp or parsed[1] != names
                         or not np.array_equal(parsed[2], rows)):
+                    return False
+                again = deserialize_message(restamped(data, (7, 8)), JointTrajectory)
+                if (again.header.stamp.sec, again.header.stamp.nanosec) != (7, 8):
                     return False
         T = np.broadcast_to(np.eye(4), (3, 4, 4)).copy()
         T[:, :3, 3] = q[:, :3]
         T[1, :3, :3] = [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]
         mine = bytearray(self.answer(stamp, T))
         theirs = bytearray(serialize_message(answer_msg(query, T, frame_id)))
-        if len(mine) != len(theirs):
+        _, positions, quaternions = self._read_answer_bytes(memoryview(bytes(theirs))[4:])
+        written = np.frombuffer(bytes(mine[-56 * len(T):]), '<f8').reshape(len(T), 7)
+        if (len(mine) != len(theirs) or not np.array_equal(positions, written[:, :3])
+                or not np.array_equal(quaternions, written[:, 3:])):
             return False
         # rclpy leaves the alignment padding uninitialised: only the values must agree.
         for padding in self._padding:
