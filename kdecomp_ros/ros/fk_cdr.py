@@ -15,9 +15,9 @@ in the payload, after the 4-byte encapsulation.
 
 The evaluator's side is the same the other way round, each second: its query is the same
 test set with a new stamp (serialised once, restamped: `restamped`), and its two answers
-are read as N x 7 doubles (`read_answer`).  Through message objects that was ~35 ms of CPU
-a second per evaluator (building the query 8 ms, serialising it for two publishers 4.5,
-deserialising two answers 20 and converting them 3.4): a third of a core with 8 robots.
+are read as N x 7 doubles (`read_answer`).  Through message objects that was ~30 ms of CPU
+a second per evaluator (building the query 4.4 ms, serialising it for two publishers 4.3,
+deserialising two answers 18 and converting them 3.1; benchmarks/evaluator_cost.py).
 """
 
 import struct
