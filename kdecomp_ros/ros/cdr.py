@@ -6,9 +6,15 @@ payload, in which every value is aligned to its size (offsets below are in the p
 """
 
 import struct
-from typing import List, Tuple
+from typing import Any, Callable, List, Tuple, TypeVar
 
-__all__ = ['align', 'CDR_LE', 'read_string', 'read_strings', 'STAMP', 'U32']
+from rclpy.serialization import deserialize_message
+
+from ..calibration.validation import InvalidMessage
+
+__all__ = ['align', 'CDR_LE', 'read_message', 'read_string', 'read_strings', 'STAMP', 'U32']
+
+T = TypeVar('T')
 
 CDR_LE = b'\x00\x01\x00\x00'          # encapsulation: plain CDR, little endian
 U32 = struct.Struct('<I')
@@ -45,3 +51,22 @@ def read_strings(payload: memoryview, offset: int) -> Tuple[List[str], int]:
         string, offset = read_string(payload, offset)
         strings.append(string)
     return strings, offset
+
+
+def read_message(data: bytes, verified: bool, from_bytes: Callable[[memoryview], T],
+                 msgtype: type, from_message: Callable[[Any], T]) -> T:
+    """
+    Read serialised `data` from its payload's bytes, or through a `msgtype` message.
+
+    `from_bytes(payload)` when the reader is `verified` against rclpy and the data little
+    endian; else `from_message(deserialised message)`.  Bytes that cannot be read either way
+    (cut short, say) raise InvalidMessage `malformed`: counted, never learned from.
+    """
+    try:
+        if verified and data[:4] == CDR_LE:
+            return from_bytes(memoryview(data)[4:])
+        msg = deserialize_message(data, msgtype)
+    except (struct.error, ValueError, UnicodeDecodeError, RuntimeError) as exc:
+        raise InvalidMessage('malformed',
+                             f'unreadable {msgtype.__name__} bytes: {exc}') from None
+    return from_message(msg)

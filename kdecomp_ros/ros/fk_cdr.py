@@ -29,9 +29,8 @@ import numpy as np
 from rclpy.serialization import deserialize_message, serialize_message
 from trajectory_msgs.msg import JointTrajectory
 
-from .cdr import align, CDR_LE, read_string, read_strings, STAMP, U32
+from .cdr import align, CDR_LE, read_message, read_string, read_strings, STAMP, U32
 from ..calibration.fields import pose_arrays, stamp_ns
-from ..calibration.validation import InvalidMessage
 from ..core.se3 import pose_from_matrix
 
 __all__ = ['Answer', 'FkCdr', 'ParsedQuery', 'restamped']
@@ -145,13 +144,8 @@ class FkCdr:
         Its frame may be any.  Bytes not verified or not little endian go through the
         message; InvalidMessage (`malformed`) for bytes that cannot be read.
         """
-        try:
-            if self.verified and data[:4] == CDR_LE:
-                return self._read_answer_bytes(memoryview(data)[4:])
-            msg = deserialize_message(data, PoseArray)
-        except (struct.error, ValueError, UnicodeDecodeError, RuntimeError) as exc:
-            raise InvalidMessage('malformed', f'unreadable PoseArray bytes: {exc}') from None
-        return (stamp_ns(msg.header.stamp), *pose_arrays(msg.poses))
+        return read_message(data, self.verified, self._read_answer_bytes, PoseArray,
+                            lambda msg: (stamp_ns(msg.header.stamp), *pose_arrays(msg.poses)))
 
     @staticmethod
     def _read_answer_bytes(payload: memoryview) -> Answer:

@@ -16,12 +16,11 @@ import struct
 from typing import List, Sequence, Tuple
 
 import numpy as np
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 
-from .cdr import align, CDR_LE, read_strings, STAMP, U32
+from .cdr import align, CDR_LE, read_message, read_strings, STAMP, U32
 from ..calibration.fields import stamp_ns
-from ..calibration.validation import InvalidMessage
 
 __all__ = ['JointStateCdr', 'ReadJointState']
 
@@ -39,13 +38,9 @@ class JointStateCdr:
 
     def read(self, data: bytes) -> ReadJointState:
         """Return (stamp ns, names, positions); InvalidMessage (`malformed`) if unreadable."""
-        try:
-            if self.verified and data[:4] == CDR_LE:
-                return self._read_bytes(memoryview(data)[4:])
-            msg = deserialize_message(data, JointState)
-        except (struct.error, ValueError, UnicodeDecodeError, RuntimeError) as exc:
-            raise InvalidMessage('malformed', f'unreadable JointState bytes: {exc}') from None
-        return stamp_ns(msg.header.stamp), msg.name, np.asarray(msg.position)
+        return read_message(data, self.verified, self._read_bytes, JointState,
+                            lambda msg: (stamp_ns(msg.header.stamp), msg.name,
+                                         np.asarray(msg.position)))
 
     def _read_bytes(self, payload: memoryview) -> ReadJointState:
         sec, nanosec = STAMP.unpack_from(payload, 0)
