@@ -12,7 +12,8 @@ from rclpy.serialization import deserialize_message
 
 from ..calibration.validation import InvalidMessage
 
-__all__ = ['align', 'CDR_LE', 'read_message', 'read_string', 'read_strings', 'STAMP', 'U32']
+__all__ = ['align', 'CDR_LE', 'read_message', 'read_stamp_ns', 'read_string', 'read_strings',
+           'STAMP', 'U32']
 
 T = TypeVar('T')
 
@@ -24,6 +25,12 @@ STAMP = struct.Struct('<iI')          # builtin_interfaces/Time: sec, nanosec
 def align(offset: int, size: int) -> int:
     """Return `offset` rounded up to a multiple of `size`."""
     return offset + (-offset % size)
+
+
+def read_stamp_ns(payload: memoryview) -> int:
+    """Return the header stamp that leads a payload as integer ns (fields.stamp_ns's value)."""
+    sec, nanosec = STAMP.unpack_from(payload, 0)
+    return sec * 1_000_000_000 + nanosec
 
 
 def read_string(payload: memoryview, offset: int) -> Tuple[str, int]:

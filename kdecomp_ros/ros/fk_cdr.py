@@ -29,7 +29,8 @@ import numpy as np
 from rclpy.serialization import deserialize_message, serialize_message
 from trajectory_msgs.msg import JointTrajectory
 
-from .cdr import align, CDR_LE, read_message, read_string, read_strings, STAMP, U32
+from .cdr import (align, CDR_LE, read_message, read_stamp_ns, read_string, read_strings,
+                  STAMP, U32)
 from ..calibration.fields import pose_arrays, stamp_ns
 from ..core.se3 import pose_from_matrix
 
@@ -149,7 +150,6 @@ class FkCdr:
 
     @staticmethod
     def _read_answer_bytes(payload: memoryview) -> Answer:
-        sec, nanosec = STAMP.unpack_from(payload, 0)
         _, offset = read_string(payload, 8)                     # header.frame_id
         offset = align(offset, 4)
         (count,) = U32.unpack_from(payload, offset)
@@ -157,7 +157,7 @@ class FkCdr:
         if offset + 56 * count > len(payload):
             raise struct.error(f'{count} poses at {offset} run past the {len(payload)} bytes')
         values = np.frombuffer(payload, '<f8', 7 * count, offset).reshape(count, 7)
-        return sec * 10 ** 9 + nanosec, values[:, :3], values[:, 3:]
+        return read_stamp_ns(payload), values[:, :3], values[:, 3:]
 
     def _agrees_with_rclpy(self, frame_id: str) -> bool:
         """Return True when rclpy serialises queries and answers as read and written here."""

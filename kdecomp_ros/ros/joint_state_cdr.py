@@ -19,7 +19,7 @@ import numpy as np
 from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 
-from .cdr import align, CDR_LE, read_message, read_strings, STAMP, U32
+from .cdr import align, CDR_LE, read_message, read_stamp_ns, read_strings, U32
 from ..calibration.fields import stamp_ns
 
 __all__ = ['JointStateCdr', 'ReadJointState']
@@ -43,7 +43,6 @@ class JointStateCdr:
                                          np.asarray(msg.position)))
 
     def _read_bytes(self, payload: memoryview) -> ReadJointState:
-        sec, nanosec = STAMP.unpack_from(payload, 0)
         (frame_length,) = U32.unpack_from(payload, 8)
         start = align(12 + frame_length, 4)                 # after header.frame_id
         block = self._block
@@ -55,7 +54,7 @@ class JointStateCdr:
         positions = np.frombuffer(payload, '<f8', count, align(offset + 4, 8))
         if not known:                     # kept only once the whole message was read
             self._names, self._block = names, bytes(payload[start:end])
-        return sec * 1_000_000_000 + nanosec, names, positions
+        return read_stamp_ns(payload), names, positions
 
     def _agrees_with_rclpy(self) -> bool:
         """Return True when rclpy's bytes read here as the message they came from."""
