@@ -5,7 +5,8 @@ The load is benchmarks/driver_load.py (joint_states and end_effector_pose on the
 schedules and stamps, the poses a few ms behind; paper5 on a smooth trajectory).  Each row
 runs twice in turn: once with the raw rclpy echo of benchmarks/raw_probe.py, once with the
 learner (a model trained offline by the core, mode concurrent) and the evaluator and the
-recorder running.  A third process (this one) receives the answers on `predicted_pose`.
+recorder running (`--support off`: the learner alone, to tell its share of a saturated
+machine from theirs).  A third process (this one) receives the answers on `predicted_pose`.
 
 Reported per target: joint states answered (% of those sent in the window), latency from a
 joint state's stamp to the reception of its answer (p50 / p99), and from its publication
@@ -22,7 +23,7 @@ too: it is part of every latency from the stamp.
 Not a test: numbers depend on the machine and its load.
 
     .venv/bin/python benchmarks/throughput.py [--loads 1k,4k,8robots] [--seconds 10]
-        [--executor single|events] [--targets raw,learner]
+        [--executor single|events] [--targets raw,learner] [--support on|off]
 """
 
 import argparse
@@ -197,7 +198,7 @@ class _Sampler:
 
 
 def _start_target(group: ProcessGroup, target: str, executor: str, ns: str, tmp: Path,
-                  model: Path, learner_params: dict) -> list:
+                  model: Path, learner_params: dict, with_support: bool) -> list:
     """Start one robot's processes; return (the answering one, evaluator and recorder)."""
     namespace = f'/{ns}' if ns else None
     if target == 'raw':
@@ -209,6 +210,8 @@ def _start_target(group: ProcessGroup, target: str, executor: str, ns: str, tmp:
     params = {'model_path': str(model), 'mode': 'concurrent', 'estimate_time_offset': False,
               **DESCRIPTION, **spun, **learner_params}
     learner = group.start('learner', params, namespace=namespace)
+    if not with_support:
+        return [learner], []
     support = [group.start('evaluator', {**DESCRIPTION, **spun}, namespace=namespace),
                group.start('recorder', {'output': str(tmp / f'bag_{ns or "root"}'), **spun},
                            namespace=namespace)]
@@ -220,7 +223,7 @@ def _learner_status(ns: str) -> str:
 
 
 def run_once(load: Load, target: str, executor: str, seconds: float, model: Path,
-             learner_params: dict) -> dict:
+             learner_params: dict, with_support: bool = True) -> dict:
     """Run one load against one target; return its row."""
     tmp = Path(tempfile.mkdtemp(prefix=f'kdecomp_rates_{target}_'))
     group = ProcessGroup(allocate_domain_id(), tmp)
@@ -230,8 +233,8 @@ def run_once(load: Load, target: str, executor: str, seconds: float, model: Path
     probe = AnswerProbe(group.domain_id, [_topic(ns, answer) for ns in spaces])
     sampler = support_sampler = None
     try:
-        started = [_start_target(group, target, executor, ns, tmp, model, learner_params)
-                   for ns in spaces]
+        started = [_start_target(group, target, executor, ns, tmp, model, learner_params,
+                                 with_support) for ns in spaces]
         handles = [h for answering, _ in started for h in answering]
         support = [h for _, others in started for h in others]
         statuses = [_learner_status(ns) for ns in spaces] if target == 'learner' else []
@@ -380,6 +383,8 @@ def main() -> int:
     parser.add_argument('--param', action='append', default=[], metavar='NAME=VALUE',
                         help='a learner parameter (YAML value), e.g. answer_window=0.005 or '
                         'refits=in_place; repeatable')
+    parser.add_argument('--support', choices=('on', 'off'), default='on',
+                        help="the learner's evaluator and recorder (off: the learner alone)")
     args = parser.parse_args()
     learner_params = {}
     for item in args.param:
@@ -396,7 +401,7 @@ def main() -> int:
     for key in args.loads.split(','):
         for target in args.targets.split(','):
             row = run_once(LOADS[key], target, args.executor, args.seconds, tmp / 'model.npz',
-                           learner_params)
+                           learner_params, args.support == 'on')
             row['target'] = f'{target} ({args.executor})'
             rows.append(row)
             print(table(rows[-1:]), flush=True)

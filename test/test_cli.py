@@ -68,6 +68,10 @@ def test_adapt_json_curve_starts_at_zero(capsys):
      '--samples', '10'],
     ['adapt', '--robot', 'paper5', '--deformation', 'tool:0.4', '--mode', 'n2_only',
      '--samples', '-3'],
+    ['adapt', '--robot', 'paper5', '--deformation', 'tool:0.4', '--mode', 'n2_only',
+     '--samples', '10', '--stamp-error-ms', '4'],
+    ['adapt', '--robot', 'paper5', '--deformation', 'tool:0.4', '--mode', 'n2_only',
+     '--samples', '10', '--motion', 'trajectory', '--stamp-error-ms', 'nan'],
     ['frobnicate'],
     [],
 ])

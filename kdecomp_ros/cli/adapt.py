@@ -6,6 +6,7 @@ from .common import (add_experiment_options, add_robot_arguments, chain_split, l
                      non_negative_float, positive_float, positive_int, print_result)
 from ..contract import ERROR_KEYS
 from ..core.training import MODES
+from ..errors import UserInputError
 from ..experiments.fit_adapt import adapt_experiment, parse_deformation
 from ..experiments.motion import Motion, MOTIONS
 
@@ -67,8 +68,11 @@ def run(args) -> int:
     """Adapt and print the result (with the learning curve)."""
     args.robot = load_cli_robot(args, args.learner)
     split = chain_split(args)
-    motion = Motion(args.motion, args.segment_s, args.joint_speed, args.sample_hz,
-                    args.stamp_error_ms)
+    try:
+        motion = Motion(args.motion, args.segment_s, args.joint_speed, args.sample_hz,
+                        args.stamp_error_ms)
+    except ValueError as exc:          # options that do not go together, or not finite
+        raise UserInputError(str(exc)) from None
     result = adapt_experiment(
         args.robot, args.deformation, mode=args.mode, samples=args.samples,
         chains=args.chains, split=split, grid=args.grid, eval_every=args.eval_every,
