@@ -125,6 +125,17 @@ def test_the_layer_s_lag_is_unbiased_on_noise_free_poses(paper5, stamp_ms):
     assert result['mean_mm'] < 0.005
 
 
+def test_a_fast_start_after_a_rest_is_no_shift_once_the_lag_is_known(paper5):
+    # At sample 4,037 of this stream every joint starts at 1 rad/s after a rest.  Screened
+    # with the layer's 4 ms lag still in, its residuals crossed the outlier floor: four
+    # refused, a shift, the weights opened, and the model went from 0.002 to 2.3 mm.
+    result = adapt_experiment(paper5, 'tool:0.1', 'n2_only', 5000, grid='3', learner='trig',
+                              eval_every=500, motion=Motion('trajectory', stamp_error_ms=4.0))
+    after = [error for seen, error in result['curve'] if seen >= 2500]
+    assert result['shifts'] == 1                # the tool's
+    assert max(after) < 0.02
+
+
 @pytest.mark.parametrize('stamp_ms', [4.0, -4.0])
 def test_the_live_path_s_lag_is_unbiased_on_noise_free_poses(paper5, stamp_ms):
     # As the learner node learns: the joint state paired with the joints' velocity there

@@ -785,6 +785,11 @@ class OnlineLearner:
         self._last = predicted
         error = flatten_poses(T) - predicted
         residual = float(np.linalg.norm(error))
+        # Screened with the lag estimated beside the model undone: with it in, the arm
+        # starting every joint at 1 rad/s after a rest, 4 ms late, was a run of outliers
+        # and a shift on a noise-free stream (paper5 trig, tool, n2_only: 0.002 -> 2.3 mm).
+        screened = (residual if pose_velocity is None or not beside else
+                    float(np.linalg.norm(error - pose_velocity * self._lag_beside(layered))))
         if (wait_for_lag and not beside and pose_velocity is not None and not self.lag.settled
                 and self.lag.moving(pose_velocity)):
             self._update_lag(error, pose_velocity)
@@ -792,7 +797,7 @@ class OnlineLearner:
             return None
         if self._before_shift is not None and self._on_probation(q, T):
             return self.learn(q, T, mode, rates)      # with the restored model
-        if not self._screen(residual, layered, not kalman):
+        if not self._screen(screened, layered, not kalman):
             return self._refuse('refused_outlier')
         self._check_explained()
         # Not from a shift's probation: its samples carry the deformation not yet learned
@@ -1178,13 +1183,20 @@ class OnlineLearner:
         """Return the lag (s) of the joint states behind the poses in use, None: not estimated."""
         if self.lag is None:
             return None
-        # The lag beside a chain's weights is in use while they are the ones it set: a
-        # concurrent step (after a switch of mode) or a load moves them without it.
+        return self.lag.lag + self._lag_beside(self._layered)
+
+    def _lag_beside(self, layered: bool) -> float:
+        """
+        Return the lag (s) estimated beside the model, which q does not have undone.
+
+        That is the lag beside a chain's weights, in use while they are the ones it set (a
+        concurrent step after a switch of mode, or a load, moves them without it), and the
+        layer's when the sample is `layered`.
+        """
         j = self._biased_chain
         beside = (j is not None and self.lag_bias is not None
                   and self.lag_bias.holds(self._weights(j)))
-        return (self.lag.lag + (self.lag_bias.lag if beside else 0.0)
-                + (self.layer_lag if self._layered else 0.0))
+        return (self.lag_bias.lag if beside else 0.0) + (self.layer_lag if layered else 0.0)
 
     def retime(self, seconds: float) -> None:
         """Move the residual lag left with the pairing, whose time offset grew by `seconds`."""
