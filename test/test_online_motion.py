@@ -330,6 +330,34 @@ def test_regions_not_yet_adapted_after_a_shift_are_learned_not_new_shifts(paper5
     assert online.counters['shifts'] == 2, online.counters
 
 
+def test_a_new_deformation_soon_after_a_shift_is_a_shift_not_a_region(paper5):
+    """The demo's stages: a tool, then 2,500 samples on the tool off and the encoders +10 deg."""
+    decomp = _trained(paper5, 'trig')
+    online = OnlineLearner(decomp, refits='sliced', noise_orientation_std=2e-3)
+    rng = np.random.default_rng(11)
+    q, _ = motion_stream(Motion('trajectory'), paper5, 4000, rng)
+    tool = paper5.with_tool([0.4, 0.0, 0.0])
+    shifted = paper5.with_encoder_offset(np.radians(np.full(paper5.n, 10.0)))
+    T = add_pose_noise(np.concatenate([tool.fk(q[:2500]), shifted.fk(q[2500:])]), 1e-4, 2e-4,
+                       rng)
+    test = paper5.random_configurations(500, np.random.default_rng(12))
+    errors = []
+    for i, (qi, Ti) in enumerate(zip(q, T)):
+        # The learner switches to concurrent a moment before the robot changes, as in the
+        # demo.
+        online.learn(qi, Ti, 'n2_only' if i < 2480 else 'concurrent')
+        if i >= 2500 and (i - 2499) % 100 == 0:
+            errors.append(1e3 * np.linalg.norm(decomp.predict(test)[:, :3, 3]
+                                               - shifted.fk(test)[:, :3, 3], axis=1).mean())
+    # Within the anchor period of the tool's shift, yet a jump: a shift.  Taken for a
+    # region not yet adapted (the deformation is 423 mm), this stream peaked at 912 mm and
+    # ended at 0.54 mm, and the live demo under load went to 50 m; as a shift, 100 mm and
+    # 0.026 mm.
+    assert online.counters['shifts'] == 2, online.counters
+    assert max(errors) < 200.0, errors
+    assert errors[-1] < 0.1, errors
+
+
 @pytest.mark.parametrize('learner, mode', [('psom', 'n2_only'), ('psom', 'concurrent'),
                                            ('trig', 'n2_only')])
 def test_a_run_of_wrong_pairs_is_undone_after_the_shift_probation(paper5, learner, mode):

@@ -174,6 +174,11 @@ _STEP_NOISE_MAX = 100.0
 # Residual norms kept for the outlier test, and how many are needed before it is applied.
 _RESIDUAL_WINDOW = 512
 _RESIDUAL_MIN = 16
+# A run of suspicious samples whose first rose above the sample before it by more than this
+# many times the model's pose step between them (and by more than half its residual) is a
+# change of the robot, not a region the model has not learned yet: along a trajectory a
+# model's error changes about as fast as the poses do (OnlineLearner._screen).
+_JUMP_FACTOR = 4.0
 # Above this many weights in all learning chains a joint Gauss-Newton refit (a solve
 # over all of them) is too slow for a live stream: alternating least squares instead.
 _GAUSS_NEWTON_MAX = 2400
@@ -459,10 +464,12 @@ class OnlineLearner:
         self.covariance = self._prior_matrix() * (self.noise_std / self.prior_std) ** 2
         self._residuals = deque(maxlen=_RESIDUAL_WINDOW)
         self._suspicious = 0
+        self._jumped = False                # whether the suspicious run began with a jump
         # Samples since the last persistent shift: a fresh model may shift at once.
         self._since_shift = self._anchor_every
         self._fresh = True
         self._last = None
+        self._last_residual: Optional[float] = None      # the screened one, with _last
         self._last_stamp: Optional[float] = None     # s, of the last moving sample
         self.moving_noise.reset()
         if self.lag is not None:
@@ -537,20 +544,26 @@ class OnlineLearner:
         self.counters[reason] += 1
         return False
 
-    def _screen(self, residual: float, layered: bool, several: bool) -> bool:
+    def _screen(self, residual: float, layered: bool, several: bool, jump: bool) -> bool:
         """
         Return True when the sample may be learned; resets P on a persistent shift.
 
         `layered`: the sample is learned with the deformation layer, which a shift opens
         first (the weights only when it does not explain the shift); `several`: not by one
-        chain's Kalman step (concurrent learning).
+        chain's Kalman step (concurrent learning); `jump`: the residual rose at once since
+        the last sample (`_JUMP_FACTOR`).
 
         For `_anchor_every` samples after a shift, a run of suspicious samples is not a new
         shift but adaptation still to do: on a trajectory the arm keeps entering regions
         it has not visited since the shift, where the model is still the old one and every
         residual is large, and treating each as a shift cleared the memory of the regions
         already adapted (paper5 PSOM, encoders +5 deg: 13 shifts in 10,000 samples).  Such
-        a run is learned from its `shift_run`-th sample on, as long as it lasts.
+        a run is learned from its `shift_run`-th sample on, as long as it lasts.  Unless it
+        began with a `jump`: entering a region the error grows with the motion, while a
+        new deformation raises it at once, and learned as a region, with the samples of
+        the deformation before still in the memory and the layer's window, it went to
+        metres (the demo: the tool off and the encoders +10 deg 2,500 samples after the
+        tool went on, concurrent).
         """
         self._since_shift += 1
         # No recent distribution yet: right after a reset only the floor can tell a
@@ -559,10 +572,12 @@ class OnlineLearner:
         if residual <= limit:
             self._suspicious = 0
         else:
+            if not self._suspicious:
+                self._jumped = jump
             self._suspicious += 1
             if self._suspicious < self.shift_run:
                 return False
-            if self._since_shift >= self._anchor_every:
+            if self._since_shift >= self._anchor_every or self._jumped:
                 self._shift(layered, several)
             elif self._suspicious == self.shift_run:
                 self.counters['new_regions'] += 1
@@ -669,6 +684,7 @@ class OnlineLearner:
         self._generation += 1            # a deferred refit of the dropped model is void
         self._suspicious = 0
         self._last = None
+        self._last_residual = None
         self._last_stamp = None
         self.counters['shifts_reverted'] += 1
         return True
@@ -790,6 +806,11 @@ class OnlineLearner:
         # and a shift on a noise-free stream (paper5 trig, tool, n2_only: 0.002 -> 2.3 mm).
         screened = (residual if pose_velocity is None or not beside else
                     float(np.linalg.norm(error - pose_velocity * self._lag_beside(layered))))
+        # Most of the residual at once, and more than the motion since the last sample can
+        # make: a change of the robot (not a limit fallen under a residual already there).
+        last_residual, self._last_residual = self._last_residual, screened
+        jump = (last_residual is not None and moved
+                and screened - last_residual > max(_JUMP_FACTOR * np.sqrt(step), screened / 2.0))
         if (wait_for_lag and not beside and pose_velocity is not None and not self.lag.settled
                 and self.lag.moving(pose_velocity)):
             self._update_lag(error, pose_velocity)
@@ -797,7 +818,7 @@ class OnlineLearner:
             return None
         if self._before_shift is not None and self._on_probation(q, T):
             return self.learn(q, T, mode, rates)      # with the restored model
-        if not self._screen(screened, layered, not kalman):
+        if not self._screen(screened, layered, not kalman, jump):
             return self._refuse('refused_outlier')
         self._check_explained()
         # Not from a shift's probation: its samples carry the deformation not yet learned
