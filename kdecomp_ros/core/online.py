@@ -94,7 +94,9 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
   deformation): accepted, and P and the replay memory are reset so that adaptation runs at
   full speed at once.  For one anchor period (replay_age / 2 samples) after a shift, such a
   run is not another shift but a region not yet adapted (a trajectory keeps entering
-  them): it is learned, counted in `new_regions`.  A fresh model (after `reset`) is
+  them): it is learned, counted in `new_regions`; unless its first residual jumped, rising
+  at once by more than the motion since the sample before can make, which is a new
+  deformation and a shift (`_JUMP_FACTOR`).  A fresh model (after `reset`) is
   trusted to noise_std, and until the residual history fills only `outlier_floor` is
   tested, so a deformation present from the first sample is such a shift too, while small
   errors are averaged, not re-fitted.
