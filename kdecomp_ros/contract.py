@@ -93,6 +93,7 @@ KEY_SHIFTS_REVERTED = 'shifts_reverted'      # of those, undone: the stream cont
 KEY_UNEXPLAINED_SHIFTS = 'unexplained_shifts'  # of those, beyond the deformation layer
 KEY_DRIFTS = 'drifts'                        # deformations under the shift limit, by the layer
 KEY_LAYER_REFITS = 'layer_refits'            # refits of the opened layer to recent samples
+KEY_LAYER_STEPS_REFUSED = 'layer_steps_refused'  # of those, steps beyond the layer's prior
 KEY_REFITS = 'refits'                        # concurrent refits of the replay memory started
 KEY_REFITS_SKIPPED = 'refits_skipped'        # not started: a worker's refit still running
 KEY_RESIDUAL_LAG_MS = 'residual_lag_ms'      # joint states behind the poses, left after pairing

@@ -386,6 +386,27 @@ def test_a_run_of_wrong_pairs_is_undone_after_the_shift_probation(paper5, learne
     assert error < max(1.5 * control, control + 0.1), (control, error)
 
 
+def test_a_layer_refit_step_beyond_the_prior_is_not_taken(paper5):
+    """A stray source's burst inside the anchor period after the tool: no step of metres."""
+    rng = np.random.default_rng(8)
+    q, _ = motion_stream(Motion('trajectory'), paper5, 3000, rng)
+    tool = paper5.with_tool([0.1, 0.0, 0.0])
+    T = add_pose_noise(tool.fk(q), 0.0002, np.radians(0.05), rng)
+    q[1500:1520] = (paper5.lower + paper5.upper) / 2 + 0.3
+    decomp = _trained(paper5)
+    online = OnlineLearner(decomp)
+    for qi, Ti in zip(q, T):
+        online.learn(qi, Ti, 'concurrent')
+    test = paper5.random_configurations(500, np.random.default_rng(9))
+    error = np.linalg.norm(decomp.predict(test)[:, :3, 3] - tool.fk(test)[:, :3, 3], axis=1)
+    # The burst is learned as a region not yet adapted (its joints jump, so no jump of the
+    # residual tells it from one), and the layer's refits of a window holding it took the
+    # weights from 3 to 2e4 in one step, then to inf.  Refused, the model stays finite
+    # (180 mm: the burst is still learned; without it 0.2 mm).
+    assert online.counters['layer_steps_refused'] >= 1, online.counters
+    assert np.all(np.isfinite(error)) and error.mean() < 0.5, error.mean()
+
+
 @pytest.mark.parametrize('mode', ['n2_only', 'concurrent'])
 def test_model_never_leaves_finite_values(paper5, mode):
     decomp = _trained(paper5)

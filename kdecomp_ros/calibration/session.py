@@ -506,6 +506,7 @@ class CalibrationSession:
             values[contract.KEY_UNEXPLAINED_SHIFTS] = counters.get('unexplained_shifts', 0)
             values[contract.KEY_DRIFTS] = counters.get('drifts', 0)
             values[contract.KEY_LAYER_REFITS] = counters.get('layer_refits', 0)
+            values[contract.KEY_LAYER_STEPS_REFUSED] = counters.get('layer_steps_refused', 0)
             values[contract.KEY_REFITS] = counters.get('refits', 0)
             values[contract.KEY_REFITS_SKIPPED] = counters.get('refits_skipped', 0)
             values[contract.KEY_RESIDUAL_LAG_MS] = counters.get('residual_lag_ms', 0.0)

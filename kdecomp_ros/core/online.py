@@ -205,6 +205,10 @@ _DRIFT_NIS = 12.0
 # The last samples of concurrent learning with the layer, which it is refitted to
 # (OnlineLearner._refit_layer): (q, T, weight, the joints' rate, zero without one).
 _LAYER_WINDOW = 2000
+# A refit's step of the layer by more than this many prior std in any number (1 m, 1 rad at
+# prior_std 0.1) is no deformation but a window the layer cannot explain, and is not taken
+# (a burst of a stray source's joints in it: weights 3 -> 2e4 in one step, then inf).
+_LAYER_STEP_MAX = 10.0
 # What a shift replaces besides the weights, kept for the probation and restored with them.
 _SHIFT_STATE = ('covariance', 'layer_covariance', '_residuals', 'replay_memory', '_trust',
                 '_anchor', '_since_anchor', '_since_shift', '_since_refit', '_weight_level',
@@ -501,7 +505,7 @@ class OnlineLearner:
                          'refused_non_finite': 0, 'shifts': 0, 'shifts_reverted': 0,
                          'new_regions': 0, 'refits': 0, 'refits_skipped': 0,
                          'held_for_lag': 0, 'residual_lag_ms': 0.0, 'unexplained_shifts': 0,
-                         'drifts': 0, 'layer_refits': 0}
+                         'drifts': 0, 'layer_refits': 0, 'layer_steps_refused': 0}
 
     def _revolute_priors(self, prior: List[np.ndarray]) -> Dict[int, np.ndarray]:
         """
@@ -1151,7 +1155,9 @@ class OnlineLearner:
         """Take a refit's step; close the refits when it is within the noise (with the lag)."""
         index, chains = refit.index, refit.chains
         dx = normals.step()
-        if not np.all(np.isfinite(dx)):
+        limit = _LAYER_STEP_MAX * np.sqrt(self.layer.prior[index])
+        if not (np.all(np.isfinite(dx)) and np.all(np.abs(dx[:len(index)]) <= limit)):
+            self.counters['layer_steps_refused'] += 1
             return
         # The step goes from the model the refit was summed at: the layer's Kalman steps
         # since (a sliced refit's ~16 samples) are taken back, not added on top of it.
