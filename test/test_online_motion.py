@@ -2,6 +2,7 @@
 
 from kdecomp_ros.core.arm import add_pose_noise, SimulatedArm
 from kdecomp_ros.core.factory import make_decomposition
+from kdecomp_ros.core.metrics import pose_errors
 from kdecomp_ros.core.online import OnlineLearner, revolute_span
 from kdecomp_ros.core.replay import ReplayMemory
 from kdecomp_ros.core.robot import load_robot
@@ -307,8 +308,8 @@ def test_persistent_shift_is_accepted_after_a_short_run(paper5):
     assert learned[:4] == [False] * 4 and all(learned[4:])
     assert online.counters['shifts'] == 1 and online.counters['shifts_reverted'] == 0
     test = paper5.random_configurations(200, rng)
-    error = np.linalg.norm(decomp.predict(test)[:, :3, 3] - tool.fk(test)[:, :3, 3], axis=1)
-    assert error.mean() < 0.01                      # adapted from 100 mm
+    error, _ = pose_errors(decomp.predict(test), tool.fk(test))
+    assert error.mean() < 10.0                      # mm, adapted from 100 mm
 
 
 def test_regions_not_yet_adapted_after_a_shift_are_learned_not_new_shifts(paper5):
@@ -347,8 +348,7 @@ def test_a_new_deformation_soon_after_a_shift_is_a_shift_not_a_region(paper5):
         # demo.
         online.learn(qi, Ti, 'n2_only' if i < 2480 else 'concurrent')
         if i >= 2500 and (i - 2499) % 100 == 0:
-            errors.append(1e3 * np.linalg.norm(decomp.predict(test)[:, :3, 3]
-                                               - shifted.fk(test)[:, :3, 3], axis=1).mean())
+            errors.append(pose_errors(decomp.predict(test), shifted.fk(test))[0].mean())
     # Within the anchor period of the tool's shift, yet a jump: a shift.  Taken for a
     # region not yet adapted (the deformation is 423 mm), this stream peaked at 912 mm and
     # ended at 0.54 mm, and the live demo under load went to 50 m; as a shift, 100 mm and
@@ -373,9 +373,8 @@ def test_a_run_of_wrong_pairs_is_undone_after_the_shift_probation(paper5, learne
         online = OnlineLearner(decomp)                  # probation: 400 samples
         for i, (qi, Ti) in enumerate(zip(q, T)):
             online.learn(stray if 1000 <= i < 1000 + burst else qi, Ti, mode)
-        error = np.linalg.norm(decomp.predict(test)[:, :3, 3] - paper5.fk(test)[:, :3, 3],
-                               axis=1)
-        return 1e3 * error.mean(), online.counters
+        error, _ = pose_errors(decomp.predict(test), paper5.fk(test))
+        return error.mean(), online.counters
 
     control, _ = run(0)
     error, counters = run(20)
@@ -398,13 +397,13 @@ def test_a_layer_refit_step_beyond_the_prior_is_not_taken(paper5):
     for qi, Ti in zip(q, T):
         online.learn(qi, Ti, 'concurrent')
     test = paper5.random_configurations(500, np.random.default_rng(9))
-    error = np.linalg.norm(decomp.predict(test)[:, :3, 3] - tool.fk(test)[:, :3, 3], axis=1)
+    error, _ = pose_errors(decomp.predict(test), tool.fk(test))
     # The burst is learned as a region not yet adapted (its joints jump, so no jump of the
     # residual tells it from one), and the layer's refits of a window holding it took the
     # weights from 3 to 2e4 in one step, then to inf.  Refused, the model stays finite
     # (180 mm: the burst is still learned; without it 0.2 mm).
     assert online.counters['layer_steps_refused'] >= 1, online.counters
-    assert np.all(np.isfinite(error)) and error.mean() < 0.5, error.mean()
+    assert np.all(np.isfinite(error)) and error.mean() < 500.0, error.mean()
 
 
 @pytest.mark.parametrize('mode', ['n2_only', 'concurrent'])
