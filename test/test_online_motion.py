@@ -1,5 +1,6 @@
 """Online learning on real robot motion: trajectories, stamp errors, noise, guards (issue 11)."""
 
+from kdecomp_ros.core import online as online_module
 from kdecomp_ros.core.arm import add_pose_noise, SimulatedArm
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.metrics import pose_errors
@@ -358,52 +359,60 @@ def test_a_new_deformation_soon_after_a_shift_is_a_shift_not_a_region(paper5):
     assert errors[-1] < 0.1, errors
 
 
+# A burst of 20 stray pairs: in the intact robot's stream, and in the stream of the robot with a
+# tool, where the fresh model's first samples are a shift and the burst falls inside its anchor
+# period (replay_age / 2 = 3,000 samples), in which a suspicious run is a region not yet
+# adapted unless it began with a jump.
+_BURSTS = {'intact': (None, 2000, 1000), 'tool': ([0.1, 0.0, 0.0], 3000, 1500)}
+
+
+def _wrong_pairs_run(paper5, learner, mode, case, burst, **options):
+    """Learn a trajectory with `burst` stray pairs; return (end error mm, counters)."""
+    tool, samples, at = _BURSTS[case]
+    robot = paper5 if tool is None else paper5.with_tool(tool)
+    rng = np.random.default_rng(8)
+    q, _ = motion_stream(Motion('trajectory'), paper5, samples, rng)
+    T = add_pose_noise(robot.fk(q), 0.0002, np.radians(0.05), rng)
+    q[at:at + burst] = (paper5.lower + paper5.upper) / 2 + 0.3
+    decomp = _trained(paper5, learner)
+    online = OnlineLearner(decomp, **options)          # probation: 400 samples
+    for qi, Ti in zip(q, T):
+        online.learn(qi, Ti, mode)
+    test = paper5.random_configurations(500, np.random.default_rng(9))
+    error, _ = pose_errors(decomp.predict(test), robot.fk(test))
+    return error.mean(), online.counters
+
+
+@pytest.mark.parametrize('case', sorted(_BURSTS))
 @pytest.mark.parametrize('learner, mode', [('psom', 'n2_only'), ('psom', 'concurrent'),
                                            ('trig', 'n2_only')])
-def test_a_run_of_wrong_pairs_is_undone_after_the_shift_probation(paper5, learner, mode):
+def test_a_run_of_wrong_pairs_is_undone_after_the_shift_probation(paper5, learner, mode, case):
     """A burst of pairs with a stray source's joints is a shift the stream then contradicts."""
-    rng = np.random.default_rng(8)
-    q, _ = motion_stream(Motion('trajectory'), paper5, 2000, rng)
-    T = add_pose_noise(paper5.fk(q), 0.0002, np.radians(0.05), rng)
-    test = paper5.random_configurations(500, np.random.default_rng(9))
-    stray = (paper5.lower + paper5.upper) / 2 + 0.3
-
-    def run(burst):
-        decomp = _trained(paper5, learner)
-        online = OnlineLearner(decomp)                  # probation: 400 samples
-        for i, (qi, Ti) in enumerate(zip(q, T)):
-            online.learn(stray if 1000 <= i < 1000 + burst else qi, Ti, mode)
-        error, _ = pose_errors(decomp.predict(test), paper5.fk(test))
-        return error.mean(), online.counters
-
-    control, _ = run(0)
-    error, counters = run(20)
-    # Without the probation (probation=0) the end error is 256 mm (psom n2_only), 126 mm
-    # (psom concurrent) and 705 mm (trig n2_only); with it 0.19, 0.25 and 0.038 mm
-    # against 0.21, 0.18 and 0.039 mm for the same stream without the burst.
-    assert counters['shifts'] == 1 and counters['shifts_reverted'] == 1
+    control, _ = _wrong_pairs_run(paper5, learner, mode, case, 0)
+    error, counters = _wrong_pairs_run(paper5, learner, mode, case, 20)
+    # Intact: without the probation (probation=0) the end error was 256 mm (psom n2_only),
+    # 126 mm (psom concurrent) and 705 mm (trig n2_only) in phase 4 (9.1, 0.2 and 3.2 mm
+    # now that the burst's end is a shift too); with it 0.15, 0.16 and 0.013 mm against
+    # 0.14, 0.16 and 0.007 mm for the same stream without the burst.
+    # Tool: inside the anchor period the burst was learned as a region (9.9, 180 and 2.0 mm
+    # against 0.16, 0.20 and 0.012 without it) until a run whose joints teleported while the
+    # tracker did not counted as a jump (0.16, 0.23 and 0.011 mm).  The burst's end is then a
+    # shift too, within the probation of its start.
+    assert counters['shifts_reverted'] == 1, counters
     assert error < max(1.5 * control, control + 0.1), (control, error)
 
 
-def test_a_layer_refit_step_beyond_the_prior_is_not_taken(paper5):
-    """A stray source's burst inside the anchor period after the tool: no step of metres."""
-    rng = np.random.default_rng(8)
-    q, _ = motion_stream(Motion('trajectory'), paper5, 3000, rng)
-    tool = paper5.with_tool([0.1, 0.0, 0.0])
-    T = add_pose_noise(tool.fk(q), 0.0002, np.radians(0.05), rng)
-    q[1500:1520] = (paper5.lower + paper5.upper) / 2 + 0.3
-    decomp = _trained(paper5)
-    online = OnlineLearner(decomp)
-    for qi, Ti in zip(q, T):
-        online.learn(qi, Ti, 'concurrent')
-    test = paper5.random_configurations(500, np.random.default_rng(9))
-    error, _ = pose_errors(decomp.predict(test), tool.fk(test))
-    # The burst is learned as a region not yet adapted (its joints jump, so no jump of the
-    # residual tells it from one), and the layer's refits of a window holding it took the
-    # weights from 3 to 2e4 in one step, then to inf.  Refused, the model stays finite
-    # (180 mm: the burst is still learned; without it 0.2 mm).
-    assert online.counters['layer_steps_refused'] >= 1, online.counters
-    assert np.all(np.isfinite(error)) and error.mean() < 500.0, error.mean()
+def test_a_layer_refit_step_beyond_the_prior_is_not_taken(paper5, monkeypatch):
+    """A stray source's burst learned as a region after the tool: no step of metres."""
+    # With the jump rule off, as before the joints' teleport counted as one, the burst
+    # inside the anchor period is learned as a region not yet adapted, and the layer's
+    # refits of a window holding it took the weights from 3 to 2e4 in one step, then to
+    # inf.  Refused, the model stays finite (180 mm: the burst is still learned; without it
+    # 0.2 mm).
+    monkeypatch.setattr(online_module, '_JUMP_FACTOR', 1e12)
+    error, counters = _wrong_pairs_run(paper5, 'psom', 'concurrent', 'tool', 20)
+    assert counters['layer_steps_refused'] >= 1, counters
+    assert np.isfinite(error) and error < 500.0, error
 
 
 @pytest.mark.parametrize('mode', ['n2_only', 'concurrent'])
@@ -475,9 +484,8 @@ def test_concurrent_refits_the_memory_jointly_every_few_samples(paper5):
                                deformation_layer=False)
         for qi, Ti in zip(q, T):
             online.learn(qi, Ti, 'concurrent')
-        return np.linalg.norm(decomp.predict(q)[:, :3, 3] - T[:, :3, 3], axis=1).mean()
+        return pose_errors(decomp.predict(q), T)[0].mean()
 
-    start = np.linalg.norm(_trained(paper5, 'trig').predict(q)[:, :3, 3] - T[:, :3, 3],
-                           axis=1).mean()
+    start = pose_errors(_trained(paper5, 'trig').predict(q), T)[0].mean()
     assert error_after(0) == pytest.approx(start, rel=1e-6)
     assert error_after(50) < 0.3 * start

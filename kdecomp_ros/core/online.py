@@ -95,8 +95,9 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
   full speed at once.  For one anchor period (replay_age / 2 samples) after a shift, such a
   run is not another shift but a region not yet adapted (a trajectory keeps entering
   them): it is learned, counted in `new_regions`; unless its first residual jumped, rising
-  at once by more than the motion since the sample before can make, which is a new
-  deformation and a shift (`_JUMP_FACTOR`).  A fresh model (after `reset`) is
+  at once by more than the motion since the sample before can make as the model or the
+  tracker saw it, which is a new deformation or a stray source's joints, and a shift
+  (`_JUMP_FACTOR`).  A fresh model (after `reset`) is
   trusted to noise_std, and until the residual history fills only `outlier_floor` is
   tested, so a deformation present from the first sample is such a shift too, while small
   errors are averaged, not re-fitted.
@@ -107,7 +108,8 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
   shift the model before it is kept and scored on the incoming samples; when it explains
   the second half of them about as well as the samples before the shift (median residual
   within `_REVERT_FACTOR`), the stream agrees with it again and it is restored with its
-  history (`shifts_reverted`).
+  history (`shifts_reverted`).  A shift within the probation (the burst's end: the joints
+  teleport back) keeps the first one's model on it.
 * Moving samples: a timing error of tau sample periods makes a pose error of about tau
   times the model's step over a sample period, so the Kalman noise grows with it (capped
   at 100x).  With stamps the step is the one to the neighbour the lag is undone with: to
@@ -179,7 +181,9 @@ _RESIDUAL_MIN = 16
 # A run of suspicious samples whose first rose above the sample before it by more than this
 # many times the model's pose step between them (and by more than half its residual) is a
 # change of the robot, not a region the model has not learned yet: along a trajectory a
-# model's error changes about as fast as the poses do (OnlineLearner._screen).
+# model's error changes about as fast as the poses do (OnlineLearner._screen).  By more
+# than this many times the tracker's step, the model held, a change of the pairing
+# (OnlineLearner._teleported).
 _JUMP_FACTOR = 4.0
 # Above this many weights in all learning chains a joint Gauss-Newton refit (a solve
 # over all of them) is too slow for a live stream: alternating least squares instead.
@@ -476,6 +480,8 @@ class OnlineLearner:
         self._fresh = True
         self._last = None
         self._last_residual: Optional[float] = None      # the screened one, with _last
+        # The joints and the pose numbers of the sample _last is of.
+        self._last_pair: Optional[tuple] = None
         self._last_stamp: Optional[float] = None     # s, of the last moving sample
         self.moving_noise.reset()
         if self.lag is not None:
@@ -550,14 +556,15 @@ class OnlineLearner:
         self.counters[reason] += 1
         return False
 
-    def _screen(self, residual: float, layered: bool, several: bool, jump: bool) -> bool:
+    def _screen(self, residual: float, layered: bool, several: bool,
+                jump: Callable[[], bool]) -> bool:
         """
         Return True when the sample may be learned; resets P on a persistent shift.
 
         `layered`: the sample is learned with the deformation layer, which a shift opens
         first (the weights only when it does not explain the shift); `several`: not by one
-        chain's Kalman step (concurrent learning); `jump`: the residual rose at once since
-        the last sample (`_JUMP_FACTOR`).
+        chain's Kalman step (concurrent learning); `jump()`: whether the residual rose at once
+        since the last sample (`_JUMP_FACTOR`), asked of a suspicious run's first sample.
 
         For `_anchor_every` samples after a shift, a run of suspicious samples is not a new
         shift but adaptation still to do: on a trajectory the arm keeps entering regions
@@ -569,7 +576,10 @@ class OnlineLearner:
         new deformation raises it at once, and learned as a region, with the samples of
         the deformation before still in the memory and the layer's window, it went to
         metres (the demo: the tool off and the encoders +10 deg 2,500 samples after the
-        tool went on, concurrent).
+        tool went on, concurrent).  So does a stray joint_states source's burst, its
+        joints teleported while the tracker went on: learned as a region, 180 mm instead
+        of 0.2 (paper5 PSOM, concurrent, 1,500 samples after the tool); as a shift, its
+        probation undoes it.
         """
         self._since_shift += 1
         # No recent distribution yet: right after a reset only the floor can tell a
@@ -579,7 +589,7 @@ class OnlineLearner:
             self._suspicious = 0
         else:
             if not self._suspicious:
-                self._jumped = jump
+                self._jumped = jump()
             self._suspicious += 1
             if self._suspicious < self.shift_run:
                 return False
@@ -595,6 +605,28 @@ class OnlineLearner:
         self._residuals.append(residual)
         return True
 
+    def _teleported(self, residual: float, measured: np.ndarray,
+                    before: Optional[tuple]) -> bool:
+        """
+        Return whether the joints moved at once further than the tracker saw them move.
+
+        `residual` is the sample's, `measured` its pose numbers, `before` the sample
+        before it (q, pose numbers; None: none).  Under the model as it is now, the
+        residual rose since the sample before by most of itself and by more than the
+        tracker's step between the two can make: the pairing changed (a stray joint_states
+        source's joints), not the robot.  The sample before is predicted again, by the
+        model as it is now: a learning step or a refit between the two changes the
+        residual too (ur5 PSOM, tool: with the residual kept from the sample before, a
+        refit's correction 10x the tracker's step made a shift, worst 219 -> 455 mm).
+        That costs an evaluation of the chains, so only a suspicious run's first sample
+        asks.
+        """
+        if before is None:
+            return False
+        q, pose = before
+        rise = residual - float(np.linalg.norm(pose - flatten_poses(self.decomp.predict(q))[0]))
+        return rise > max(_JUMP_FACTOR * float(np.linalg.norm(measured - pose)), residual / 2.0)
+
     def _outlier_limit(self, default: float) -> float:
         """Return the residual above which a sample is suspicious; `default` without history."""
         if len(self._residuals) < _RESIDUAL_MIN:
@@ -604,7 +636,10 @@ class OnlineLearner:
     def _shift(self, layered: bool, several: bool) -> None:
         """Start over after a persistent shift: the history no longer describes the robot."""
         self.counters['shifts'] += 1
-        if self.probation and len(self._residuals) >= _RESIDUAL_MIN:
+        # A shift within a probation keeps the model before the first on it: the end of a
+        # burst of wrong pairs is a shift too, and the model before the burst is the one the
+        # stream agrees with again.
+        if self.probation and self._before_shift is None and len(self._residuals) >= _RESIDUAL_MIN:
             self._before_shift = self._state()
             self._probation_residuals = []
         self._since_shift = 0
@@ -691,6 +726,7 @@ class OnlineLearner:
         self._suspicious = 0
         self._last = None
         self._last_residual = None
+        self._last_pair = None
         self._last_stamp = None
         self.counters['shifts_reverted'] += 1
         return True
@@ -804,8 +840,10 @@ class OnlineLearner:
         moved = step is not None or self._last is not None
         if step is None:
             step = float(np.sum((predicted - self._last) ** 2)) if moved else 0.0
+        measured = flatten_poses(T)
+        before, self._last_pair = self._last_pair, (q.copy(), measured)
         self._last = predicted
-        error = flatten_poses(T) - predicted
+        error = measured - predicted
         residual = float(np.linalg.norm(error))
         # Screened with the lag estimated beside the model undone: with it in, the arm
         # starting every joint at 1 rad/s after a rest, 4 ms late, was a run of outliers
@@ -824,7 +862,8 @@ class OnlineLearner:
             return None
         if self._before_shift is not None and self._on_probation(q, T):
             return self.learn(q, T, mode, rates)      # with the restored model
-        if not self._screen(screened, layered, not kalman, jump):
+        if not self._screen(screened, layered, not kalman,
+                            lambda: jump or self._teleported(residual, measured, before)):
             return self._refuse('refused_outlier')
         self._check_explained()
         # Not from a shift's probation: its samples carry the deformation not yet learned
