@@ -5,6 +5,7 @@ from kdecomp_ros.core.deformation_layer import Bake, DeformationLayer, TWIST
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.grid import apply_per_axis
 from kdecomp_ros.core.learner import flatten_poses
+from kdecomp_ros.core.metrics import pose_errors
 from kdecomp_ros.core.online import OnlineLearner, pose_noise
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.training import fit_offline
@@ -26,8 +27,7 @@ def _trained(learner):
 
 def _test_error_mm(decomp, robot, count=300):
     q = ROBOT.random_configurations(count, np.random.default_rng(11))
-    return 1e3 * np.linalg.norm(decomp.predict(q)[:, :3, 3] - robot.fk(q)[:, :3, 3],
-                                axis=1).mean()
+    return pose_errors(decomp.predict(q), robot.fk(q))[0].mean()
 
 
 def test_per_axis_matrices_are_the_kronecker_product():

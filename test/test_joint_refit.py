@@ -5,6 +5,7 @@ from kdecomp_ros.core.decomposition import compose
 from kdecomp_ros.core.factory import make_decomposition
 from kdecomp_ros.core.joint_refit import gauss_newton_refit, refit_chains
 from kdecomp_ros.core.learner import flatten_poses
+from kdecomp_ros.core.metrics import pose_errors
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.training import fit_offline
 import numpy as np
@@ -25,8 +26,7 @@ def _ridge(decomp, value: float):
 
 
 def _error_mm(decomp, q, T) -> float:
-    return 1000.0 * float(np.mean(np.linalg.norm(decomp.predict(q)[:, :3, 3] - T[:, :3, 3],
-                                                 axis=1)))
+    return float(pose_errors(decomp.predict(q), T)[0].mean())
 
 
 def test_refit_lowers_the_error_of_a_deformed_robot_where_it_has_samples():

@@ -9,6 +9,7 @@ from kdecomp_ros.calibration.session import CalibrationSession, LEARN_PER_BATCH
 from kdecomp_ros.calibration.shedding import LearnRate, publication_times
 from kdecomp_ros.calibration.validation import Rejections
 from kdecomp_ros.core.arm import SimulatedArm
+from kdecomp_ros.core.metrics import pose_errors
 from kdecomp_ros.core.model_io import ModelFileError
 from kdecomp_ros.core.online import OnlineLearner
 from kdecomp_ros.core.robot import load_robot
@@ -223,8 +224,7 @@ def test_an_encoder_shift_on_real_robot_streams_is_refitted(model_file):
     q_test = ROBOT.random_configurations(300, np.random.default_rng(11))
 
     def error_mm():
-        return 1e3 * np.linalg.norm(session.decomp.predict(q_test)[:, :3, 3]
-                                    - shifted.fk(q_test)[:, :3, 3], axis=1).mean()
+        return pose_errors(session.decomp.predict(q_test), shifted.fk(q_test))[0].mean()
 
     before = error_mm()
     for k in range(len(q)):
