@@ -4,7 +4,7 @@ Online learning on trajectory data never diverges: the long runs of issue 11.
 Usage: .venv/bin/python benchmarks/online_motion.py [--samples 100000] [--robots paper5 ...]
        [--learners psom trig] [--stamps 4 -4] [--deformations none tool:0.1 encoder:5]
        [--modes concurrent n2_only n1_only] [--motion trajectory|random]
-       [--deformation-layer on|off]
+       [--deformation-layer on|off] [--psom-grid 5]
 
 For each robot, learner, deformation (intact, tool +0.1 m, encoders +5 deg), mode
 (concurrent, n2_only, n1_only) and stamp error, runs `adapt_experiment` on a trajectory
@@ -13,7 +13,9 @@ noise, evaluating every 1000 samples, and prints one Markdown row: the error at 
 of adaptation, the worst and the final evaluation, the bound of the issue
 (max(2x start, start + 0.5 mm)), whether every evaluation was finite and within it, and the
 refused updates.  `--motion random --stamps 0` gives the i.i.d. figures the issue compares
-with.  Seeded; nothing is asserted (test/test_online_motion.py runs 20,000).
+with.  `--psom-grid` sets the PSOM's nodes per joint (an int, or one per joint: '8,7,7,7,6,11'),
+5 by default as in the issue; trig keeps grid 3.  Seeded; nothing is asserted
+(test/test_online_motion.py runs 20,000).
 """
 
 import argparse
@@ -32,10 +34,11 @@ NOISE = {'noise_position_mm': 0.2, 'noise_orientation_deg': 0.05}
 
 
 def run_one(robot, learner: str, deformation: str, mode: str, samples: int,
-            motion: Motion, layer: bool = True) -> dict:
-    """One long run (`layer`: with the deformation layer); returns the row's numbers."""
+            motion: Motion, layer: bool = True, grid: str = GRID['psom']) -> dict:
+    """One long run (`layer`: with the deformation layer, `grid`: PSOM's); the row's numbers."""
     start = time.perf_counter()
-    result = adapt_experiment(robot, deformation, mode, samples, grid=GRID[learner],
+    result = adapt_experiment(robot, deformation, mode, samples,
+                              grid=grid if learner == 'psom' else GRID[learner],
                               learner=learner, eval_every=1000, test_size=500,
                               motion=motion, online={'deformation_layer': layer}, **NOISE)
     errors = [e for _, e in result['curve']]
@@ -60,12 +63,15 @@ def main(argv=None) -> int:
     parser.add_argument('--deformation-layer', choices=('on', 'off'), default='on',
                         help='n2_only / n1_only: core.deformation_layer (the default) or '
                              'the weights alone')
+    parser.add_argument('--psom-grid', default=GRID['psom'],
+                        help='PSOM nodes per joint: an int or a comma list, one per joint')
     args = parser.parse_args(argv)
     try:
         motions = [Motion(args.motion, stamp_error_ms=stamp) for stamp in args.stamps]
     except ValueError as exc:
         parser.error(str(exc))
-    print(f'{args.samples} {args.motion} samples, 0.2 mm / 0.05 deg noise, mean error in mm')
+    print(f'{args.samples} {args.motion} samples, 0.2 mm / 0.05 deg noise, PSOM grid '
+          f'{args.psom_grid}, mean error in mm')
     print('| robot | learner | deformation | mode | stamp ms | start | worst | final | bound '
           '| ok | refused | s |')
     print('|' + '---|' * 12)
@@ -77,7 +83,7 @@ def main(argv=None) -> int:
                 for mode in args.modes:
                     for motion in motions:
                         r = run_one(robot, learner, deformation, mode, args.samples, motion,
-                                    args.deformation_layer == 'on')
+                                    args.deformation_layer == 'on', args.psom_grid)
                         failures += not r['ok']
                         print(f'| {name} | {learner} | {deformation} | {mode} | '
                               f'{motion.stamp_error_ms:+g} | '
