@@ -93,6 +93,59 @@ def test_the_jacobian_is_the_change_of_the_composed_pose(chains):
 
 
 @pytest.mark.parametrize('learner', ['psom', 'trig'])
+def test_the_free_directions_leave_out_what_a_psom_s_misfit_alone_tells_apart(learner):
+    """Joint 1's offset and a base rotation about its axis (DH z_0) do one thing."""
+    decomp = _trained(learner)
+    layer = DeformationLayer(decomp, 0.1, 0.05)
+    index = list(layer.parameters([0, 1]))
+    q = ROBOT.random_configurations(64, np.random.default_rng(5))
+    free = layer.free_directions(decomp, [0, 1], q)
+    np.testing.assert_allclose(free.T @ free, np.eye(free.shape[1]), atol=1e-12)
+    same = np.zeros(len(index))
+    same[index.index(2)], same[index.index(layer.first_offset)] = 1.0, -1.0
+    J = layer.jacobian(decomp, q, decomp.chain_outputs(q), np.array(index))
+    # As the robot's kinematics, trig changes not at all: kept, as every direction.
+    if learner == 'trig':
+        assert np.abs(J @ same).max() < 1e-9
+        np.testing.assert_array_equal(free, np.eye(len(index)))
+        return
+    # The PSOM's interpolation error alone tells it (by 4e-3 of the largest change): left out,
+    # with each chain's first and last joint against a rotation about its axis at that end
+    # (joints 1, 3, 4 and 5).  Nothing else: the tool's translation, for one, is free.
+    assert 0 < np.abs(J @ same).max() < 1e-2 * np.abs(J).max()
+    assert np.linalg.norm(free.T @ same) < 1e-2 * np.linalg.norm(same)
+    assert free.shape[1] == len(index) - 4
+    tool = np.zeros(len(index))
+    tool[index.index(2 * TWIST + 3)] = 1.0
+    np.testing.assert_allclose(free @ (free.T @ tool), tool, atol=1e-2)
+
+
+def test_concurrent_learns_an_encoder_shift_of_a_wide_range_psom_from_a_trajectory():
+    """ur5 PSOM, 8 nodes per joint: the layer's repeated numbers would fit its misfit."""
+    ur5 = load_robot('ur5')
+    decomp = make_decomposition('psom', ur5.joint_names, ur5.lower, ur5.upper, '8')
+    fit_offline(decomp, SimulatedArm(ur5))
+    shifted = ur5.with_encoder_offset(np.full(6, np.radians(5.0)))
+    rng = np.random.default_rng(0)
+    q, _ = motion_stream(Motion('trajectory'), ur5, 4000, rng)
+    T = add_pose_noise(shifted.fk(q), 0.0002, np.radians(0.05), rng)
+    test = ur5.random_configurations(300, np.random.default_rng(11))
+    # The oracle: the offline model with the true offsets baked in.
+    ideal = make_decomposition('psom', ur5.joint_names, ur5.lower, ur5.upper, '8')
+    for chain, trained in zip(ideal.chains, decomp.chains):
+        chain.weights = trained.shifted_weights(np.full(len(chain.grid), np.radians(5.0)))
+    online = OnlineLearner(decomp)
+    for qi, Ti in zip(q, T):
+        online.learn(qi, Ti, 'concurrent')
+    error = pose_errors(decomp.predict(test), shifted.fk(test))[0].mean()
+    best = pose_errors(ideal.predict(test), shifted.fk(test))[0].mean()
+    # 3.2 mm (4.2x) while the layer's repeated numbers were fitted too (4.8 after 3,000
+    # samples); 0.84 (1.09x) without.
+    assert online.counters['unexplained_shifts'] == 0, online.counters
+    assert error < 1.5 * best, (error, best)
+
+
+@pytest.mark.parametrize('learner', ['psom', 'trig'])
 @pytest.mark.parametrize('deformation', ['tool', 'encoder'])
 def test_n2_only_learns_a_tool_or_offset_everywhere_from_a_trajectory(learner, deformation):
     # 1000 samples of a trajectory (9 s of motion): the layer's handful of numbers is

@@ -51,7 +51,8 @@ def test_the_refit_summed_in_slices_is_the_refit_summed_at_once(monkeypatch, wit
         # Entries that cancel to ~0 differ by the sums' order: to 1e-12 of the largest.
         np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-12 * np.max(np.abs(b)),
                                    err_msg=name)
-    np.testing.assert_allclose(sliced.step(), whole.step(), rtol=1e-9)
+    free = np.eye(len(whole.gradient))
+    np.testing.assert_allclose(sliced.step(free), whole.step(free), rtol=1e-9)
 
 
 @pytest.mark.parametrize('refits', ['sliced', 'in_place'])

@@ -35,6 +35,14 @@ from .se3 import exp_twist
 __all__ = ['Bake', 'DeformationLayer', 'TWIST']
 
 TWIST = 6                   # numbers of a rigid transform's change (rotation, translation)
+# A direction of the parameters whose pose change is below this share of the largest one's
+# (singular values of the Jacobian over many configurations) changes nothing a robot can:
+# joint 1's offset against a base rotation about its axis, and the like (free_directions).
+# PSOM: such directions are 2e-4 to 2e-3 of the largest, the next 0.07 or more (paper5,
+# paper8, ur5, puma560, each with the nodes its ranges need).
+GAUGE_TOLERANCE = 1e-2
+# Below this share a direction changes the model by rounding alone (trig: 1e-12 and less).
+ROUNDING = 1e-9
 
 
 def _generators() -> np.ndarray:
@@ -121,6 +129,34 @@ class DeformationLayer:
         if len(joints):
             columns.append(flatten_poses(decomp.jacobian(q)[:, joints]))
         return np.concatenate(columns, axis=1).transpose(0, 2, 1)
+
+    def free_directions(self, decomp: Decomposition, chains: Sequence[int],
+                        q: np.ndarray) -> np.ndarray:
+        """
+        Return a basis of the changes of `chains`' numbers that change what a robot can.
+
+        Orthonormal, (len(index), r), from the model's Jacobian at the configurations q
+        (M, n).
+
+        Some of the numbers do what others do: joint 1's offset and a base rotation about
+        its axis, the last joint's and a tool rotation about its axis, a joint at a chain's
+        end and a rotation about it at that place.  Of a robot's kinematics such a
+        combination changes nothing; of a PSOM's interpolation it changes only the
+        interpolation error, so the samples along a segment steer it by that error alone,
+        and degrees of it moved the map by mm where the arm had not been (docs/LEARNERS.md,
+        phase 17).  Of a trig chain, whose basis holds a revolute chain exactly, they change
+        nothing at all, and are kept (the identity is returned): whatever their values the
+        predictions are the same, and leaving them out too changed the steps at second
+        order.
+        """
+        index = self.parameters(chains)
+        J = self.jacobian(decomp, q, decomp.chain_outputs(q), index).reshape(-1, len(index))
+        _, values, directions = np.linalg.svd(J, full_matrices=False)
+        share = values / values[0]
+        repeated = (share <= GAUGE_TOLERANCE) & (share > ROUNDING)
+        if not repeated.any():
+            return np.eye(len(index))
+        return directions[~repeated].T
 
     def bakes(self, dx: np.ndarray, index: np.ndarray, chains: Sequence[int]) -> List[Bake]:
         """Return the bakes of an increment dx (len(index),) of the parameters `index`."""

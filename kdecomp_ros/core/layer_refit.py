@@ -39,9 +39,13 @@ class LayerNormals:
     squared_error: float            # e^T e
     rows: int                       # 12 per sample
 
-    def step(self) -> np.ndarray:
-        """Return the step dx (p,) that solves them."""
-        return np.linalg.solve(self.information, self.gradient)
+    def step(self, free: np.ndarray) -> np.ndarray:
+        """Return the step dx (p,) that solves them within the span of `free` (p, r)."""
+        return free @ np.linalg.solve(free.T @ self.information @ free, free.T @ self.gradient)
+
+    def covariance(self, free: np.ndarray) -> np.ndarray:
+        """Return the step's covariance matrix (p, p), within the span of `free` (p, r)."""
+        return free @ np.linalg.inv(free.T @ self.information @ free) @ free.T
 
     def converged(self, dx: np.ndarray) -> bool:
         """

@@ -53,7 +53,11 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
   the model for concurrent steps after it, as when the weights open: a deformation the
   layer held near where the arm was, but cannot hold (an encoder shift in N1 under n2_only
   for 100 samples, then concurrent learning), otherwise stalled at 38 mm (2.9 mm so, 3.3
-  without the layer).
+  without the layer).  The layer keeps to the directions of its numbers that change the
+  robot (DeformationLayer.free_directions): a chain's end joint's offset and a rotation
+  about its axis there are one thing to a robot, told apart only by a PSOM's
+  interpolation error, which a trajectory then fitted into them (ur5 PSOM, 8 nodes per
+  joint, encoders +5 deg, concurrent, 10,000 samples: 2.37 -> 0.817 mm; i.i.d. 0.763).
 * Several chains' weights at once (concurrent, once a shift opened them, or without the
   layer): the problem is bilinear, a chain's covariance built
   while the other chains had other values goes stale, and Kalman steps (joint or per chain)
@@ -209,6 +213,9 @@ _DRIFT_NIS = 12.0
 # The last samples of concurrent learning with the layer, which it is refitted to
 # (OnlineLearner._refit_layer): (q, T, weight, the joints' rate, zero without one).
 _LAYER_WINDOW = 2000
+# Configurations the layer's free directions are found at: 12 pose numbers each, so 64 give
+# 768 rows for at most 6 (d + 1) + n numbers.
+_GAUGE_CONFIGURATIONS = 64
 # A refit's step of the layer by more than this many prior std in any number (1 m, 1 rad at
 # prior_std 0.1) is no deformation but a window the layer cannot explain, and is not taken
 # (a burst of a stray source's joints in it: weights 3 -> 2e4 in one step, then inf).
@@ -451,6 +458,8 @@ class OnlineLearner:
         # Until a shift or the first concurrent sample (_trust_fresh_layer).
         self._layer_fresh = self.layer is not None
         self._layer_chains: Optional[List[int]] = None     # learned with at the last sample
+        # Per learning chains, the layer's directions that change the model (_free_directions).
+        self._free: Dict[tuple, np.ndarray] = {}
         # The squared residual level the layer was last opened to, while concurrent learning
         # refits it to the window of its last samples (None: trusted, or converged).
         self._layer_level: Optional[float] = None
@@ -1015,9 +1024,11 @@ class OnlineLearner:
             index = np.append(index, self.layer.lag)
             J = np.column_stack([J, pose_velocity])
         block = np.ix_(index, index)
+        free = self._free_directions(chains, lagged)
+        projector = free @ free.T
+        P = projector @ self.layer_covariance[block] @ projector
         if self._drift is not None:
-            self._check_drift(J, error, self.layer_covariance[block], noise)
-        P = self.layer_covariance[block]
+            self._check_drift(J, error, P, noise)
         PJ = P @ J.T
         gain = np.linalg.solve(J @ PJ + noise * np.diag(self._pose_noise), PJ.T).T
         # A step that overflows is refused below (the finiteness check is the guard).
@@ -1026,6 +1037,7 @@ class OnlineLearner:
         P_new = P - gain @ PJ.T
         P_new = (1.0 - self.relaxation) / 2.0 * (P_new + P_new.T)
         P_new[np.diag_indices_from(P_new)] += self.relaxation * self.layer.prior[index]
+        P_new = projector @ P_new @ projector
         if not (np.all(np.isfinite(dx)) and np.all(np.isfinite(P_new))):
             return None
         undo = self._layer_undo(chains)
@@ -1063,6 +1075,26 @@ class OnlineLearner:
                 self.lag_bias.restore(lag)
 
         return undo
+
+    def _free_directions(self, chains: List[int], lagged: bool) -> np.ndarray:
+        """
+        Return a basis of the layer's numbers of `chains` (and the lag) that change the model.
+
+        DeformationLayer.free_directions, at `_GAUGE_CONFIGURATIONS` configurations drawn
+        over the joints' ranges, of the model as it was when the layer was last opened.
+        The layer's steps, covariance and refits keep within them.  Found again every 50
+        steps (a learned tool may move the last joint's axis in the tool's frame), they
+        changed nothing measurable (ur5 PSOM, tool +0.1 m, concurrent, +4 ms, 10,000
+        trajectory samples: 0.831 mm both ways).
+        """
+        key = tuple(chains)
+        if key not in self._free:
+            rng = np.random.default_rng(0)
+            q = rng.uniform(self.decomp.lower, self.decomp.upper,
+                            (_GAUGE_CONFIGURATIONS, len(self.decomp.lower)))
+            self._free[key] = self.layer.free_directions(self.decomp, chains, q)
+        free = self._free[key]
+        return block_diag(free, np.ones((1, 1))) if lagged else free
 
     def _trust_fresh_layer(self) -> None:
         """
@@ -1111,6 +1143,7 @@ class OnlineLearner:
         """
         lag = self.layer.lag
         self._layer_level = min(float(level), self.prior_std ** 2)
+        self._free = {}         # found again at the model as it is now
         self._refit_lag = False
         self.layer_covariance = (np.diag(self.layer.prior) * self._layer_level
                                  / self.prior_std ** 2)
@@ -1193,7 +1226,8 @@ class OnlineLearner:
     def _end_layer_refit(self, refit: '_LayerRefit', normals: LayerNormals) -> None:
         """Take a refit's step; close the refits when it is within the noise (with the lag)."""
         index, chains = refit.index, refit.chains
-        dx = normals.step()
+        free = self._free_directions(chains, refit.with_lag)
+        dx = normals.step(free)
         limit = _LAYER_STEP_MAX * np.sqrt(self.layer.prior[index])
         if not (np.all(np.isfinite(dx)) and np.all(np.abs(dx[:len(index)]) <= limit)):
             self.counters['layer_steps_refused'] += 1
@@ -1219,7 +1253,7 @@ class OnlineLearner:
                 full = np.append(index, self.layer.lag)
                 self.layer_covariance[full, :] = 0.0
                 self.layer_covariance[:, full] = 0.0
-                self.layer_covariance[np.ix_(full, full)] = np.linalg.inv(normals.information)
+                self.layer_covariance[np.ix_(full, full)] = normals.covariance(free)
             self._refit_lag = True
         self.counters['layer_refits'] += 1
 
