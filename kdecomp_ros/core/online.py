@@ -57,7 +57,7 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
   robot (DeformationLayer.free_directions): a chain's end joint's offset and a rotation
   about its axis there are one thing to a robot, told apart only by a PSOM's
   interpolation error, which a trajectory then fitted into them (ur5 PSOM, 8 nodes per
-  joint, encoders +5 deg, concurrent, 10,000 samples: 2.37 -> 0.817 mm; i.i.d. 0.763).
+  joint, encoders +5 deg, concurrent, 10,000 samples: 2.37 -> 0.817 mm; i.i.d. 0.774).
 * Several chains' weights at once (concurrent, once a shift opened them, or without the
   layer): the problem is bilinear, a chain's covariance built
   while the other chains had other values goes stale, and Kalman steps (joint or per chain)
