@@ -12,8 +12,10 @@ its samples by Gauss-Newton steps (core.layer_refit, the online learner's prior 
 once in every direction and once in its free directions only (DeformationLayer.
 free_directions).  Printed per row: the test-set mean (mm) after each step of both fits,
 and that of the offline model with the true offsets baked in, which no fit of the layer
-should need to beat.  Seeded; nothing is asserted
-(test/test_deformation_layer.py runs the online learner on such a stream).
+should need to beat.  Per robot first: the smallest singular values of the layer's
+Jacobian at 64 configurations, as shares of the largest (free_directions leaves out those
+below 1e-2).  Seeded; nothing is asserted (test/test_deformation_layer.py runs the online
+learner on such a stream).
 """
 
 import argparse
@@ -56,6 +58,17 @@ def fit(robot, grid: str, motion: str, samples: int, iterations: int,
     return errors
 
 
+def smallest_values(robot, grid: str, count: int = 6) -> np.ndarray:
+    """Return the layer's `count` smallest singular values (of both chains), as shares."""
+    model = online_setting(robot, 'none', 1, grid=grid, test_size=1).model
+    layer = OnlineLearner(model).layer
+    q = robot.random_configurations(64, np.random.default_rng(0))
+    index = layer.parameters([0, 1])
+    J = layer.jacobian(model, q, model.chain_outputs(q), index).reshape(-1, len(index))
+    values = np.linalg.svd(J, compute_uv=False)
+    return values[-count:] / values[0]
+
+
 def true_offsets(robot, grid: str) -> float:
     """Return the test-set mean (mm) of the offline model with the true offsets baked in."""
     setting = online_setting(robot, f'encoder:{SHIFT_DEG:g}', 1, grid=grid, test_size=500,
@@ -80,6 +93,9 @@ def main(argv=None) -> int:
     print('|---|---|---|---|---|')
     for name in args.robots:
         robot = load_robot(name)
+        shares = ', '.join(f'{v:.2g}' for v in smallest_values(robot, args.psom_grid))
+        print(f'| {name} | the 6 smallest singular values, shares of the largest: {shares} '
+              '| | | |')
         best = true_offsets(robot, args.psom_grid)
         for motion in args.motion:
             every, free = (' / '.join(f'{e:.3g}' for e in fit(

@@ -39,7 +39,7 @@ TWIST = 6                   # numbers of a rigid transform's change (rotation, t
 # (singular values of the Jacobian over many configurations) changes nothing a robot can:
 # joint 1's offset against a base rotation about its axis, and the like (free_directions).
 # PSOM: such directions are 2e-4 to 2e-3 of the largest, the next 0.07 or more (paper5,
-# paper8, ur5, puma560, each with the nodes its ranges need).
+# paper8, ur5, puma560, each with the nodes its ranges need; benchmarks/layer_fit.py).
 GAUGE_TOLERANCE = 1e-2
 # Below this share a direction changes the model by rounding alone (trig: 1e-12 and less).
 ROUNDING = 1e-9
