@@ -13,15 +13,16 @@ once in every direction and once in its free directions only (DeformationLayer.
 free_directions).  Printed per row: the test-set mean (mm) after each step of both fits,
 and that of the offline model with the true offsets baked in, which no fit of the layer
 should need to beat.  Per robot first: the smallest singular values of the layer's
-Jacobian at 64 configurations, as shares of the largest (free_directions leaves out those
-below 1e-2).  Seeded; nothing is asserted (test/test_deformation_layer.py runs the online
-learner on such a stream).
+Jacobian at the learner's 64 configurations (gauge_configurations), as shares of the largest
+(free_directions leaves out those below 1e-2).  Seeded; nothing is asserted
+(test/test_deformation_layer.py runs the online learner on such a stream).
 """
 
 import argparse
 import sys
 from typing import List
 
+from kdecomp_ros.core.deformation_layer import gauge_configurations
 from kdecomp_ros.core.joint_refit import run_steps
 from kdecomp_ros.core.layer_refit import layer_refit_steps
 from kdecomp_ros.core.online import OnlineLearner, pose_noise
@@ -43,8 +44,8 @@ def fit(robot, grid: str, motion: str, samples: int, iterations: int,
     online = OnlineLearner(model)
     index = online.layer.parameters(chains)
     q, T = np.asarray(setting.stream), np.asarray(setting.poses)
-    directions = (online.layer.free_directions(model, chains, robot.random_configurations(
-        64, np.random.default_rng(0))) if free else np.eye(len(index)))
+    directions = (online.layer.free_directions(model, chains, gauge_configurations(model))
+                  if free else np.eye(len(index)))
     noise = pose_noise(online.noise_std, online.noise_orientation_std)
     precision = np.outer(np.ones(len(q)), 1.0 / noise) / online.noise_std ** 2
     errors = []
@@ -61,12 +62,8 @@ def fit(robot, grid: str, motion: str, samples: int, iterations: int,
 def smallest_values(robot, grid: str, count: int = 6) -> np.ndarray:
     """Return the layer's `count` smallest singular values (of both chains), as shares."""
     model = online_setting(robot, 'none', 1, grid=grid, test_size=1).model
-    layer = OnlineLearner(model).layer
-    q = robot.random_configurations(64, np.random.default_rng(0))
-    index = layer.parameters([0, 1])
-    J = layer.jacobian(model, q, model.chain_outputs(q), index).reshape(-1, len(index))
-    values = np.linalg.svd(J, compute_uv=False)
-    return values[-count:] / values[0]
+    share, _ = OnlineLearner(model).layer.spectrum(model, [0, 1], gauge_configurations(model))
+    return share[-count:]
 
 
 def true_offsets(robot, grid: str) -> float:

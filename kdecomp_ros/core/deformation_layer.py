@@ -24,7 +24,7 @@ N_1 ... N_d for everything else (predictions, IK, model files) and x is 0 again.
 """
 
 from dataclasses import dataclass
-from typing import List, Optional, Sequence
+from typing import List, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -32,7 +32,7 @@ from .decomposition import compose, Decomposition
 from .learner import flatten_poses
 from .se3 import exp_twist
 
-__all__ = ['Bake', 'DeformationLayer', 'TWIST']
+__all__ = ['Bake', 'DeformationLayer', 'gauge_configurations', 'TWIST']
 
 TWIST = 6                   # numbers of a rigid transform's change (rotation, translation)
 # A direction of the parameters whose pose change is below this share of the largest one's
@@ -43,6 +43,8 @@ TWIST = 6                   # numbers of a rigid transform's change (rotation, t
 GAUGE_TOLERANCE = 1e-2
 # Below this share a direction changes the model by rounding alone (trig: 1e-12 and less).
 ROUNDING = 1e-9
+# How many configurations over the joints' ranges they are found at (gauge_configurations).
+GAUGE_CONFIGURATIONS = 64
 
 
 def _generators() -> np.ndarray:
@@ -56,6 +58,17 @@ def _generators() -> np.ndarray:
 
 
 _G = _generators()
+
+
+def gauge_configurations(decomp: Decomposition) -> np.ndarray:
+    """
+    Return the configurations (GAUGE_CONFIGURATIONS, n) the free directions are found at.
+
+    12 pose numbers each, so 64 give 768 rows for at most 6 (d + 1) + n numbers.  Uniform
+    over the joints' ranges, seeded: the same for the learner and the benchmarks.
+    """
+    return np.random.default_rng(0).uniform(decomp.lower, decomp.upper,
+                                            (GAUGE_CONFIGURATIONS, len(decomp.lower)))
 
 
 @dataclass(frozen=True)
@@ -130,13 +143,26 @@ class DeformationLayer:
             columns.append(flatten_poses(decomp.jacobian(q)[:, joints]))
         return np.concatenate(columns, axis=1).transpose(0, 2, 1)
 
+    def spectrum(self, decomp: Decomposition, chains: Sequence[int],
+                 q: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """
+        Return the singular values of `chains`' numbers' Jacobian, as shares of the largest.
+
+        And the directions they belong to (rows, orthonormal, (len(index), len(index))): of
+        the Jacobian stacked at the configurations q (M, n).
+        """
+        index = self.parameters(chains)
+        J = self.jacobian(decomp, q, decomp.chain_outputs(q), index).reshape(-1, len(index))
+        _, values, directions = np.linalg.svd(J, full_matrices=False)
+        return values / values[0], directions
+
     def free_directions(self, decomp: Decomposition, chains: Sequence[int],
                         q: np.ndarray) -> np.ndarray:
         """
         Return a basis of the changes of `chains`' numbers that change what a robot can.
 
         Orthonormal, (len(index), r), from the model's Jacobian at the configurations q
-        (M, n).
+        (M, n; gauge_configurations).
 
         Some of the numbers do what others do: joint 1's offset and a base rotation about
         its axis, the last joint's and a tool rotation about its axis, a joint at a chain's
@@ -149,13 +175,10 @@ class DeformationLayer:
         predictions are the same, and leaving them out too changed the steps at second
         order.
         """
-        index = self.parameters(chains)
-        J = self.jacobian(decomp, q, decomp.chain_outputs(q), index).reshape(-1, len(index))
-        _, values, directions = np.linalg.svd(J, full_matrices=False)
-        share = values / values[0]
+        share, directions = self.spectrum(decomp, chains, q)
         repeated = (share <= GAUGE_TOLERANCE) & (share > ROUNDING)
         if not repeated.any():
-            return np.eye(len(index))
+            return np.eye(len(share))
         return directions[~repeated].T
 
     def bakes(self, dx: np.ndarray, index: np.ndarray, chains: Sequence[int]) -> List[Bake]:

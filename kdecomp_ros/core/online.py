@@ -149,14 +149,14 @@ from collections import deque
 import copy
 from dataclasses import dataclass
 from statistics import median
-from typing import Callable, Dict, Generator, List, Optional, Sequence
+from typing import Callable, Dict, Generator, List, Optional, Sequence, Tuple
 
 import numpy as np
 from scipy.linalg import block_diag
 
 from .background_refit import ProcessRefit, RefitJob, SlicedRefit
 from .decomposition import compose, Decomposition
-from .deformation_layer import Bake, DeformationLayer
+from .deformation_layer import Bake, DeformationLayer, gauge_configurations
 from .joint_refit import advance, gauss_newton_steps, refit_chains_steps, run_steps
 from .lag_bias import LagBias
 from .layer_refit import layer_refit_steps, LayerNormals, pose_velocities, VELOCITY_STEP
@@ -213,9 +213,6 @@ _DRIFT_NIS = 12.0
 # The last samples of concurrent learning with the layer, which it is refitted to
 # (OnlineLearner._refit_layer): (q, T, weight, the joints' rate, zero without one).
 _LAYER_WINDOW = 2000
-# Configurations the layer's free directions are found at: 12 pose numbers each, so 64 give
-# 768 rows for at most 6 (d + 1) + n numbers.
-_GAUGE_CONFIGURATIONS = 64
 # A refit's step of the layer by more than this many prior std in any number (1 m, 1 rad at
 # prior_std 0.1) is no deformation but a window the layer cannot explain, and is not taken
 # (a burst of a stray source's joints in it: weights 3 -> 2e4 in one step, then inf).
@@ -458,8 +455,9 @@ class OnlineLearner:
         # Until a shift or the first concurrent sample (_trust_fresh_layer).
         self._layer_fresh = self.layer is not None
         self._layer_chains: Optional[List[int]] = None     # learned with at the last sample
-        # Per learning chains, the layer's directions that change the model (_free_directions).
-        self._free: Dict[tuple, np.ndarray] = {}
+        # Per learning chains and lag, the layer's directions that change the model and their
+        # projector (_free_directions).
+        self._free: Dict[tuple, Tuple[np.ndarray, np.ndarray]] = {}
         # The squared residual level the layer was last opened to, while concurrent learning
         # refits it to the window of its last samples (None: trusted, or converged).
         self._layer_level: Optional[float] = None
@@ -1024,8 +1022,7 @@ class OnlineLearner:
             index = np.append(index, self.layer.lag)
             J = np.column_stack([J, pose_velocity])
         block = np.ix_(index, index)
-        free = self._free_directions(chains, lagged)
-        projector = free @ free.T
+        projector = self._free_directions(chains, lagged)[1]
         P = projector @ self.layer_covariance[block] @ projector
         if self._drift is not None:
             self._check_drift(J, error, P, noise)
@@ -1076,25 +1073,26 @@ class OnlineLearner:
 
         return undo
 
-    def _free_directions(self, chains: List[int], lagged: bool) -> np.ndarray:
+    def _free_directions(self, chains: List[int],
+                         lagged: bool) -> Tuple[np.ndarray, np.ndarray]:
         """
         Return a basis of the layer's numbers of `chains` (and the lag) that change the model.
 
-        DeformationLayer.free_directions, at `_GAUGE_CONFIGURATIONS` configurations drawn
+        And its projector.  DeformationLayer.free_directions, at the gauge_configurations
         over the joints' ranges, of the model as it was when the layer was last opened.
         The layer's steps, covariance and refits keep within them.  Found again every 50
         steps (a learned tool may move the last joint's axis in the tool's frame), they
         changed nothing measurable (ur5 PSOM, tool +0.1 m, concurrent, +4 ms, 10,000
         trajectory samples: 0.831 mm both ways).
         """
-        key = tuple(chains)
+        key = (tuple(chains), lagged)
         if key not in self._free:
-            rng = np.random.default_rng(0)
-            q = rng.uniform(self.decomp.lower, self.decomp.upper,
-                            (_GAUGE_CONFIGURATIONS, len(self.decomp.lower)))
-            self._free[key] = self.layer.free_directions(self.decomp, chains, q)
-        free = self._free[key]
-        return block_diag(free, np.ones((1, 1))) if lagged else free
+            free = self.layer.free_directions(self.decomp, chains,
+                                              gauge_configurations(self.decomp))
+            if lagged:
+                free = block_diag(free, np.ones((1, 1)))
+            self._free[key] = free, free @ free.T
+        return self._free[key]
 
     def _trust_fresh_layer(self) -> None:
         """
@@ -1226,7 +1224,7 @@ class OnlineLearner:
     def _end_layer_refit(self, refit: '_LayerRefit', normals: LayerNormals) -> None:
         """Take a refit's step; close the refits when it is within the noise (with the lag)."""
         index, chains = refit.index, refit.chains
-        free = self._free_directions(chains, refit.with_lag)
+        free = self._free_directions(chains, refit.with_lag)[0]
         dx = normals.step(free)
         limit = _LAYER_STEP_MAX * np.sqrt(self.layer.prior[index])
         if not (np.all(np.isfinite(dx)) and np.all(np.abs(dx[:len(index)]) <= limit)):
