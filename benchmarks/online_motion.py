@@ -11,8 +11,8 @@ For each robot, learner, deformation (intact, tool +0.1 m, encoders +5 deg), mod
 (a new random target every 1.5 s, 1 rad/s per joint, 117 Hz) with 0.2 mm / 0.05 deg pose
 noise, evaluating every 1000 samples, and prints one Markdown row: the error at the start
 of adaptation, the worst and the final evaluation, the bound of the issue
-(max(2x start, start + 0.5 mm)), whether every evaluation was finite and within it, and the
-refused updates.  `--motion random --stamps 0` gives the i.i.d. figures the issue compares
+(max(2x start, start + 0.5 mm)), whether every evaluation was finite and within it, the
+refused updates and the adaptations reverted (worse than none: held after).  `--motion random --stamps 0` gives the i.i.d. figures the issue compares
 with.  `--psom-grid` sets the PSOM's nodes per joint (an int, or one per joint: '8,7,7,7,6,11'),
 5 by default as in the issue; trig keeps grid 3.  Seeded; nothing is asserted
 (test/test_online_motion.py runs 20,000).
@@ -47,7 +47,8 @@ def run_one(robot, learner: str, deformation: str, mode: str, samples: int,
     finite = all(math.isfinite(e) for e in errors)
     return {'start': first, 'worst': max(errors[1:]), 'final': errors[-1], 'bound': bound,
             'ok': finite and max(errors[1:]) <= bound,
-            'refused': result['updates_refused'], 'seconds': time.perf_counter() - start}
+            'refused': result['updates_refused'],
+            'reverted': result['adaptations_reverted'], 'seconds': time.perf_counter() - start}
 
 
 def main(argv=None) -> int:
@@ -73,8 +74,8 @@ def main(argv=None) -> int:
     print(f'{args.samples} {args.motion} samples, 0.2 mm / 0.05 deg noise, PSOM grid '
           f'{args.psom_grid}, mean error in mm')
     print('| robot | learner | deformation | mode | stamp ms | start | worst | final | bound '
-          '| ok | refused | s |')
-    print('|' + '---|' * 12)
+          '| ok | refused | reverted | s |')
+    print('|' + '---|' * 13)
     failures = 0
     for name in args.robots:
         robot = load_robot(name)
@@ -89,7 +90,8 @@ def main(argv=None) -> int:
                               f'{motion.stamp_error_ms:+g} | '
                               f'{r["start"]:.3g} | {r["worst"]:.3g} | {r["final"]:.3g} | '
                               f'{r["bound"]:.3g} | {"yes" if r["ok"] else "NO"} | '
-                              f'{r["refused"]} | {r["seconds"]:.0f} |', flush=True)
+                              f'{r["refused"]} | {r["reverted"]} | {r["seconds"]:.0f} |',
+                              flush=True)
     print(f'{failures} runs outside the bound', file=sys.stderr)
     return 0
 

@@ -11,10 +11,11 @@ from typing import Tuple
 __all__ = [
     'COMMAND_JOINT_STATE', 'COMMAND_JOINT_TRAJECTORY', 'COMMAND_TYPES',
     'CONDITION_CLOCK_MISMATCH', 'CONDITION_SECOND_JOINT_SOURCE', 'CONDITION_TRACKER_FROZEN',
-    'CONDITION_TRACKER_SILENT',
+    'CONDITION_TRACKER_SILENT', 'CONDITION_UNLEARNABLE_DEFORMATION',
     'DIAGNOSTICS', 'END_EFFECTOR_POSE', 'ERROR_KEYS', 'EVALUATOR_NODE', 'FK_ANSWER',
     'FK_QUERY', 'IK_GOAL', 'IK_SOLUTION', 'JOINT_COMMAND', 'JOINT_STATES', 'JOINT_TRAJECTORY',
-    'KEY_CHAINS', 'KEY_CLOCK_JUMPS', 'KEY_DRIFTS', 'KEY_HELD_FOR_LAG', 'KEY_HELD_FOR_TIME_OFFSET',
+    'KEY_ADAPTATIONS_REVERTED', 'KEY_CHAINS', 'KEY_CLOCK_JUMPS', 'KEY_DRIFTS',
+    'KEY_HELD_FOR_LAG', 'KEY_HELD_FOR_TIME_OFFSET', 'KEY_HELD_UNLEARNABLE',
     'KEY_LAYER_REFITS', 'KEY_LEARNER_TYPE', 'KEY_MODE',
     'KEY_PAIRS', 'KEY_PAIRS_THINNED', 'KEY_PHASE',
     'KEY_POSES_DROPPED', 'KEY_POSES_SKIPPED', 'KEY_PREDICTIONS', 'KEY_PREDICTIONS_SKIPPED',
@@ -91,6 +92,8 @@ KEY_UPDATES_REFUSED = 'updates_refused'   # pairs the online guards did not lear
 KEY_SHIFTS = 'shifts'                        # persistent shifts the online guards accepted
 KEY_SHIFTS_REVERTED = 'shifts_reverted'      # of those, undone: the stream contradicted them
 KEY_UNEXPLAINED_SHIFTS = 'unexplained_shifts'  # of those, beyond the deformation layer
+KEY_ADAPTATIONS_REVERTED = 'adaptations_reverted'  # of those, worse than none: undone, held
+KEY_HELD_UNLEARNABLE = 'held_unlearnable'    # pairs not learned since, the mode held
 KEY_DRIFTS = 'drifts'                        # deformations under the shift limit, by the layer
 KEY_LAYER_REFITS = 'layer_refits'            # refits of the opened layer to recent samples
 KEY_LAYER_STEPS_REFUSED = 'layer_steps_refused'  # of those, steps beyond the layer's prior
@@ -113,6 +116,7 @@ CONDITION_CLOCK_MISMATCH = 'clock_mismatch'
 CONDITION_TRACKER_FROZEN = 'tracker_frozen'
 CONDITION_TRACKER_SILENT = 'tracker_silent'
 CONDITION_SECOND_JOINT_SOURCE = 'second_joint_states_source'
+CONDITION_UNLEARNABLE_DEFORMATION = 'unlearnable_deformation'
 
 # -- value keys of the evaluator statuses (and of every error summary) ------------------
 # The keys of an error summary (core.metrics.summarize), in mm and degrees.

@@ -8,7 +8,7 @@ from kdecomp_ros.core.online import OnlineLearner, revolute_span
 from kdecomp_ros.core.replay import ReplayMemory
 from kdecomp_ros.core.robot import load_robot
 from kdecomp_ros.core.training import fit_offline
-from kdecomp_ros.experiments.fit_adapt import adapt_experiment
+from kdecomp_ros.experiments.fit_adapt import adapt_experiment, evaluate, online_setting
 from kdecomp_ros.experiments.motion import Motion, motion_stream
 import numpy as np
 import pytest
@@ -413,6 +413,33 @@ def test_a_layer_refit_step_beyond_the_prior_is_not_taken(paper5, monkeypatch):
     error, counters = _wrong_pairs_run(paper5, 'psom', 'concurrent', 'tool', 20)
     assert counters['layer_steps_refused'] >= 1, counters
     assert np.isfinite(error) and error < 500.0, error
+
+
+def test_an_adaptation_worse_than_none_is_reverted_and_held():
+    """ur5, tool +0.1 m, n1_only: N1 cannot hold a tool that turns with N2's joints."""
+    setting = online_setting(load_robot('ur5'), 'tool:0.1', 4000, grid='3', test_size=300,
+                             learner='trig', motion=Motion('trajectory', stamp_error_ms=4.0),
+                             **NOISE)
+    model = setting.model
+    offline = _weights(model)
+    start = evaluate(model, setting.q_test, setting.T_test)['mean_mm']
+    online = OnlineLearner(model)
+    pairs = list(zip(setting.stream, setting.poses, setting.stamps))
+    for q, T, stamp in pairs[:2000]:
+        online.learn(q, T, 'n1_only', stamp=stamp)
+    counters = online.counters
+    # Fitted along each segment, the layer's twist at N1's end was wrong elsewhere; on the
+    # samples since the shift the model before it did better, and is back, exactly.
+    assert counters['shifts'] == 1 and counters['adaptations_reverted'] == 1, counters
+    assert counters['learning_held'] == 1.0 and counters['held_unlearnable'] > 0, counters
+    for before, after in zip(offline, _weights(model)):
+        np.testing.assert_array_equal(before, after)
+    assert evaluate(model, setting.q_test, setting.T_test)['mean_mm'] == pytest.approx(start)
+    # A switch of mode adapts afresh, and N2 holds the tool.
+    for q, T, stamp in pairs[2000:]:
+        online.learn(q, T, 'n2_only', stamp=stamp)
+    assert counters['learning_held'] == 0.0 and counters['adaptations_reverted'] == 1, counters
+    assert evaluate(model, setting.q_test, setting.T_test)['mean_mm'] < 1.0
 
 
 @pytest.mark.parametrize('mode', ['n2_only', 'concurrent'])

@@ -321,6 +321,21 @@ def test_other_devices_and_a_stray_publisher_are_not_learned(model_file):
     assert session.learned == 8
 
 
+def test_a_reverted_adaptation_is_named_while_the_mode_is_held(model_file):
+    """The online learner's held state (test_online_motion.py makes one) reaches the status."""
+    session = trained(model_file, mode='n1_only')
+    status = session.status(0)
+    assert contract.CONDITION_UNLEARNABLE_DEFORMATION not in status.message
+    assert status.values[contract.KEY_ADAPTATIONS_REVERTED] == 0
+    session.online.counters.update(adaptations_reverted=1, held_unlearnable=7,
+                                   learning_held=1.0)
+    status = session.status(0)
+    assert status.warning and contract.CONDITION_UNLEARNABLE_DEFORMATION in status.message
+    assert 'mode n1_only' in status.message
+    assert status.values[contract.KEY_ADAPTATIONS_REVERTED] == 1
+    assert status.values[contract.KEY_HELD_UNLEARNABLE] == 7
+
+
 def test_stale_and_silent_tracker_and_clock_mismatch_are_named(model_file):
     session = trained(model_file)
     feeder = Feeder(session)

@@ -504,6 +504,8 @@ class CalibrationSession:
             values[contract.KEY_SHIFTS] = counters.get('shifts', 0)
             values[contract.KEY_SHIFTS_REVERTED] = counters.get('shifts_reverted', 0)
             values[contract.KEY_UNEXPLAINED_SHIFTS] = counters.get('unexplained_shifts', 0)
+            values[contract.KEY_ADAPTATIONS_REVERTED] = counters.get('adaptations_reverted', 0)
+            values[contract.KEY_HELD_UNLEARNABLE] = counters.get('held_unlearnable', 0)
             values[contract.KEY_DRIFTS] = counters.get('drifts', 0)
             values[contract.KEY_LAYER_REFITS] = counters.get('layer_refits', 0)
             values[contract.KEY_LAYER_STEPS_REFUSED] = counters.get('layer_steps_refused', 0)
@@ -541,6 +543,13 @@ class CalibrationSession:
         condition = self.stale.condition(now)
         if condition is not None:
             found.append(f'{condition.key}: {condition.detail}')
+        if self.online is not None and self.online.counters.get('learning_held'):
+            found.append(f'{contract.CONDITION_UNLEARNABLE_DEFORMATION}: the model adapted to '
+                         f'the last shift in mode {self.config.mode} explained the pairs since '
+                         'worse than the model before it (a deformation its learning chains '
+                         'cannot take, such as a tool in n1_only?); the model before it is '
+                         'kept and nothing is learned until the next shift or a switch of '
+                         'mode (concurrent learns every chain)')
         return found
 
 

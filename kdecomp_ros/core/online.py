@@ -114,6 +114,13 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
   within `_REVERT_FACTOR`), the stream agrees with it again and it is restored with its
   history (`shifts_reverted`).  A shift within the probation (the burst's end: the joints
   teleport back) keeps the first one's model on it.
+* Do no harm: after the probation, every `_HARM_EVERY` samples the adapted model and the
+  model before the shift are compared on the samples since (one per cell of joint space);
+  where the one before has the smaller median residual, the learning chains cannot take
+  the deformation, the one before is put back and they learn nothing more until a shift
+  or a switch of mode (`adaptations_reverted`, `held_unlearnable`; `learning_held` while
+  so).  ur5 PSOM, tool +0.1 m, n1_only, +4 ms, 10,000 trajectory samples: worst 247 ->
+  100 mm, final 104 -> 100 (docs/LEARNERS.md, phase 18).
 * Moving samples: a timing error of tau sample periods makes a pose error of about tau
   times the model's step over a sample period, so the Kalman noise grows with it (capped
   at 100x).  With stamps the step is the one to the neighbour the lag is undone with: to
@@ -217,6 +224,12 @@ _LAYER_WINDOW = 2000
 # prior_std 0.1) is no deformation but a window the layer cannot explain, and is not taken
 # (a burst of a stray source's joints in it: weights 3 -> 2e4 in one step, then inf).
 _LAYER_STEP_MAX = 10.0
+# After a shift, every this many learned samples the adapted model and the one before the
+# shift are compared on the samples since (OnlineLearner._check_harm), once the memory of
+# them holds _HARM_CELLS cells; at most _HARM_SAMPLES of them.
+_HARM_EVERY = 100
+_HARM_CELLS = 32
+_HARM_SAMPLES = 256
 # What a shift replaces besides the weights, kept for the probation and restored with them.
 _SHIFT_STATE = ('covariance', 'layer_covariance', '_residuals', 'replay_memory', '_trust',
                 '_anchor', '_since_anchor', '_since_shift', '_since_refit', '_weight_level',
@@ -514,11 +527,20 @@ class OnlineLearner:
         # After a shift: the state before it, and its model's residuals since.
         self._before_shift: Optional[dict] = None
         self._probation_residuals: List[float] = []
+        # After a shift, the state before it again, which the adaptation must beat on the
+        # samples since (their memory), beyond the probation (_check_harm).
+        self._reference: Optional[dict] = None
+        self._harm_memory = self._new_memory()
+        # The learning chains whose adaptation was reverted, held until a shift or a switch
+        # of mode (None: learning).
+        self._held: Optional[List[int]] = None
         self.counters = {'updates': 0, 'updates_refused': 0, 'refused_outlier': 0,
                          'refused_non_finite': 0, 'shifts': 0, 'shifts_reverted': 0,
                          'new_regions': 0, 'refits': 0, 'refits_skipped': 0,
                          'held_for_lag': 0, 'residual_lag_ms': 0.0, 'unexplained_shifts': 0,
-                         'drifts': 0, 'layer_refits': 0, 'layer_steps_refused': 0}
+                         'drifts': 0, 'layer_refits': 0, 'layer_steps_refused': 0,
+                         'adaptations_reverted': 0, 'held_unlearnable': 0,
+                         'learning_held': 0.0}
 
     def _revolute_priors(self, prior: List[np.ndarray]) -> Dict[int, np.ndarray]:
         """
@@ -646,9 +668,14 @@ class OnlineLearner:
         # A shift within a probation keeps the model before the first on it: the end of a
         # burst of wrong pairs is a shift too, and the model before the burst is the one the
         # stream agrees with again.
-        if self.probation and self._before_shift is None and len(self._residuals) >= _RESIDUAL_MIN:
-            self._before_shift = self._state()
-            self._probation_residuals = []
+        if self._before_shift is None:
+            self._reference = self._state()
+            self._harm_memory = self._new_memory()
+            if self.probation and len(self._residuals) >= _RESIDUAL_MIN:
+                self._before_shift = self._reference
+                self._probation_residuals = []
+        self._held = None
+        self.counters['learning_held'] = 0.0
         self._since_shift = 0
         self._generation += 1
         self._suspicious = 0
@@ -726,17 +753,58 @@ class OnlineLearner:
         if (median(self._probation_residuals[self.probation // 2:])
                 > _REVERT_FACTOR * median(state['_residuals'])):
             return False
+        self._restore(state)
+        self._reference = None
+        self.counters['shifts_reverted'] += 1
+        return True
+
+    def _restore(self, state: dict) -> None:
+        """Put back the model of `state` (_state) and the history it was learned with."""
         self._put_weights(state['weights'])
         for name in _SHIFT_STATE:
             setattr(self, name, state[name])
         self._generation += 1            # a deferred refit of the dropped model is void
+        self._free = {}
         self._suspicious = 0
         self._last = None
         self._last_residual = None
         self._last_pair = None
         self._last_stamp = None
-        self.counters['shifts_reverted'] += 1
-        return True
+
+    def _check_harm(self, chains: List[int]) -> None:
+        """
+        Revert an adaptation that explains the samples since its shift worse than none did.
+
+        When the learning chains cannot express the deformation (n1_only after a tool: N1
+        cannot hold a transform that turns with N2's joints), the layer and the weights fit
+        it where the arm is, along each segment, and that fit is wrong elsewhere: ur5 PSOM,
+        tool +0.1 m, n1_only, +4 ms, 100 mm before the shift and 507 after its first 100
+        trajectory samples (docs/LEARNERS.md, phase 18).  The residuals at the samples do
+        not show it, each is predicted by a fit to its neighbours; the samples since the
+        shift, one per cell of the joint space (`_harm_memory`), do.  Where the model before
+        the shift has the smaller median residual over them, it is put back and
+        `chains` learn nothing more (`held_unlearnable`) until a shift or a switch of mode.
+        """
+        q, T, _ = self._harm_memory.samples(_HARM_SAMPLES)
+        measured = flatten_poses(T)
+        adapted = np.linalg.norm(measured - flatten_poses(self.decomp.predict(q)), axis=1)
+        current = self._put_weights(self._reference['weights'])
+        try:
+            before = np.linalg.norm(measured - flatten_poses(self.decomp.predict(q)), axis=1)
+        finally:
+            self._put_weights(current)
+        if np.median(adapted) <= np.median(before):
+            return
+        self._restore(self._reference)
+        self._reference = None
+        self._before_shift = None
+        # The screen's level is the restored model's on this robot: a new deformation is
+        # a run above it, and a shift.
+        self._residuals = deque(before, maxlen=_RESIDUAL_WINDOW)
+        self._since_shift = self._anchor_every
+        self._held = list(chains)
+        self.counters['adaptations_reverted'] += 1
+        self.counters['learning_held'] = 1.0
 
     def learn(self, q: np.ndarray, T: np.ndarray, mode: str,
               rates: Optional[Sequence[float]] = None,
@@ -872,6 +940,14 @@ class OnlineLearner:
         if not self._screen(screened, layered, not kalman,
                             lambda: jump or self._teleported(residual, measured, before)):
             return self._refuse('refused_outlier')
+        if self._held is not None:
+            if self._held == chains:
+                self.counters['held_unlearnable'] += 1
+                return None
+            # Other learning chains may express what these could not: adapt afresh, the
+            # layer opened for them by the shift.
+            self._shift(layered, not kalman)
+            self._layer_chains = None
         self._check_explained()
         # Not from a shift's probation: its samples carry the deformation not yet learned
         # as much as the lag.
@@ -909,6 +985,12 @@ class OnlineLearner:
         if not learned:
             return self._refuse('refused_non_finite')
         self.counters['updates'] += 1
+        if self._reference is not None:
+            self._harm_memory.add(q, T)
+            # After the probation, which tells a run of wrong pairs first and keeps learning.
+            if (self._before_shift is None and self._since_shift % _HARM_EVERY == 0
+                    and len(self._harm_memory) >= _HARM_CELLS):
+                self._check_harm(chains)
         return True
 
     def _sample_noise(self, tau2: float, step: float, turn: Optional[np.ndarray]) -> float:

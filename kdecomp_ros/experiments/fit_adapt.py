@@ -247,7 +247,7 @@ def adapt_experiment(robot: Robot, deformation: str, mode: str = 'concurrent',
     }
     result.update(evaluate(model, q_test, T_test))
     result['fit_seconds'] = seconds
-    for key in ('updates_refused', 'shifts', 'shifts_reverted'):
+    for key in ('updates_refused', 'shifts', 'shifts_reverted', 'adaptations_reverted'):
         result[key] = learner_state.counters[key]
     lag = learner_state.residual_lag
     result['residual_lag_ms'] = None if lag is None or stamps is None else lag * 1000.0
