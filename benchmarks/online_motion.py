@@ -7,15 +7,15 @@ Usage: .venv/bin/python benchmarks/online_motion.py [--samples 100000] [--robots
        [--deformation-layer on|off] [--psom-grid 5]
 
 For each robot, learner, deformation (intact, tool +0.1 m, encoders +5 deg), mode
-(concurrent, n2_only, n1_only) and stamp error, runs `adapt_experiment` on a trajectory
-(a new random target every 1.5 s, 1 rad/s per joint, 117 Hz) with 0.2 mm / 0.05 deg pose
+(concurrent, n2_only, n1_only) and stamp error, runs `adapt_experiment` on a trajectory (a
+new random target every 1.5 s, 1 rad/s per joint, 117 Hz) with 0.2 mm / 0.05 deg pose
 noise, evaluating every 1000 samples, and prints one Markdown row: the error at the start
-of adaptation, the worst and the final evaluation, the bound of the issue
-(max(2x start, start + 0.5 mm)), whether every evaluation was finite and within it, the
-refused updates and the adaptations reverted (worse than none: held after).  `--motion random --stamps 0` gives the i.i.d. figures the issue compares
-with.  `--psom-grid` sets the PSOM's nodes per joint (an int, or one per joint: '8,7,7,7,6,11'),
-5 by default as in the issue; trig keeps grid 3.  Seeded; nothing is asserted
-(test/test_online_motion.py runs 20,000).
+of adaptation, the worst and the final evaluation, the bound of the issue (max(2x start,
+start + 0.5 mm)), whether every evaluation was finite and within it, the refused updates
+and the adaptations reverted (worse than none: held after).  `--motion random --stamps 0`
+gives the i.i.d. figures the issue compares with.  `--psom-grid` sets the PSOM's nodes per
+joint (an int, or one per joint: '8,7,7,7,6,11'), 5 by default as in the issue; trig keeps
+grid 3.  Seeded; nothing is asserted (test/test_online_motion.py runs 20,000).
 """
 
 import argparse
