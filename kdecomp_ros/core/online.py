@@ -116,7 +116,8 @@ trajectory samples), and the trig RLS winds up to 1e39.  Here:
   teleport back) keeps the first one's model on it.
 * Do no harm: after the probation, every `_HARM_EVERY` samples the adapted model and the
   model before the shift are compared on the samples since (one per cell of joint space);
-  where the one before has the smaller median residual, the learning chains cannot take
+  where the one before has the smaller median residual (the 12 pose numbers' norm, as the
+  screen's: n1_only fakes a tool by turning the flange), the learning chains cannot take
   the deformation, the one before is put back and they learn nothing more until a shift
   or a switch of mode (`adaptations_reverted`, `held_unlearnable`; `learning_held` while
   so).  ur5 PSOM, tool +0.1 m, n1_only, +4 ms, 10,000 trajectory samples: worst 247 ->
@@ -778,8 +779,8 @@ class OnlineLearner:
         When the learning chains cannot express the deformation (n1_only after a tool: N1
         cannot hold a transform that turns with N2's joints), the layer and the weights fit
         it where the arm is, along each segment, and that fit is wrong elsewhere: ur5 PSOM,
-        tool +0.1 m, n1_only, +4 ms, 100 mm before the shift and 507 after its first 100
-        trajectory samples (docs/LEARNERS.md, phase 18).  The residuals at the samples do
+        tool +0.1 m, n1_only, +4 ms, 100 mm before the shift and 507 after the first 100
+        samples of a 3,000-sample trajectory (docs/LEARNERS.md, phase 18).  The residuals at the samples do
         not show it, each is predicted by a fit to its neighbours; the samples since the
         shift, one per cell of the joint space (`_harm_memory`), do.  Where the model before
         the shift has the smaller median residual over them, it is put back and
