@@ -780,11 +780,12 @@ class OnlineLearner:
         cannot hold a transform that turns with N2's joints), the layer and the weights fit
         it where the arm is, along each segment, and that fit is wrong elsewhere: ur5 PSOM,
         tool +0.1 m, n1_only, +4 ms, 100 mm before the shift and 507 after the first 100
-        samples of a 3,000-sample trajectory (docs/LEARNERS.md, phase 18).  The residuals at the samples do
-        not show it, each is predicted by a fit to its neighbours; the samples since the
-        shift, one per cell of the joint space (`_harm_memory`), do.  Where the model before
-        the shift has the smaller median residual over them, it is put back and
-        `chains` learn nothing more (`held_unlearnable`) until a shift or a switch of mode.
+        samples of a 3,000-sample trajectory (docs/LEARNERS.md, phase 18).  The residuals at
+        the samples do not show it, each is predicted by a fit to its neighbours; the
+        samples since the shift, one per cell of the joint space (`_harm_memory`), do.
+        Where the model before the shift has the smaller median residual over them, it is
+        put back and `chains` learn nothing more (`held_unlearnable`) until a shift or a
+        switch of mode.
         """
         q, T, _ = self._harm_memory.samples(_HARM_SAMPLES)
         measured = flatten_poses(T)
