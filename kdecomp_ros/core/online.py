@@ -738,14 +738,18 @@ class OnlineLearner:
             chain.weights = w
         return had
 
+    def _poses_of(self, weights: List[np.ndarray], q: np.ndarray) -> np.ndarray:
+        """Return the poses (M, 4, 4) at q (M, n) of the model with `weights` (a _state's)."""
+        current = self._put_weights(weights)
+        try:
+            return compose(self.decomp.chain_outputs(q))
+        finally:
+            self._put_weights(current)
+
     def _on_probation(self, q: np.ndarray, T: np.ndarray) -> bool:
         """Score the model before the shift at a sample; True when it is restored."""
         state = self._before_shift
-        current = self._put_weights(state['weights'])
-        try:
-            before = compose([o[0] for o in self.decomp.chain_outputs(q[None])])
-        finally:
-            self._put_weights(current)
+        before = self._poses_of(state['weights'], q[None])[0]
         self._probation_residuals.append(
             float(np.linalg.norm(flatten_poses(T) - flatten_poses(before))))
         if len(self._probation_residuals) < self.probation:
@@ -790,11 +794,8 @@ class OnlineLearner:
         q, T, _ = self._harm_memory.samples(_HARM_SAMPLES)
         measured = flatten_poses(T)
         adapted = np.linalg.norm(measured - flatten_poses(self.decomp.predict(q)), axis=1)
-        current = self._put_weights(self._reference['weights'])
-        try:
-            before = np.linalg.norm(measured - flatten_poses(self.decomp.predict(q)), axis=1)
-        finally:
-            self._put_weights(current)
+        before = np.linalg.norm(
+            measured - flatten_poses(self._poses_of(self._reference['weights'], q)), axis=1)
         if np.median(adapted) <= np.median(before):
             return
         self._restore(self._reference)
